@@ -1,0 +1,16 @@
+#![cfg_attr(not(feature = "std"), no_std)]
+#![deny(missing_docs)]
+#![forbid(unsafe_code)]
+#![doc = include_str!("../README.md")]
+
+pub mod control;
+pub mod damper;
+pub mod error;
+pub mod integrate;
+pub mod metrics;
+pub mod quarter_car;
+pub mod rng;
+pub mod road;
+pub mod simulation;
+
+pub use error::{ParamError, ParamErrorKind};

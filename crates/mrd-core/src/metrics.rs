@@ -1,0 +1,95 @@
+//! Running RMS and peak statistics of the ride outputs.
+
+use crate::quarter_car::Outputs;
+
+/// RMS and peak of one signal, accumulated sample by sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RunningStat {
+    count: u64,
+    sum_sq: f64,
+    sum: f64,
+    peak_abs: f64,
+}
+
+impl RunningStat {
+    /// Adds one sample.
+    #[inline]
+    pub fn push(&mut self, x: f64) {
+        self.count += 1;
+        self.sum += x;
+        self.sum_sq += x * x;
+        let a = libm::fabs(x);
+        if a > self.peak_abs {
+            self.peak_abs = a;
+        }
+    }
+    /// Number of samples.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+    /// Root mean square (0 when empty).
+    pub fn rms(&self) -> f64 {
+        if self.count == 0 {
+            0.0
+        } else {
+            libm::sqrt(self.sum_sq / self.count as f64)
+        }
+    }
+    /// Mean (0 when empty).
+    pub fn mean(&self) -> f64 {
+        if self.count == 0 {
+            0.0
+        } else {
+            self.sum / self.count as f64
+        }
+    }
+    /// Largest absolute value seen.
+    pub fn peak_abs(&self) -> f64 {
+        self.peak_abs
+    }
+}
+
+/// Statistics of the three ride outputs, the damper force and the current.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RideMetrics {
+    /// Body acceleration, m/s².
+    pub body_acc_mps2: RunningStat,
+    /// Suspension deflection, m.
+    pub suspension_deflection_m: RunningStat,
+    /// Dynamic tire load, N.
+    pub dynamic_tire_load_n: RunningStat,
+    /// Damper force, N.
+    pub damper_force_n: RunningStat,
+    /// Effective damper current, A.
+    pub current_a: RunningStat,
+}
+
+impl RideMetrics {
+    /// Adds one sample of every signal.
+    #[inline]
+    pub fn push(&mut self, outputs: &Outputs, damper_force_n: f64, current_a: f64) {
+        self.body_acc_mps2.push(outputs.body_acc_mps2);
+        self.suspension_deflection_m.push(outputs.suspension_deflection_m);
+        self.dynamic_tire_load_n.push(outputs.dynamic_tire_load_n);
+        self.damper_force_n.push(damper_force_n);
+        self.current_a.push(current_a);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rms_and_peak() {
+        let mut s = RunningStat::default();
+        assert_eq!(s.rms(), 0.0);
+        for x in [3.0, -4.0] {
+            s.push(x);
+        }
+        assert!((s.rms() - 12.5f64.sqrt()).abs() < 1e-12);
+        assert_eq!(s.peak_abs(), 4.0);
+        assert_eq!(s.mean(), -0.5);
+        assert_eq!(s.count(), 2);
+    }
+}

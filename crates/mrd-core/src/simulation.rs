@@ -1,0 +1,175 @@
+//! The closed loop: car, damper, road and controller stepped at the control period.
+
+use crate::control::{Controller, Measurement};
+use crate::damper::Damper;
+use crate::integrate::{advance_period, IntegratorParams};
+use crate::metrics::RideMetrics;
+use crate::quarter_car::{CarState, Outputs, QuarterCarParams};
+use crate::road::RoadProfile;
+
+/// What happened in one control period.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepRecord {
+    /// Time at the end of the period, s.
+    pub time_s: f64,
+    /// What the controller saw at the start of the period.
+    pub measurement: Measurement,
+    /// Current the controller commanded (after clipping), A.
+    pub commanded_current_a: f64,
+    /// Current the damper responds to at the end of the period, A.
+    pub effective_current_a: f64,
+    /// Damper force at the end of the period, N.
+    pub damper_force_n: f64,
+    /// Ride outputs at the end of the period.
+    pub outputs: Outputs,
+    /// Road height at the end of the period, m.
+    pub road_m: f64,
+}
+
+/// A quarter car with damper `D`, controller `C` and road `R`.
+#[derive(Debug, Clone)]
+pub struct Simulation<D, C, R> {
+    car: QuarterCarParams,
+    integrator: IntegratorParams,
+    damper: D,
+    controller: C,
+    road: R,
+    state: CarState,
+    road_now_m: f64,
+    time_s: f64,
+}
+
+impl<D: Damper, C: Controller, R: RoadProfile> Simulation<D, C, R> {
+    /// Starts at rest on the road's first sample (the parameters are already validated).
+    pub fn new(car: QuarterCarParams, integrator: IntegratorParams, damper: D, controller: C, mut road: R) -> Self {
+        let road_now_m = road.next_m();
+        Self {
+            car,
+            integrator,
+            damper,
+            controller,
+            road,
+            state: CarState::at_rest_on(road_now_m),
+            road_now_m,
+            time_s: 0.0,
+        }
+    }
+
+    /// The measurement a controller would see now.
+    pub fn measurement(&self) -> Measurement {
+        let force = self.damper.force_n(self.state.deflection_rate_mps());
+        let out = self.car.outputs(&self.state, force, self.road_now_m);
+        Measurement {
+            body_acc_mps2: out.body_acc_mps2,
+            body_vel_mps: self.state.body_vel_mps,
+            wheel_vel_mps: self.state.wheel_vel_mps,
+            deflection_m: out.suspension_deflection_m,
+        }
+    }
+
+    /// One control period with the controller's current.
+    pub fn step(&mut self) -> StepRecord {
+        let measurement = self.measurement();
+        let current = self.controller.current_a(&measurement);
+        self.step_with_current(measurement, current)
+    }
+
+    /// One control period at an externally chosen current (an RL action), A. NaN → 0 A;
+    /// anything else is clipped to the damper's range.
+    pub fn step_with_current(&mut self, measurement: Measurement, current_a: f64) -> StepRecord {
+        let current = if current_a.is_nan() { 0.0 } else { current_a.clamp(0.0, self.damper.max_current_a()) };
+        self.damper.set_current_a(current);
+        let road_next_m = self.road.next_m();
+        advance_period(&self.integrator, &self.car, &mut self.state, &mut self.damper, self.road_now_m, road_next_m);
+        self.road_now_m = road_next_m;
+        self.time_s += self.integrator.control_period_s;
+        let damper_force_n = self.damper.force_n(self.state.deflection_rate_mps());
+        StepRecord {
+            time_s: self.time_s,
+            measurement,
+            commanded_current_a: current,
+            effective_current_a: self.damper.effective_current_a(),
+            damper_force_n,
+            outputs: self.car.outputs(&self.state, damper_force_n, road_next_m),
+            road_m: road_next_m,
+        }
+    }
+
+    /// Runs `warmup_steps` unrecorded periods, then `steps` periods into `metrics`. Returns
+    /// false (and stops) if the state stops being finite.
+    pub fn run(&mut self, warmup_steps: u64, steps: u64, metrics: &mut RideMetrics) -> bool {
+        for _ in 0..warmup_steps {
+            self.step();
+        }
+        for _ in 0..steps {
+            let r = self.step();
+            metrics.push(&r.outputs, r.damper_force_n, r.effective_current_a);
+            if !self.is_finite() {
+                return false;
+            }
+        }
+        self.is_finite()
+    }
+
+    /// True while every state is finite.
+    pub fn is_finite(&self) -> bool {
+        self.state.is_finite() && self.damper.internal_state().is_finite()
+    }
+
+    /// Car state.
+    pub fn state(&self) -> &CarState {
+        &self.state
+    }
+    /// The damper.
+    pub fn damper(&self) -> &D {
+        &self.damper
+    }
+    /// Simulated time, s.
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::{ConstantCurrent, SkyhookOnOff};
+    use crate::damper::{MrDamper, MrDamperParams};
+    use crate::road::{IsoRoad, IsoRoadParams, RoadClass};
+
+    #[test]
+    fn same_seed_same_bits() {
+        let run = |seed| {
+            let road = IsoRoad::seeded(IsoRoadParams::new(RoadClass::D, 20.0, 1e-3).unwrap(), seed);
+            let damper = MrDamper::new(MrDamperParams::default()).unwrap();
+            let mut sim = Simulation::new(
+                QuarterCarParams::default(),
+                IntegratorParams::default(),
+                damper,
+                SkyhookOnOff { max_current_a: 3.0 },
+                road,
+            );
+            let mut m = RideMetrics::default();
+            assert!(sim.run(100, 5000, &mut m));
+            m.body_acc_mps2.rms().to_bits()
+        };
+        assert_eq!(run(5), run(5));
+        assert_ne!(run(5), run(6));
+    }
+
+    #[test]
+    fn extreme_road_stays_finite() {
+        let road = IsoRoad::seeded(IsoRoadParams::new(RoadClass::H, 40.0, 1e-3).unwrap(), 1);
+        let damper = MrDamper::new(MrDamperParams::default()).unwrap();
+        let mut sim = Simulation::new(
+            QuarterCarParams::default(),
+            IntegratorParams::default(),
+            damper,
+            ConstantCurrent { current_a: 3.0 },
+            road,
+        );
+        let mut m = RideMetrics::default();
+        assert!(sim.run(0, 20_000, &mut m));
+        assert!(m.body_acc_mps2.rms() > 0.0);
+    }
+}
