@@ -280,7 +280,7 @@ impl MrDamperParams {
     /// `c_eq(I)` is non-decreasing because every slope is ≥ 0, so the inverse is a root of
     /// `c0(I) c1(I) − c (c0(I) + c1(I)) = 0`.
     pub fn current_for_damping_a(&self, c_nspm: f64) -> f64 {
-        if !(c_nspm > self.equivalent_damping_nspm(0.0)) {
+        if c_nspm.is_nan() || c_nspm <= self.equivalent_damping_nspm(0.0) {
             return 0.0;
         }
         if c_nspm >= self.equivalent_damping_nspm(self.max_current_a) {
@@ -391,7 +391,7 @@ impl MrDamper {
             if libm::fabs(step) <= tol {
                 return z;
             }
-            if !(dr > 0.0) || !z.is_finite() {
+            if dr.is_nan() || dr <= 0.0 || !z.is_finite() {
                 break;
             }
         }

@@ -1,1 +1,23 @@
-//! placeholder
+//! `mrd._core`: thin PyO3 bindings of `mrd-core`. No physics lives here; every function
+//! converts arguments, calls the core with the GIL released, and converts results back.
+
+mod config;
+mod damper;
+mod errors;
+mod road;
+mod simulate;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_function(wrap_pyfunction!(config::default_config, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate::controllers, m)?)?;
+    m.add_function(wrap_pyfunction!(road::road_profile, m)?)?;
+    m.add_function(wrap_pyfunction!(road::iso_psd_m3, m)?)?;
+    m.add_function(wrap_pyfunction!(damper::damper_force, m)?)?;
+    m.add_function(wrap_pyfunction!(damper::damper_summary, m)?)?;
+    Ok(())
+}

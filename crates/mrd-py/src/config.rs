@@ -1,0 +1,200 @@
+//! Config dicts (sections of the TOML file, already merged onto the defaults by
+//! `python/mrd/config.py`) to validated core parameters, and the defaults back to Python.
+
+use crate::errors::{param_error, value_error};
+use mrd_core::control::HookGains;
+use mrd_core::damper::MrDamperParams;
+use mrd_core::integrate::{IntegratorParams, Scheme};
+use mrd_core::quarter_car::QuarterCarParams;
+use mrd_core::road::{IsoRoadParams, RoadClass};
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
+
+/// Every section, validated.
+#[derive(Debug, Clone, Copy)]
+pub struct Config {
+    pub car: QuarterCarParams,
+    pub passive_damping_nspm: f64,
+    pub damper: MrDamperParams,
+    pub road: IsoRoadParams,
+    pub integrator: IntegratorParams,
+    pub warmup_s: f64,
+    pub gains: HookGains,
+    pub constant_current_a: f64,
+}
+
+fn section<'py>(config: &Bound<'py, PyDict>, name: &str) -> PyResult<Bound<'py, PyDict>> {
+    let item = config.get_item(name)?.ok_or_else(|| value_error(format!("config: missing section [{name}]")))?;
+    item.cast_into::<PyDict>().map_err(|_| value_error(format!("config: [{name}] must be a table")))
+}
+
+/// A number (int or float, never bool or str) under `key`.
+fn number(sec: &Bound<'_, PyDict>, name: &str, key: &str) -> PyResult<f64> {
+    let item = sec.get_item(key)?.ok_or_else(|| value_error(format!("[{name}] {key}: missing")))?;
+    if item.is_instance_of::<PyBool>() || !(item.is_instance_of::<PyFloat>() || item.is_instance_of::<PyInt>()) {
+        return Err(value_error(format!("[{name}] {key}: expected a number, got {}", item.get_type().name()?)));
+    }
+    item.extract::<f64>()
+}
+
+fn integer(sec: &Bound<'_, PyDict>, name: &str, key: &str) -> PyResult<i64> {
+    let item = sec.get_item(key)?.ok_or_else(|| value_error(format!("[{name}] {key}: missing")))?;
+    if item.is_instance_of::<PyBool>() || !item.is_instance_of::<PyInt>() {
+        return Err(value_error(format!("[{name}] {key}: expected an integer, got {}", item.get_type().name()?)));
+    }
+    item.extract::<i64>()
+}
+
+fn string(sec: &Bound<'_, PyDict>, name: &str, key: &str) -> PyResult<String> {
+    let item = sec.get_item(key)?.ok_or_else(|| value_error(format!("[{name}] {key}: missing")))?;
+    if !item.is_instance_of::<PyString>() {
+        return Err(value_error(format!("[{name}] {key}: expected a string, got {}", item.get_type().name()?)));
+    }
+    item.extract::<String>()
+}
+
+/// The road class named by `letter` (one of A–H).
+pub fn road_class(letter: &str, what: &str) -> PyResult<RoadClass> {
+    let mut chars = letter.chars();
+    match (chars.next(), chars.next()) {
+        (Some(c), None) => RoadClass::from_letter(c),
+        _ => None,
+    }
+    .ok_or_else(|| value_error(format!("{what}: unknown ISO 8608 road class {letter:?} (use A-H)")))
+}
+
+fn scheme(name: &str) -> PyResult<Scheme> {
+    match name {
+        "split" => Ok(Scheme::Split),
+        "rk4" => Ok(Scheme::Rk4),
+        other => Err(value_error(format!("[sim] integrator: unknown scheme {other:?} (use \"split\" or \"rk4\")"))),
+    }
+}
+
+/// The car, damper, road, integrator and controller gains of `config`.
+pub fn parse(config: &Bound<'_, PyDict>) -> PyResult<Config> {
+    let car = section(config, "car")?;
+    let carp = QuarterCarParams {
+        sprung_mass_kg: number(&car, "car", "sprung_mass_kg")?,
+        unsprung_mass_kg: number(&car, "car", "unsprung_mass_kg")?,
+        suspension_stiffness_npm: number(&car, "car", "suspension_stiffness_npm")?,
+        tire_stiffness_npm: number(&car, "car", "tire_stiffness_npm")?,
+    }
+    .validate()
+    .map_err(|e| param_error("car", e))?;
+    let passive_damping_nspm =
+        mrd_core::error::non_negative("passive_damping_nspm", number(&car, "car", "passive_damping_nspm")?)
+            .map_err(|e| param_error("car", e))?;
+
+    let d = section(config, "damper")?;
+    let n = |k: &str| number(&d, "damper", k);
+    let damper = MrDamperParams {
+        alpha_a_npm: n("alpha_a_npm")?,
+        alpha_b_npm_per_a: n("alpha_b_npm_per_a")?,
+        c0_a_nspm: n("c0_a_nspm")?,
+        c0_b_nspm_per_a: n("c0_b_nspm_per_a")?,
+        c1_a_nspm: n("c1_a_nspm")?,
+        c1_b_nspm_per_a: n("c1_b_nspm_per_a")?,
+        beta_per_m2: n("beta_per_m2")?,
+        gamma_per_m2: n("gamma_per_m2")?,
+        a_hysteresis: n("a_hysteresis")?,
+        max_current_a: n("max_current_a")?,
+        current_lag_s: n("current_lag_s")?,
+    }
+    .validate()
+    .map_err(|e| param_error("damper", e))?;
+
+    let sim = section(config, "sim")?;
+    let substeps = integer(&sim, "sim", "substeps")?;
+    let integrator = IntegratorParams {
+        scheme: scheme(&string(&sim, "sim", "integrator")?)?,
+        control_period_s: number(&sim, "sim", "control_period_s")?,
+        substeps: u32::try_from(substeps)
+            .map_err(|_| value_error(format!("[sim] substeps: must be between 1 and 1000000, got {substeps}")))?,
+    }
+    .validate()
+    .map_err(|e| param_error("sim", e))?;
+    let warmup_s = mrd_core::error::non_negative("warmup_s", number(&sim, "sim", "warmup_s")?)
+        .map_err(|e| param_error("sim", e))?;
+
+    let r = section(config, "road")?;
+    let class = road_class(&string(&r, "road", "class")?, "[road] class")?;
+    let road = IsoRoadParams::new(class, number(&r, "road", "speed_mps")?, integrator.control_period_s)
+        .map_err(|e| param_error("road", e))?;
+
+    let c = section(config, "control")?;
+    let gains = HookGains {
+        skyhook_nspm: number(&c, "control", "skyhook_nspm")?,
+        groundhook_nspm: number(&c, "control", "groundhook_nspm")?,
+        hybrid_sky_weight: number(&c, "control", "hybrid_sky_weight")?,
+    }
+    .validate()
+    .map_err(|e| param_error("control", e))?;
+    let constant_current_a = mrd_core::error::in_range(
+        "constant_current_a",
+        number(&c, "control", "constant_current_a")?,
+        0.0,
+        damper.max_current_a,
+    )
+    .map_err(|e| param_error("control", e))?;
+
+    Ok(Config { car: carp, passive_damping_nspm, damper, road, integrator, warmup_s, gains, constant_current_a })
+}
+
+/// The defaults of every section, from the core's `Default` impls: the only copy.
+#[pyfunction]
+pub fn default_config(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let out = PyDict::new(py);
+    let car = QuarterCarParams::default();
+    let s = PyDict::new(py);
+    s.set_item("sprung_mass_kg", car.sprung_mass_kg)?;
+    s.set_item("unsprung_mass_kg", car.unsprung_mass_kg)?;
+    s.set_item("suspension_stiffness_npm", car.suspension_stiffness_npm)?;
+    s.set_item("tire_stiffness_npm", car.tire_stiffness_npm)?;
+    s.set_item("passive_damping_nspm", DEFAULT_PASSIVE_DAMPING_NSPM)?;
+    out.set_item("car", s)?;
+
+    let d = MrDamperParams::default();
+    let s = PyDict::new(py);
+    for (k, v) in [
+        ("alpha_a_npm", d.alpha_a_npm),
+        ("alpha_b_npm_per_a", d.alpha_b_npm_per_a),
+        ("c0_a_nspm", d.c0_a_nspm),
+        ("c0_b_nspm_per_a", d.c0_b_nspm_per_a),
+        ("c1_a_nspm", d.c1_a_nspm),
+        ("c1_b_nspm_per_a", d.c1_b_nspm_per_a),
+        ("beta_per_m2", d.beta_per_m2),
+        ("gamma_per_m2", d.gamma_per_m2),
+        ("a_hysteresis", d.a_hysteresis),
+        ("max_current_a", d.max_current_a),
+        ("current_lag_s", d.current_lag_s),
+    ] {
+        s.set_item(k, v)?;
+    }
+    out.set_item("damper", s)?;
+
+    let s = PyDict::new(py);
+    s.set_item("class", "C")?;
+    s.set_item("speed_mps", 20.0)?;
+    out.set_item("road", s)?;
+
+    let i = IntegratorParams::default();
+    let s = PyDict::new(py);
+    s.set_item("control_period_s", i.control_period_s)?;
+    s.set_item("substeps", i.substeps)?;
+    s.set_item("integrator", "split")?;
+    s.set_item("warmup_s", 1.0)?;
+    out.set_item("sim", s)?;
+
+    let g = HookGains::default();
+    let s = PyDict::new(py);
+    s.set_item("skyhook_nspm", g.skyhook_nspm)?;
+    s.set_item("groundhook_nspm", g.groundhook_nspm)?;
+    s.set_item("hybrid_sky_weight", g.hybrid_sky_weight)?;
+    s.set_item("constant_current_a", 1.0)?;
+    out.set_item("control", s)?;
+    Ok(out)
+}
+
+/// Passive damping of MODEL.md §1, N·s/m.
+pub const DEFAULT_PASSIVE_DAMPING_NSPM: f64 = 1_500.0;

@@ -1,0 +1,25 @@
+"""MR-damper semi-active suspension toolkit.
+
+The physics (damper, quarter car, road, integrator, controllers) lives in the Rust crate
+``mrd-core`` and is reached through the private native module :mod:`mrd._core`; this package is
+the curated Python front: configuration, simulation runs, plots and the ``mrd`` command line.
+"""
+
+from mrd._core import __version__
+from mrd.config import ConfigError, default_config, load_config
+from mrd.damper import damper_summary, hysteresis_loops
+from mrd.road import road_profile
+from mrd.simulate import CONTROLLERS, SimulationResult, simulate
+
+__all__ = [
+    "CONTROLLERS",
+    "ConfigError",
+    "SimulationResult",
+    "__version__",
+    "damper_summary",
+    "default_config",
+    "hysteresis_loops",
+    "load_config",
+    "road_profile",
+    "simulate",
+]

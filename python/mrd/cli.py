@@ -1,0 +1,267 @@
+"""The ``mrd`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+
+from mrd.config import ConfigError, load_config, to_toml
+from mrd.simulate import CONTROLLERS, RMS_METRICS, SimulationResult, simulate
+
+_FORMATTER = argparse.RawDescriptionHelpFormatter
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return v
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 0 <= v < 2**64:
+        raise argparse.ArgumentTypeError(f"must be in 0..2^64, got {text}")
+    return v
+
+
+def _currents(text: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated currents in A, got {text!r}") from None
+
+
+def _road_class(text: str) -> str:
+    if len(text) != 1 or text.upper() not in "ABCDEFGH":
+        raise argparse.ArgumentTypeError(f"ISO 8608 class must be one letter A-H, got {text!r}")
+    return text.upper()
+
+
+def _print_table(results: Sequence[SimulationResult]) -> None:
+    r0 = results[0]
+    print(
+        f"ISO 8608 class {r0.road_class}, {r0.speed_mps:g} m/s, {r0.duration_s:g} s, seed {r0.seed}"
+        f" (control period {r0.config['sim']['control_period_s'] * 1e3:g} ms)"
+    )
+    passive = next((r for r in results if r.controller == "passive"), None)
+    head = f"{'controller':<15}{'RMS acc [m/s2]':>16}{'RMS defl [mm]':>15}{'RMS tire [N]':>14}{'mean I [A]':>12}"
+    if passive is not None and len(results) > 1:
+        head += f"{'acc vs passive':>16}"
+    print(head)
+    print("-" * len(head))
+    for r in results:
+        m = r.metrics
+        line = (
+            f"{r.controller:<15}{m['rms_body_acc_mps2']:>16.4f}{m['rms_suspension_deflection_m'] * 1e3:>15.3f}"
+            f"{m['rms_dynamic_tire_load_n']:>14.1f}{m['mean_current_a']:>12.2f}"
+        )
+        if passive is not None and len(results) > 1:
+            ratio = m["rms_body_acc_mps2"] / passive.metrics["rms_body_acc_mps2"] - 1
+            line += f"{100 * ratio:>+15.1f}%"
+        print(line)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    config = load_config(args.config)
+    names = list(CONTROLLERS) if args.controller == "all" else [args.controller]
+    samples = None
+    if args.road_csv is not None:
+        from mrd.road import read_road_csv, resample  # noqa: PLC0415
+
+        t, z = read_road_csv(args.road_csv)
+        total = args.duration + config["sim"]["warmup_s"]
+        samples = resample(t, z, config["sim"]["control_period_s"], total)
+    results = [
+        simulate(
+            name,
+            road_class=args.road,
+            speed_mps=args.speed,
+            duration_s=args.duration,
+            seed=args.seed,
+            config=config,
+            record=args.plot is not None,
+            road_samples_m=samples,
+        )
+        for name in names
+    ]
+    if args.json:
+        objs = [r.to_json() for r in results]
+        print(json.dumps(objs[0] if len(objs) == 1 else objs, indent=2))
+    else:
+        _print_table(results)
+    if args.plot is not None:
+        from mrd.plotting import plot_histories  # noqa: PLC0415
+
+        plot_histories(results, args.plot, window_s=args.plot_window)
+        if not args.json:
+            print(f"wrote {args.plot}")
+    return 0
+
+
+def cmd_road(args: argparse.Namespace) -> int:
+    from mrd.road import road_profile, write_road_csv  # noqa: PLC0415
+
+    t, z = road_profile(args.road_class, args.speed, args.duration, args.seed, args.sample_period)
+    write_road_csv(args.out, t, z)
+    print(f"wrote {args.out}: {z.size} samples, std {z.std() * 1e3:.2f} mm")
+    if args.plot is not None:
+        from mrd.plotting import plot_road  # noqa: PLC0415
+
+        plot_road(t, z, args.road_class, args.speed, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def cmd_damper(args: argparse.Namespace) -> int:
+    from mrd.damper import damper_summary, hysteresis_loops  # noqa: PLC0415
+
+    config = load_config(args.config)
+    loops = hysteresis_loops(args.current, args.amplitude, args.frequency, config)
+    summary = damper_summary(config)
+    if args.json:
+        peaks = {f"{lp.current_a:g}": float(abs(lp.force_n).max()) for lp in loops}
+        print(json.dumps({"summary": summary, "peak_force_n": peaks}, indent=2))
+    else:
+        print(f"z_u = {summary['yield_hysteresis_m'] * 1e3:.3f} mm")
+        print(
+            f"c_eq: {summary['equivalent_damping_min_nspm']:.0f} N s/m at 0 A, "
+            f"{summary['equivalent_damping_max_nspm']:.0f} N s/m at {summary['max_current_a']:g} A"
+        )
+        print(
+            f"F_y : {summary['yield_force_min_n']:.0f} N at 0 A, "
+            f"{summary['yield_force_max_n']:.0f} N at {summary['max_current_a']:g} A"
+        )
+        for lp in loops:
+            print(f"  {lp.current_a:4g} A: peak force {abs(lp.force_n).max():8.1f} N")
+    if args.plot is not None:
+        from mrd.plotting import plot_hysteresis  # noqa: PLC0415
+
+        plot_hysteresis(loops, args.amplitude, args.frequency, args.plot)
+        if not args.json:
+            print(f"wrote {args.plot}")
+    return 0
+
+
+def cmd_config(args: argparse.Namespace) -> int:
+    print(to_toml(load_config(args.config)), end="")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from mrd.bench import bench_sim  # noqa: PLC0415
+
+    result = bench_sim(duration_s=args.duration, repeats=args.repeats, config=load_config(args.config))
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(
+            f"{result['realtime_factor']:.0f}x real time "
+            f"(target {result['target_realtime_factor']:.0f}x), "
+            f"max error vs RK4 reference {100 * result['accuracy']['max_rel_error']:.3f} %"
+        )
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from mrd.reproduce import markdown_table, reproduce  # noqa: PLC0415
+
+    results = reproduce(args.out, duration_s=args.duration, seed=args.seed)
+    print(markdown_table(results["baselines"]["roads"]))
+    print(f"\nwrote {args.out}/report.md, {args.out}/results.json and figures")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="mrd",
+        description="Semi-active MR-damper suspension: simulate baselines, generate roads, inspect the damper.",
+        formatter_class=_FORMATTER,
+        epilog="Config files are TOML with sections [car] [damper] [road] [sim] [control];\n"
+        "`mrd config` prints every key with its default and unit.",
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    ctrl_help = "\n".join(f"  {k:<14} {v}" for k, v in CONTROLLERS.items())
+    s = sub.add_parser(
+        "simulate",
+        help="run a controller on a random ISO 8608 road and print RMS metrics",
+        formatter_class=_FORMATTER,
+        description="Closed-loop quarter-car run. Controllers:\n" + ctrl_help + "\n  all            every one of them",
+    )
+    s.add_argument("--controller", default="skyhook", choices=[*CONTROLLERS, "all"], metavar="NAME")
+    s.add_argument("--road", type=_road_class, default=None, help="ISO 8608 class A-H (default: [road] class)")
+    s.add_argument("--speed", type=_positive_float, default=None, help="speed in m/s (default: [road] speed_mps)")
+    s.add_argument("--duration", type=float, default=120.0, help="recorded seconds after warm-up (default 120)")
+    s.add_argument("--seed", type=_seed, default=1, help="road seed (default 1)")
+    s.add_argument("--config", default=None, help="TOML config file")
+    s.add_argument("--road-csv", default=None, help="replay a measured profile (t_s,z_m CSV) instead")
+    s.add_argument("--json", action="store_true", help="print one JSON object (a list for --controller all)")
+    s.add_argument("--plot", default=None, metavar="FILE.png", help="draw time histories")
+    s.add_argument("--plot-window", type=_positive_float, default=10.0, help="seconds shown in --plot")
+    s.set_defaults(func=cmd_simulate)
+
+    r = sub.add_parser("road", help="write a random ISO 8608 road profile as t_s,z_m CSV")
+    r.add_argument("--class", dest="road_class", type=_road_class, default="C", help="ISO 8608 class A-H")
+    r.add_argument("--speed", type=_positive_float, default=20.0, help="speed in m/s")
+    r.add_argument("--duration", type=_positive_float, default=600.0, help="seconds")
+    r.add_argument("--seed", type=_seed, default=1)
+    r.add_argument("--sample-period", type=_positive_float, default=1e-3, help="seconds between samples")
+    r.add_argument("--out", required=True, help="output CSV")
+    r.add_argument("--plot", default=None, metavar="FILE.png", help="draw the profile and its PSD vs ISO")
+    r.set_defaults(func=cmd_road)
+
+    d = sub.add_parser("damper", help="hysteresis loops of the MR damper model under sinusoidal motion")
+    d.add_argument("--current", type=_currents, default=[0.0, 1.0, 2.0, 3.0], help="comma-separated currents, A")
+    d.add_argument("--amplitude", type=_positive_float, default=0.02, help="displacement amplitude, m")
+    d.add_argument("--frequency", type=_positive_float, default=1.5, help="frequency, Hz")
+    d.add_argument("--config", default=None, help="TOML config file (its [damper] section is used)")
+    d.add_argument("--json", action="store_true")
+    d.add_argument("--plot", default=None, metavar="FILE.png", help="force-displacement and force-velocity loops")
+    d.set_defaults(func=cmd_damper)
+
+    c = sub.add_parser("config", help="print the effective configuration as TOML")
+    c.add_argument("--config", default=None, help="TOML file to merge onto the defaults")
+    c.set_defaults(func=cmd_config)
+
+    b = sub.add_parser("bench", help="benchmarks (JSON); see docs/benchmarks.md")
+    bsub = b.add_subparsers(dest="bench", required=True, metavar="WHAT")
+    bs = bsub.add_parser("sim", help="CPU time per simulated second with the MR damper, and accuracy vs RK4")
+    bs.add_argument("--duration", type=_positive_float, default=200.0, help="simulated seconds per timed run")
+    bs.add_argument("--repeats", type=int, default=5)
+    bs.add_argument("--config", default=None)
+    bs.add_argument("--json", action="store_true")
+    bs.set_defaults(func=cmd_bench)
+
+    rp = sub.add_parser("reproduce", help="run the main job and write report/ (baseline comparison for now)")
+    rp.add_argument("--out", default="report", help="output directory")
+    rp.add_argument("--duration", type=_positive_float, default=120.0, help="seconds per run")
+    rp.add_argument("--seed", type=_seed, default=1)
+    rp.set_defaults(func=cmd_reproduce)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code: int = args.func(args)
+    except ConfigError as e:
+        print(f"mrd: error: {e}", file=sys.stderr)
+        return 2
+    except RuntimeError as e:
+        print(f"mrd: error: {e}", file=sys.stderr)
+        return 3
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

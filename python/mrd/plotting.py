@@ -1,0 +1,142 @@
+"""Figures. Everything is drawn with matplotlib's Agg backend and saved atomically."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import numpy.typing as npt
+
+from mrd import _core
+from mrd.io import atomic_save
+
+if TYPE_CHECKING:
+    from mrd.damper import HysteresisLoop
+    from mrd.simulate import SimulationResult
+
+_HISTORY_PANELS = [
+    ("body_acc_mps2", "body acc. [m/s²]", 1.0),
+    ("suspension_deflection_m", "deflection [mm]", 1e3),
+    ("dynamic_tire_load_n", "dyn. tire load [N]", 1.0),
+    ("damper_force_n", "damper force [N]", 1.0),
+    ("current_a", "current [A]", 1.0),
+]
+
+
+def _save(fig: plt.Figure, path: str | Path) -> None:
+    fig.tight_layout()
+    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=130))
+    plt.close(fig)
+
+
+def plot_histories(results: Sequence[SimulationResult], path: str | Path, window_s: float = 10.0) -> None:
+    """Time histories of the first ``window_s`` seconds of each run, one panel per signal."""
+    fig, axes = plt.subplots(len(_HISTORY_PANELS), 1, figsize=(10, 11), sharex=True)
+    for r in results:
+        h = r.history
+        t = h["t_s"] - h["t_s"][0]
+        keep = t <= window_s
+        for ax, (key, label, scale) in zip(axes, _HISTORY_PANELS, strict=True):
+            ax.plot(t[keep], h[key][keep] * scale, lw=0.8, label=r.controller)
+            ax.set_ylabel(label)
+    axes[0].set_title(
+        f"ISO 8608 class {results[0].road_class} road at {results[0].speed_mps:g} m/s, seed {results[0].seed}"
+    )
+    axes[0].legend(ncol=min(4, len(results)), fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    _save(fig, path)
+
+
+def welch_psd(
+    x: npt.NDArray[np.float64], fs: float, segment: int
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """One-sided Welch PSD with a Hann window and 50 % overlap (for display)."""
+    win = np.hanning(segment)
+    step = segment // 2
+    starts = range(0, x.size - segment + 1, step)
+    acc = np.zeros(segment // 2 + 1)
+    for s in starts:
+        seg = x[s : s + segment]
+        seg = (seg - seg.mean()) * win
+        acc += np.abs(np.fft.rfft(seg)) ** 2
+    psd = acc / len(starts) / (fs * (win**2).sum())
+    psd[1:-1] *= 2
+    return np.fft.rfftfreq(segment, 1 / fs), psd
+
+
+def plot_road(
+    t_s: npt.NDArray[np.float64],
+    z_m: npt.NDArray[np.float64],
+    road_class: str,
+    speed_mps: float,
+    path: str | Path,
+) -> None:
+    """Profile and its spatial PSD against the ISO 8608 line."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4))
+    n_show = min(z_m.size, int(20.0 / (t_s[1] - t_s[0])))
+    a1.plot(t_s[:n_show], z_m[:n_show] * 1e3, lw=0.7)
+    a1.set_xlabel("time [s]")
+    a1.set_ylabel("road height [mm]")
+    a1.set_title(f"class {road_class}, {speed_mps:g} m/s (first 20 s)")
+    dt = float(t_s[1] - t_s[0])
+    dx = speed_mps * dt
+    seg = min(z_m.size, max(256, int(round(50.0 / dx))))
+    n, g = welch_psd(z_m, 1.0 / dx, seg)
+    keep = n > 0
+    a2.loglog(n[keep], g[keep], lw=0.7, label="generated (Welch)")
+    gq = _core.iso_psd_m3(road_class, n[keep])
+    a2.loglog(n[keep], gq, "k--", lw=1, label="ISO 8608 $G_q(n)$")
+    a2.set_xlim(0.01, min(10.0, n[-1]))
+    a2.set_xlabel("spatial frequency n [cycles/m]")
+    a2.set_ylabel("$G_q$ [m³]")
+    a2.legend()
+    a2.grid(alpha=0.3, which="both")
+    _save(fig, path)
+
+
+def plot_hysteresis(loops: Sequence[HysteresisLoop], amplitude_m: float, frequency_hz: float, path: str | Path) -> None:
+    """Force-displacement and force-velocity loops, one curve per current."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for loop in loops:
+        label = f"{loop.current_a:g} A"
+        a1.plot(loop.displacement_m * 1e3, loop.force_n / 1e3, label=label)
+        a2.plot(loop.velocity_mps, loop.force_n / 1e3, label=label)
+    a1.set_xlabel("displacement [mm]")
+    a2.set_xlabel("velocity [m/s]")
+    for ax in (a1, a2):
+        ax.set_ylabel("force [kN]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"MR damper model, {amplitude_m * 1e3:g} mm at {frequency_hz:g} Hz")
+    _save(fig, path)
+
+
+def plot_comparison(table: dict[str, dict[str, dict[str, float]]], path: str | Path) -> None:
+    """Bar chart of each controller's RMS metrics relative to passive, per road class."""
+    from mrd.simulate import RMS_METRICS  # noqa: PLC0415
+
+    roads = list(table)
+    controllers = [c for c in next(iter(table.values())) if c != "passive"]
+    fig, axes = plt.subplots(1, len(RMS_METRICS), figsize=(14, 4.5), sharey=True)
+    width = 0.8 / len(roads)
+    x = np.arange(len(controllers))
+    for ax, metric in zip(axes, RMS_METRICS, strict=True):
+        for i, road in enumerate(roads):
+            ref = table[road]["passive"][metric]
+            vals = [100 * (table[road][c][metric] / ref - 1) for c in controllers]
+            ax.bar(x + i * width, vals, width, label=f"class {road}")
+        ax.axhline(0, color="k", lw=0.8)
+        ax.set_xticks(x + width * (len(roads) - 1) / 2, controllers, rotation=35, ha="right")
+        ax.set_title(metric.removeprefix("rms_"))
+        ax.grid(alpha=0.3, axis="y")
+    axes[0].set_ylabel("change vs passive [%] (lower is better)")
+    axes[0].legend()
+    _save(fig, path)

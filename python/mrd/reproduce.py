@@ -1,0 +1,101 @@
+"""``mrd reproduce``: the pipeline's main job. At this stage it compares the passive, MR
+damper and Skyhook-family baselines on B, C and D roads and writes ``report.md``,
+``results.json`` and the figures. Later stages (identification, PPO, export) extend it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from mrd.config import Config, default_config
+from mrd.io import atomic_write_text
+from mrd.plotting import plot_comparison, plot_histories
+from mrd.simulate import CONTROLLERS, RMS_METRICS, SimulationResult, simulate
+
+#: Controllers in the comparison (``constant`` is a user tool, not a baseline).
+BASELINES = [c for c in CONTROLLERS if c != "constant"]
+
+
+def compare(
+    roads: str = "BCD",
+    duration_s: float = 120.0,
+    seed: int = 1,
+    config: Config | None = None,
+    controllers: list[str] | None = None,
+    progress: bool = True,
+) -> dict[str, dict[str, SimulationResult]]:
+    """Every baseline on every road, all on the same road realisation per class (same seed)."""
+    cfg = default_config() if config is None else config
+    names = BASELINES if controllers is None else controllers
+    jobs = [(r, c) for r in roads for c in names]
+    out: dict[str, dict[str, SimulationResult]] = {r: {} for r in roads}
+    for road, ctrl in tqdm(jobs, desc="simulating", unit="run", disable=not progress):
+        out[road][ctrl] = simulate(ctrl, road_class=road, duration_s=duration_s, seed=seed, config=cfg, record=True)
+    return out
+
+
+def metrics_table(runs: dict[str, dict[str, SimulationResult]]) -> dict[str, dict[str, dict[str, float]]]:
+    """``{road: {controller: metrics}}``."""
+    return {road: {c: r.metrics for c, r in per.items()} for road, per in runs.items()}
+
+
+def markdown_table(table: dict[str, dict[str, dict[str, float]]]) -> str:
+    """The comparison as a Markdown table with % change against passive."""
+    lines = [
+        "| road | controller | RMS body acc. [m/s²] | Δ | RMS deflection [mm] | Δ | RMS dyn. tire load [N] | Δ |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for road, per in table.items():
+        ref = per["passive"]
+        for ctrl, m in per.items():
+            cells = []
+            for key, scale in zip(RMS_METRICS, (1.0, 1e3, 1.0), strict=True):
+                delta = 100 * (m[key] / ref[key] - 1)
+                cells += [f"{m[key] * scale:.4g}", "—" if ctrl == "passive" else f"{delta:+.1f} %"]
+            lines.append(f"| {road} | {ctrl} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def reproduce(out_dir: str | Path = "report", duration_s: float = 120.0, seed: int = 1, progress: bool = True) -> dict[str, Any]:
+    """Run the comparison and write the report; returns the ``results.json`` object."""
+    out = Path(out_dir)
+    cfg = default_config()
+    runs = compare("BCD", duration_s=duration_s, seed=seed, config=cfg, progress=progress)
+    table = metrics_table(runs)
+    plot_comparison(table, out / "baselines_vs_passive.png")
+    for road in runs:
+        shown = [runs[road][c] for c in ("passive", "mrd-max", "skyhook", "skyhook-onoff")]
+        plot_histories(shown, out / f"histories_{road}.png")
+    results = {
+        "baselines": {
+            "duration_s": duration_s,
+            "seed": seed,
+            "speed_mps": cfg["road"]["speed_mps"],
+            "roads": table,
+        },
+        "config": cfg,
+    }
+    atomic_write_text(out / "results.json", json.dumps(results, indent=2) + "\n")
+    report = "\n".join(
+        [
+            "# MR-damper suspension: baseline comparison",
+            "",
+            f"Each controller runs {duration_s:g} s (after {cfg['sim']['warmup_s']:g} s of warm-up) on the same",
+            f"seeded ISO 8608 road realisation per class (seed {seed}) at {cfg['road']['speed_mps']:g} m/s,",
+            f"control period {cfg['sim']['control_period_s'] * 1e3:g} ms. Δ is the change against passive.",
+            "",
+            markdown_table(table),
+            "",
+            "![change against passive](baselines_vs_passive.png)",
+            "",
+            *[f"![time histories, class {r}](histories_{r}.png)" for r in runs],
+            "",
+            "Every number here is in `results.json`.",
+            "",
+        ]
+    )
+    atomic_write_text(out / "report.md", report)
+    return results

@@ -1,0 +1,95 @@
+"""Closed-loop runs of the baseline controllers (the dynamics run in Rust)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from mrd import _core
+from mrd.config import Config, ConfigError, default_config
+
+#: Baseline controller names and what each one is.
+CONTROLLERS: dict[str, str] = dict(_core.controllers())
+
+#: The main RMS metrics, in table order, with their units.
+RMS_METRICS: dict[str, str] = {
+    "rms_body_acc_mps2": "m/s^2",
+    "rms_suspension_deflection_m": "m",
+    "rms_dynamic_tire_load_n": "N",
+}
+
+
+@dataclass
+class SimulationResult:
+    """One run: what was simulated, the metrics, and (when recorded) the time histories."""
+
+    controller: str
+    road_class: str
+    speed_mps: float
+    duration_s: float
+    seed: int
+    config: Config
+    metrics: dict[str, float]
+    history: dict[str, npt.NDArray[np.float64]] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON object ``mrd simulate --json`` prints."""
+        return {
+            "controller": self.controller,
+            "road_class": self.road_class,
+            "speed_mps": self.speed_mps,
+            "duration_s": self.duration_s,
+            "seed": self.seed,
+            "config": self.config,
+            "metrics": self.metrics,
+        }
+
+
+def simulate(
+    controller: str,
+    *,
+    road_class: str | None = None,
+    speed_mps: float | None = None,
+    duration_s: float = 120.0,
+    seed: int = 1,
+    config: Config | None = None,
+    record: bool = False,
+    road_samples_m: npt.NDArray[np.float64] | None = None,
+) -> SimulationResult:
+    """Run ``controller`` (a key of :data:`CONTROLLERS`) on a seeded ISO road.
+
+    ``road_class`` and ``speed_mps`` override ``config["road"]``. ``road_samples_m`` replays a
+    profile instead (one sample per control period). ``duration_s`` excludes the
+    ``[sim] warmup_s`` that precedes it.
+    """
+    if controller not in CONTROLLERS:
+        raise ConfigError(f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
+        raise ConfigError(f"seed: expected an integer in 0..2^64, got {seed!r}")
+    cfg = default_config() if config is None else {k: dict(v) for k, v in config.items()}
+    if road_class is not None:
+        cfg["road"]["class"] = road_class.upper()
+    if speed_mps is not None:
+        cfg["road"]["speed_mps"] = float(speed_mps)
+    samples = None
+    if road_samples_m is not None:
+        samples = np.ascontiguousarray(road_samples_m, dtype=np.float64)
+        if samples.ndim != 1:
+            raise ConfigError(f"road_samples_m: expected a 1-D array, got shape {samples.shape}")
+    try:
+        out = _core.simulate(cfg, controller, float(duration_s), seed, record, samples)
+    except ValueError as e:
+        raise ConfigError(str(e)) from e
+    return SimulationResult(
+        controller=controller,
+        road_class=str(cfg["road"]["class"]),
+        speed_mps=float(cfg["road"]["speed_mps"]),
+        duration_s=float(duration_s),
+        seed=seed,
+        config=cfg,
+        metrics=dict(out["metrics"]),
+        history=dict(out.get("history", {})),
+    )
