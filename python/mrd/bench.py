@@ -35,7 +35,7 @@ def bench_sim(
     best = min(per_run)
 
     ref_cfg = {k: dict(v) for k, v in cfg.items()}
-    ref_cfg["sim"].update(integrator="rk4", substeps=int(round(cfg["sim"]["control_period_s"] / 1e-6)))
+    ref_cfg["sim"].update(integrator="rk4", substeps=round(cfg["sim"]["control_period_s"] / 1e-6))
     run_ref = simulate(controller, road_class="D", duration_s=reference_duration_s, seed=1, config=ref_cfg)
     run_def = simulate(controller, road_class="D", duration_s=reference_duration_s, seed=1, config=cfg)
     errors = {m: run_def.metrics[m] / run_ref.metrics[m] - 1.0 for m in RMS_METRICS}

@@ -8,7 +8,7 @@ import sys
 from collections.abc import Sequence
 
 from mrd.config import ConfigError, load_config, to_toml
-from mrd.simulate import CONTROLLERS, RMS_METRICS, SimulationResult, simulate
+from mrd.simulate import CONTROLLERS, SimulationResult, simulate
 
 _FORMATTER = argparse.RawDescriptionHelpFormatter
 
@@ -75,7 +75,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     names = list(CONTROLLERS) if args.controller == "all" else [args.controller]
     samples = None
     if args.road_csv is not None:
-        from mrd.road import read_road_csv, resample  # noqa: PLC0415
+        from mrd.road import read_road_csv, resample
 
         t, z = read_road_csv(args.road_csv)
         total = args.duration + config["sim"]["warmup_s"]
@@ -99,7 +99,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     else:
         _print_table(results)
     if args.plot is not None:
-        from mrd.plotting import plot_histories  # noqa: PLC0415
+        from mrd.plotting import plot_histories
 
         plot_histories(results, args.plot, window_s=args.plot_window)
         if not args.json:
@@ -108,13 +108,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_road(args: argparse.Namespace) -> int:
-    from mrd.road import road_profile, write_road_csv  # noqa: PLC0415
+    from mrd.road import road_profile, write_road_csv
 
     t, z = road_profile(args.road_class, args.speed, args.duration, args.seed, args.sample_period)
     write_road_csv(args.out, t, z)
     print(f"wrote {args.out}: {z.size} samples, std {z.std() * 1e3:.2f} mm")
     if args.plot is not None:
-        from mrd.plotting import plot_road  # noqa: PLC0415
+        from mrd.plotting import plot_road
 
         plot_road(t, z, args.road_class, args.speed, args.plot)
         print(f"wrote {args.plot}")
@@ -122,7 +122,7 @@ def cmd_road(args: argparse.Namespace) -> int:
 
 
 def cmd_damper(args: argparse.Namespace) -> int:
-    from mrd.damper import damper_summary, hysteresis_loops  # noqa: PLC0415
+    from mrd.damper import damper_summary, hysteresis_loops
 
     config = load_config(args.config)
     loops = hysteresis_loops(args.current, args.amplitude, args.frequency, config)
@@ -143,7 +143,7 @@ def cmd_damper(args: argparse.Namespace) -> int:
         for lp in loops:
             print(f"  {lp.current_a:4g} A: peak force {abs(lp.force_n).max():8.1f} N")
     if args.plot is not None:
-        from mrd.plotting import plot_hysteresis  # noqa: PLC0415
+        from mrd.plotting import plot_hysteresis
 
         plot_hysteresis(loops, args.amplitude, args.frequency, args.plot)
         if not args.json:
@@ -157,7 +157,7 @@ def cmd_config(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from mrd.bench import bench_sim  # noqa: PLC0415
+    from mrd.bench import bench_sim
 
     result = bench_sim(duration_s=args.duration, repeats=args.repeats, config=load_config(args.config))
     if args.json:
@@ -172,7 +172,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from mrd.reproduce import markdown_table, reproduce  # noqa: PLC0415
+    from mrd.reproduce import markdown_table, reproduce
 
     results = reproduce(args.out, duration_s=args.duration, seed=args.seed)
     print(markdown_table(results["baselines"]["roads"]))

@@ -12,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import numpy.typing as npt
+from matplotlib.figure import Figure
 
 from mrd import _core
 from mrd.io import atomic_save
@@ -29,7 +30,7 @@ _HISTORY_PANELS = [
 ]
 
 
-def _save(fig: plt.Figure, path: str | Path) -> None:
+def _save(fig: Figure, path: str | Path) -> None:
     fig.tight_layout()
     atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=130))
     plt.close(fig)
@@ -69,7 +70,8 @@ def welch_psd(
         acc += np.abs(np.fft.rfft(seg)) ** 2
     psd = acc / len(starts) / (fs * (win**2).sum())
     psd[1:-1] *= 2
-    return np.fft.rfftfreq(segment, 1 / fs), psd
+    freqs = np.fft.rfftfreq(segment, 1 / fs).astype(np.float64)
+    return freqs, psd.astype(np.float64)
 
 
 def plot_road(
@@ -88,7 +90,7 @@ def plot_road(
     a1.set_title(f"class {road_class}, {speed_mps:g} m/s (first 20 s)")
     dt = float(t_s[1] - t_s[0])
     dx = speed_mps * dt
-    seg = min(z_m.size, max(256, int(round(50.0 / dx))))
+    seg = min(z_m.size, max(256, round(50.0 / dx)))
     n, g = welch_psd(z_m, 1.0 / dx, seg)
     keep = n > 0
     a2.loglog(n[keep], g[keep], lw=0.7, label="generated (Welch)")
@@ -121,7 +123,7 @@ def plot_hysteresis(loops: Sequence[HysteresisLoop], amplitude_m: float, frequen
 
 def plot_comparison(table: dict[str, dict[str, dict[str, float]]], path: str | Path) -> None:
     """Bar chart of each controller's RMS metrics relative to passive, per road class."""
-    from mrd.simulate import RMS_METRICS  # noqa: PLC0415
+    from mrd.simulate import RMS_METRICS
 
     roads = list(table)
     controllers = [c for c in next(iter(table.values())) if c != "passive"]

@@ -59,7 +59,9 @@ def markdown_table(table: dict[str, dict[str, dict[str, float]]]) -> str:
     return "\n".join(lines)
 
 
-def reproduce(out_dir: str | Path = "report", duration_s: float = 120.0, seed: int = 1, progress: bool = True) -> dict[str, Any]:
+def reproduce(
+    out_dir: str | Path = "report", duration_s: float = 120.0, seed: int = 1, progress: bool = True
+) -> dict[str, Any]:
     """Run the comparison and write the report; returns the ``results.json`` object."""
     out = Path(out_dir)
     cfg = default_config()

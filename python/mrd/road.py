@@ -77,5 +77,6 @@ def resample(
     end = t_s[0] + duration_s
     if t_s[-1] < end - 1e-9:
         raise ConfigError(f"road profile covers {t_s[-1] - t_s[0]:.3f} s, but {duration_s:.3f} s are needed")
-    grid = t_s[0] + np.arange(int(round(duration_s / period_s)) + 1) * period_s
-    return np.interp(grid, t_s, z_m)
+    grid = t_s[0] + np.arange(round(duration_s / period_s) + 1) * period_s
+    out: npt.NDArray[np.float64] = np.interp(grid, t_s, z_m)
+    return out

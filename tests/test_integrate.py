@@ -1,0 +1,63 @@
+"""Integrator accuracy against an independent tiny-step RK4 reference, and robustness."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from mrd import default_config, simulate
+from mrd.simulate import RMS_METRICS
+
+
+def _config(integrator: str, substeps: int) -> dict:
+    cfg = default_config()
+    cfg["sim"].update(integrator=integrator, substeps=substeps)
+    return cfg
+
+
+@pytest.mark.parametrize("controller", ["skyhook-onoff", "skyhook", "hybrid"])
+def test_default_step_within_half_percent_of_reference(controller: str) -> None:
+    """D road, MR damper with a current that changes every control period."""
+    duration = 20.0
+    ref = simulate(controller, road_class="D", duration_s=duration, seed=3, config=_config("rk4", 1000))
+    fine = simulate(controller, road_class="D", duration_s=duration, seed=3, config=_config("rk4", 2000))
+    default = simulate(controller, road_class="D", duration_s=duration, seed=3, config=default_config())
+    assert default.metrics["mean_current_a"] > 0.2  # the current really varies
+    for m in RMS_METRICS:
+        # The reference itself has converged far below the tolerance...
+        assert fine.metrics[m] == pytest.approx(ref.metrics[m], rel=1e-4), m
+        # ...and the default step is within 0.5 % of it.
+        assert default.metrics[m] == pytest.approx(ref.metrics[m], rel=5e-3), m
+
+
+def test_split_scheme_converges_with_substeps() -> None:
+    ref = simulate("skyhook-onoff", road_class="D", duration_s=10.0, seed=4, config=_config("rk4", 1000))
+    errs = []
+    for sub in (1, 4, 16):
+        r = simulate("skyhook-onoff", road_class="D", duration_s=10.0, seed=4, config=_config("split", sub))
+        errs.append(abs(r.metrics["rms_body_acc_mps2"] / ref.metrics["rms_body_acc_mps2"] - 1))
+    assert errs[2] < errs[0]
+    assert errs[2] < 5e-4
+
+
+def test_explicit_rk4_at_the_default_step_is_not_usable() -> None:
+    """Why the split scheme exists: explicit RK4 at 0.5 ms diverges with the stiff damper."""
+    with pytest.raises(RuntimeError, match="non-finite"):
+        simulate("mrd-max", road_class="D", duration_s=5.0, seed=1, config=_config("rk4", 2))
+
+
+@pytest.mark.parametrize("controller", ["skyhook-onoff", "mrd-max", "groundhook"])
+def test_one_hour_on_h_road_at_40_mps_stays_finite(controller: str) -> None:
+    r = simulate(controller, road_class="H", speed_mps=40.0, duration_s=3600.0, seed=8)
+    for v in r.metrics.values():
+        assert math.isfinite(v)
+    assert r.metrics["samples"] == 3_600_000
+    assert r.metrics["rms_body_acc_mps2"] > 1.0
+
+
+def test_determinism_bit_identical() -> None:
+    a = simulate("skyhook", road_class="C", duration_s=5.0, seed=21)
+    b = simulate("skyhook", road_class="C", duration_s=5.0, seed=21)
+    c = simulate("skyhook", road_class="C", duration_s=5.0, seed=22)
+    assert a.metrics == b.metrics
+    assert a.metrics != c.metrics
