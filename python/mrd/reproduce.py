@@ -70,7 +70,7 @@ def reproduce(
     plot_comparison(table, out / "baselines_vs_passive.png")
     for road in runs:
         shown = [runs[road][c] for c in ("passive", "mrd-max", "skyhook", "skyhook-onoff")]
-        plot_histories(shown, out / f"histories_{road}.png")
+        plot_histories(shown, out / f"histories_{road}.png", window_s=3.0)
     results = {
         "baselines": {
             "duration_s": duration_s,
