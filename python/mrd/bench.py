@@ -36,8 +36,12 @@ def bench_sim(
 
     ref_cfg = {k: dict(v) for k, v in cfg.items()}
     ref_cfg["sim"].update(integrator="rk4", substeps=round(cfg["sim"]["control_period_s"] / 1e-6))
+    t0 = time.process_time()
     run_ref = simulate(controller, road_class="D", duration_s=reference_duration_s, seed=1, config=ref_cfg)
+    t_ref = time.process_time() - t0
+    t0 = time.process_time()
     run_def = simulate(controller, road_class="D", duration_s=reference_duration_s, seed=1, config=cfg)
+    t_def = time.process_time() - t0
     errors = {m: run_def.metrics[m] / run_ref.metrics[m] - 1.0 for m in RMS_METRICS}
     max_err = max(abs(e) for e in errors.values())
     return {
@@ -59,6 +63,7 @@ def bench_sim(
             "duration_s": reference_duration_s,
             "rel_error": errors,
             "max_rel_error": max_err,
+            "speedup_vs_reference": t_ref / t_def,
             "target_max_rel_error": TARGET_MAX_REL_ERROR,
         },
         "meets_targets": (1.0 / best) >= TARGET_REALTIME_FACTOR and max_err <= TARGET_MAX_REL_ERROR,
