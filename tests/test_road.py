@@ -42,10 +42,9 @@ def test_same_seed_same_bits_other_seed_differs() -> None:
 def test_first_values_are_pinned() -> None:
     """The generator is portable: these bits must never change (cross-platform golden)."""
     _, z = road_profile("C", 20.0, 0.002, seed=1)
-    again = road_profile("C", 20.0, 0.002, seed=1)[1]
-    assert z.size == 3
-    assert z.tolist() == again.tolist()
-    assert np.all(np.abs(z) < 0.2)
+    # Golden values (recorded 2026-12-13): xoshiro256++ bits are pinned in the Rust tests
+    # against an independent implementation; these pin the normal deviates and OU update.
+    assert z.tolist() == [-0.002901558855573247, -0.002988825581381272, -0.0027423675393148587]
 
 
 def test_bad_arguments_raise() -> None:

@@ -89,6 +89,22 @@ mod tests {
     }
 
     #[test]
+    fn xoshiro_golden_values() {
+        // From an independent big-integer implementation of the same seeding and recurrence;
+        // any change to the stream breaks cross-platform and cross-language reproducibility.
+        let mut r = Xoshiro256PlusPlus::new(1, 0);
+        assert_eq!(
+            [r.next_u64(), r.next_u64(), r.next_u64()],
+            [0xFC06_D5F2_75A7_3FD8, 0x95FA_BD80_3316_FCB6, 0xED4C_75F0_FF4F_444A]
+        );
+        let mut r = Xoshiro256PlusPlus::new(42, 7);
+        assert_eq!(
+            [r.next_u64(), r.next_u64(), r.next_u64()],
+            [0xFF18_244E_3320_DF76, 0x36F3_0724_7332_66FC, 0x05D6_196B_98F9_26E1]
+        );
+    }
+
+    #[test]
     fn streams_differ_and_repeat() {
         let mut a = Xoshiro256PlusPlus::new(1, 0);
         let mut b = Xoshiro256PlusPlus::new(1, 1);

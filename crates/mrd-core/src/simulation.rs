@@ -158,6 +158,32 @@ mod tests {
     }
 
     #[test]
+    fn any_current_sequence_on_every_class_at_top_speed_stays_finite() {
+        for class in RoadClass::ALL {
+            let road = IsoRoad::seeded(IsoRoadParams::new(class, 40.0, 1e-3).unwrap(), 3);
+            let damper = MrDamper::new(MrDamperParams::default()).unwrap();
+            let mut sim = Simulation::new(
+                QuarterCarParams::default(),
+                IntegratorParams::default(),
+                damper,
+                ConstantCurrent { current_a: 0.0 },
+                road,
+            );
+            let mut pick = crate::rng::Xoshiro256PlusPlus::new(9, class as u64);
+            for k in 0..10_000 {
+                // Random currents, including long holds and full-range jumps every period.
+                let current = if k % 500 < 250 { pick.uniform(0.0, 3.0) } else { 3.0 * (k % 2) as f64 };
+                let m = sim.measurement();
+                let r = sim.step_with_current(m, current);
+                assert!(r.outputs.body_acc_mps2.is_finite(), "class {class:?} step {k}");
+            }
+            assert!(sim.is_finite());
+            let z = sim.damper().internal_state().abs();
+            assert!(z <= MrDamperParams::default().yield_hysteresis_m() * (1.0 + 1e-12));
+        }
+    }
+
+    #[test]
     fn extreme_road_stays_finite() {
         let road = IsoRoad::seeded(IsoRoadParams::new(RoadClass::H, 40.0, 1e-3).unwrap(), 1);
         let damper = MrDamper::new(MrDamperParams::default()).unwrap();
