@@ -30,7 +30,7 @@ def test_simulate_json_schema(cli) -> None:
     assert {"controller", "road_class", "speed_mps", "duration_s", "seed", "config", "metrics"} <= set(obj)
     assert obj["controller"] == "skyhook" and obj["road_class"] == "C" and obj["seed"] == 1
     assert obj["speed_mps"] == 20.0 and obj["duration_s"] == 5.0
-    assert set(obj["config"]) == {"car", "damper", "road", "sim", "control"}
+    assert set(obj["config"]) == {"car", "damper", "road", "sim", "control", "env", "reward"}
     assert METRIC_KEYS <= set(obj["metrics"])
     # The CLI reports exactly what the library computes.
     lib = simulate("skyhook", road_class="C", speed_mps=20, duration_s=5, seed=1)

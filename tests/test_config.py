@@ -15,7 +15,7 @@ def _write(tmp_path, text: str):
 
 def test_defaults_are_complete_and_documented() -> None:
     cfg = default_config()
-    assert set(cfg) == {"car", "damper", "road", "sim", "control"}
+    assert set(cfg) == {"car", "damper", "road", "sim", "control", "env", "reward"}
     for section, table in cfg.items():
         assert set(table) == set(FIELD_DOCS[section]), section
     assert cfg["car"]["sprung_mass_kg"] == 320.0

@@ -8,12 +8,18 @@ the curated Python front: configuration, simulation runs, plots and the ``mrd`` 
 from mrd._core import __version__
 from mrd.config import ConfigError, default_config, load_config
 from mrd.damper import damper_summary, hysteresis_loops
+from mrd.env import ENV_ID, QuarterCarEnv, QuarterCarVectorEnv, register
 from mrd.road import road_profile
 from mrd.simulate import CONTROLLERS, SimulationResult, simulate
 
+register()
+
 __all__ = [
     "CONTROLLERS",
+    "ENV_ID",
     "ConfigError",
+    "QuarterCarEnv",
+    "QuarterCarVectorEnv",
     "SimulationResult",
     "__version__",
     "damper_summary",

@@ -1,17 +1,22 @@
 """Type stub of the native module built from ``crates/mrd-py`` (checked by ``mypy.stubtest``)."""
 
-from typing import Any
+from typing import Any, final
 
 import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "Env",
+    "EnvBatch",
     "__version__",
     "controllers",
     "damper_force",
     "damper_summary",
     "default_config",
     "iso_psd_m3",
+    "observation_limit",
+    "observation_scale",
+    "reward_term_names",
     "road_profile",
     "simulate",
 ]
@@ -53,3 +58,70 @@ def damper_force(
 
 def damper_summary(config: dict[str, dict[str, Any]]) -> dict[str, float]:
     """``z_u``, ``c_eq`` and ``F_y`` at 0 A and at the maximum current."""
+
+def observation_scale() -> list[float]:
+    """Divisors of ``[z̈_s, ż_s, ż_u, z_s - z_u]``."""
+
+def observation_limit() -> float:
+    """Bound of every observation component."""
+
+def reward_term_names() -> list[str]:
+    """Names of the reward terms in the order of the ``terms`` arrays."""
+
+@final
+class Env:
+    """One environment without autoreset."""
+
+    def __new__(cls, config: dict[str, dict[str, Any]], seed: int = 0, index: int = 0) -> Env: ...
+    def reset(self, seed: int | None = None) -> npt.NDArray[np.float32]:
+        """Start an episode; returns its first observation."""
+    def step(self, action: int) -> tuple[npt.NDArray[np.float32], float, bool, bool, npt.NDArray[np.float64], float]:
+        """``(observation, reward, terminated, truncated, terms, current_a)``."""
+    def summary(self) -> dict[str, Any]:
+        """Summary of the episode so far."""
+    @property
+    def current_levels_a(self) -> list[float]: ...
+    @property
+    def episode_steps(self) -> int: ...
+    @property
+    def control_period_s(self) -> float: ...
+
+@final
+class EnvBatch:
+    """N environments stepped in Rust, writing into arrays allocated once."""
+
+    def __new__(
+        cls, config: dict[str, dict[str, Any]], num_envs: int, seed: int = 0, num_threads: int | None = None
+    ) -> EnvBatch: ...
+    def reset(self, seed: int | None = None) -> None:
+        """Reset every env into ``observations``."""
+    def step(self, actions: npt.NDArray[np.integer[Any]]) -> int:
+        """Step every env in place; returns how many episodes ended."""
+    def episode_summaries(self) -> list[tuple[int, dict[str, Any]]]:
+        """``(env_index, summary)`` of the episodes that ended in the last step."""
+    def setups(self) -> list[dict[str, Any]]:
+        """The draws of each env's current episode."""
+    @property
+    def num_envs(self) -> int: ...
+    @property
+    def num_threads(self) -> int: ...
+    @property
+    def current_levels_a(self) -> list[float]: ...
+    @property
+    def episode_steps(self) -> int: ...
+    @property
+    def control_period_s(self) -> float: ...
+    @property
+    def observations(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def rewards(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def terms(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def terminated(self) -> npt.NDArray[np.bool_]: ...
+    @property
+    def truncated(self) -> npt.NDArray[np.bool_]: ...
+    @property
+    def currents_a(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def final_observations(self) -> npt.NDArray[np.float32]: ...

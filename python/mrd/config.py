@@ -1,5 +1,5 @@
-"""Configuration files: TOML with sections ``[car]``, ``[damper]``, ``[road]``, ``[sim]`` and
-``[control]``; every field name carries its unit.
+"""Configuration files: TOML with sections ``[car]``, ``[damper]``, ``[road]``, ``[sim]``,
+``[control]``, ``[env]`` and ``[reward]``; every field name carries its unit.
 
 The defaults come from the Rust core (:func:`mrd._core.default_config`), so they exist once.
 This module checks the file's structure (unknown sections or keys, wrong value types) and
@@ -55,6 +55,22 @@ FIELD_DOCS: dict[str, dict[str, str]] = {
         "hybrid_sky_weight": "Skyhook share of the hybrid law, 0..1",
         "constant_current_a": "current of the 'constant' controller, A",
     },
+    "env": {
+        "episode_duration_s": "length of an RL episode, s",
+        "warmup_s": "simulated at 0 A before an episode's first observation, s",
+        "road_classes": 'ISO 8608 classes drawn from per episode, e.g. "C" or "BCD"',
+        "randomization": "half-width r of the uniform draw of m_s, m_u, k_s, k_t (0.2 = +-20 %)",
+        "current_levels_a": "action table: the current of each discrete action, A",
+    },
+    "reward": {
+        "constant": "C in r = C - (K1 |a|/a_bar + K2 |x|/x_bar + K3 |F|/F_bar)",
+        "body_acc_weight": "K1",
+        "deflection_weight": "K2",
+        "tire_load_weight": "K3",
+        "body_acc_scale_mps2": "a_bar, m/s^2 (passive RMS on the training road)",
+        "deflection_scale_m": "x_bar, m",
+        "tire_load_scale_n": "F_bar, N",
+    },
 }
 
 
@@ -74,6 +90,13 @@ def _check_type(where: str, default: Any, value: Any) -> Any:
         return value
     if isinstance(default, bool):
         raise AssertionError("no boolean fields")  # pragma: no cover
+    if isinstance(default, list):
+        if not isinstance(value, list):
+            raise ConfigError(f"{where}: expected a list of numbers, got {type(value).__name__} {value!r}")
+        for i, v in enumerate(value):
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise ConfigError(f"{where}[{i}]: expected a number, got {type(v).__name__} {v!r}")
+        return [float(v) for v in value]
     if isinstance(default, int):
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{where}: expected an integer, got {type(value).__name__} {value!r}")
@@ -124,6 +147,7 @@ def validate(config: Config, source: str = "config") -> None:
     """Lets the Rust core check every value; raises :class:`ConfigError` naming the field."""
     try:
         _core.damper_summary(config)
+        _core.Env(config)
     except ValueError as e:
         raise ConfigError(f"{source}: {e}") from e
 

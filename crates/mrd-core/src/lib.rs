@@ -5,6 +5,7 @@
 
 pub mod control;
 pub mod damper;
+pub mod env;
 pub mod error;
 pub mod integrate;
 pub mod metrics;

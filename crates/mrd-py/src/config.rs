@@ -4,6 +4,7 @@
 use crate::errors::{param_error, value_error};
 use mrd_core::control::HookGains;
 use mrd_core::damper::MrDamperParams;
+use mrd_core::env::{CurrentLevels, EnvParams, RewardParams, RoadClassSet};
 use mrd_core::integrate::{IntegratorParams, Scheme};
 use mrd_core::quarter_car::QuarterCarParams;
 use mrd_core::road::{IsoRoadParams, RoadClass};
@@ -43,6 +44,23 @@ fn integer(sec: &Bound<'_, PyDict>, name: &str, key: &str) -> PyResult<i64> {
         return Err(value_error(format!("[{name}] {key}: expected an integer, got {}", item.get_type().name()?)));
     }
     item.extract::<i64>()
+}
+
+fn number_list(sec: &Bound<'_, PyDict>, name: &str, key: &str) -> PyResult<Vec<f64>> {
+    let item = sec.get_item(key)?.ok_or_else(|| value_error(format!("[{name}] {key}: missing")))?;
+    let list = item
+        .cast_into::<pyo3::types::PyList>()
+        .map_err(|_| value_error(format!("[{name}] {key}: expected a list of numbers")))?;
+    list.iter()
+        .enumerate()
+        .map(|(i, v)| {
+            if v.is_instance_of::<PyBool>() || !(v.is_instance_of::<PyFloat>() || v.is_instance_of::<PyInt>()) {
+                Err(value_error(format!("[{name}] {key}[{i}]: expected a number, got {}", v.get_type().name()?)))
+            } else {
+                v.extract::<f64>()
+            }
+        })
+        .collect()
 }
 
 fn string(sec: &Bound<'_, PyDict>, name: &str, key: &str) -> PyResult<String> {
@@ -141,6 +159,61 @@ pub fn parse(config: &Bound<'_, PyDict>) -> PyResult<Config> {
     Ok(Config { car: carp, passive_damping_nspm, damper, road, integrator, warmup_s, gains, constant_current_a })
 }
 
+/// Whole control periods in `seconds`, for `[section] key`.
+fn periods(seconds: f64, period_s: f64, section: &str, key: &'static str) -> PyResult<u32> {
+    let s = mrd_core::error::non_negative(key, seconds).map_err(|e| param_error(section, e))?;
+    let n = (s / period_s).round();
+    if n > u32::MAX as f64 {
+        return Err(value_error(format!("[{section}] {key}: too long ({s} s)")));
+    }
+    Ok(n as u32)
+}
+
+/// The environment of `config` (its `[env]` and `[reward]` sections plus car, damper, road
+/// speed and integrator).
+pub fn parse_env(config: &Bound<'_, PyDict>) -> PyResult<EnvParams> {
+    let base = parse(config)?;
+    let e = section(config, "env")?;
+    let period = base.integrator.control_period_s;
+    let episode_steps = periods(number(&e, "env", "episode_duration_s")?, period, "env", "episode_duration_s")?;
+    let warmup_steps = periods(number(&e, "env", "warmup_s")?, period, "env", "warmup_s")?;
+    let classes_text = string(&e, "env", "road_classes")?;
+    let mut classes = Vec::new();
+    for c in classes_text.chars().filter(|c| !matches!(c, ',' | ' ')) {
+        classes.push(road_class(&c.to_string(), "[env] road_classes")?);
+    }
+    let road_classes = RoadClassSet::new(&classes).map_err(|e| param_error("env", e))?;
+    let levels = CurrentLevels::new(&number_list(&e, "env", "current_levels_a")?, base.damper.max_current_a)
+        .map_err(|e| param_error("env", e))?;
+    let r = section(config, "reward")?;
+    let n = |k: &str| number(&r, "reward", k);
+    let reward = RewardParams {
+        constant: n("constant")?,
+        body_acc_weight: n("body_acc_weight")?,
+        deflection_weight: n("deflection_weight")?,
+        tire_load_weight: n("tire_load_weight")?,
+        body_acc_scale_mps2: n("body_acc_scale_mps2")?,
+        deflection_scale_m: n("deflection_scale_m")?,
+        tire_load_scale_n: n("tire_load_scale_n")?,
+    }
+    .validate()
+    .map_err(|e| param_error("reward", e))?;
+    let params = EnvParams {
+        car: base.car,
+        damper: base.damper,
+        integrator: base.integrator,
+        speed_mps: base.road.speed_mps,
+        road_classes,
+        episode_steps,
+        warmup_steps,
+        randomization: number(&e, "env", "randomization")?,
+        levels,
+        reward,
+    };
+    // Car, damper, road and reward were validated above; what is left belongs to [env].
+    params.validate().map_err(|err| param_error("env", err))
+}
+
 /// The defaults of every section, from the core's `Default` impls: the only copy.
 #[pyfunction]
 pub fn default_config(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
@@ -193,6 +266,28 @@ pub fn default_config(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     s.set_item("hybrid_sky_weight", g.hybrid_sky_weight)?;
     s.set_item("constant_current_a", 1.0)?;
     out.set_item("control", s)?;
+
+    let env = EnvParams::default_for(MrDamperParams::default()).map_err(|e| param_error("env", e))?;
+    let s = PyDict::new(py);
+    s.set_item("episode_duration_s", env.episode_steps as f64 * env.integrator.control_period_s)?;
+    s.set_item("warmup_s", env.warmup_steps as f64 * env.integrator.control_period_s)?;
+    let classes: String =
+        mrd_core::road::RoadClass::ALL.iter().filter(|c| env.road_classes.contains(**c)).map(|c| c.letter()).collect();
+    s.set_item("road_classes", classes)?;
+    s.set_item("randomization", env.randomization)?;
+    s.set_item("current_levels_a", env.levels.levels().to_vec())?;
+    out.set_item("env", s)?;
+
+    let r = env.reward;
+    let s = PyDict::new(py);
+    s.set_item("constant", r.constant)?;
+    s.set_item("body_acc_weight", r.body_acc_weight)?;
+    s.set_item("deflection_weight", r.deflection_weight)?;
+    s.set_item("tire_load_weight", r.tire_load_weight)?;
+    s.set_item("body_acc_scale_mps2", r.body_acc_scale_mps2)?;
+    s.set_item("deflection_scale_m", r.deflection_scale_m)?;
+    s.set_item("tire_load_scale_n", r.tire_load_scale_n)?;
+    out.set_item("reward", s)?;
     Ok(out)
 }
 

@@ -3,6 +3,7 @@
 
 mod config;
 mod damper;
+mod env;
 mod errors;
 mod road;
 mod simulate;
@@ -19,5 +20,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(road::iso_psd_m3, m)?)?;
     m.add_function(wrap_pyfunction!(damper::damper_force, m)?)?;
     m.add_function(wrap_pyfunction!(damper::damper_summary, m)?)?;
+    m.add_class::<env::Env>()?;
+    m.add_class::<env::EnvBatch>()?;
+    m.add_function(wrap_pyfunction!(env::observation_scale, m)?)?;
+    m.add_function(wrap_pyfunction!(env::observation_limit, m)?)?;
+    m.add_function(wrap_pyfunction!(env::reward_term_names, m)?)?;
     Ok(())
 }

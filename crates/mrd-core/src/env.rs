@@ -1,0 +1,634 @@
+//! The reinforcement-learning environment of MODEL.md §4: a quarter car with the MR damper
+//! whose current an agent picks from a level table at every control period.
+//!
+//! Observation, reward and episode logic are plain functions over [`EnvParams`], so the
+//! batched Python front end, the exported controller and the tests all share them. No heap
+//! allocation: a batch is a slice of [`QuarterCarEnv`] stepped by [`step_batch`].
+
+use crate::control::{ConstantCurrent, Measurement};
+use crate::damper::{MrDamper, MrDamperParams};
+use crate::error::{in_range, positive, ParamError, ParamErrorKind};
+use crate::integrate::IntegratorParams;
+use crate::metrics::RideMetrics;
+use crate::quarter_car::{CarState, Outputs, QuarterCarParams};
+use crate::rng::Xoshiro256PlusPlus;
+use crate::road::{IsoRoad, IsoRoadParams, RoadClass};
+use crate::simulation::Simulation;
+
+/// Number of observation components.
+pub const OBSERVATION_SIZE: usize = 4;
+
+/// Divisors that scale the raw observation `[z̈_s (m/s²), ż_s (m/s), ż_u (m/s), z_s − z_u (m)]`
+/// to order one on B–D roads. The exported controller applies the same constants; this is
+/// their only definition.
+pub const OBSERVATION_SCALE: [f64; OBSERVATION_SIZE] = [5.0, 0.25, 1.0, 0.025];
+
+/// Bound of every scaled observation component; a state beyond it is reported as diverged,
+/// so observations always lie in `[-OBSERVATION_LIMIT, OBSERVATION_LIMIT]`.
+pub const OBSERVATION_LIMIT: f32 = 1e6;
+
+/// Most current levels a level table may hold.
+pub const MAX_CURRENT_LEVELS: usize = 16;
+
+/// Number of reward terms (constant, body acceleration, deflection, tire load).
+pub const REWARD_TERMS: usize = 4;
+
+/// State magnitude beyond which an env is reported as diverged (m or m/s).
+const DIVERGENCE_LIMIT: f64 = 1e3;
+
+/// The scaled observation of a measurement.
+#[inline]
+pub fn observe(m: &Measurement) -> [f32; OBSERVATION_SIZE] {
+    let raw = [m.body_acc_mps2, m.body_vel_mps, m.wheel_vel_mps, m.deflection_m];
+    core::array::from_fn(|i| (raw[i] / OBSERVATION_SCALE[i]) as f32)
+}
+
+/// The discrete action table: action `k` commands `levels()[k]` amperes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurrentLevels {
+    levels_a: [f64; MAX_CURRENT_LEVELS],
+    len: usize,
+}
+
+impl CurrentLevels {
+    /// A table from `levels_a` (1 to 16 entries, each within `0 ..= max_current_a`).
+    pub fn new(levels_a: &[f64], max_current_a: f64) -> Result<Self, ParamError> {
+        if levels_a.is_empty() || levels_a.len() > MAX_CURRENT_LEVELS {
+            return Err(ParamError {
+                field: "current_levels_a",
+                kind: ParamErrorKind::OutOfRange,
+                value: levels_a.len() as f64,
+                bounds: (1.0, MAX_CURRENT_LEVELS as f64),
+            });
+        }
+        let mut table = [0.0; MAX_CURRENT_LEVELS];
+        for (slot, &level) in table.iter_mut().zip(levels_a) {
+            *slot = in_range("current_levels_a", level, 0.0, max_current_a)?;
+        }
+        Ok(Self { levels_a: table, len: levels_a.len() })
+    }
+
+    /// `steps + 1` evenly spaced levels from 0 to `max_current_a`.
+    pub fn evenly_spaced(max_current_a: f64, steps: usize) -> Result<Self, ParamError> {
+        let n = (steps + 1).min(MAX_CURRENT_LEVELS);
+        let mut table = [0.0; MAX_CURRENT_LEVELS];
+        for (k, slot) in table.iter_mut().enumerate().take(n) {
+            *slot = max_current_a * k as f64 / (n - 1).max(1) as f64;
+        }
+        Self::new(&table[..n], max_current_a)
+    }
+
+    /// The levels, A.
+    pub fn levels(&self) -> &[f64] {
+        &self.levels_a[..self.len]
+    }
+
+    /// Number of actions.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Never true for a validated table.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+/// Reward `r = C − (K1 |a_s|/ā + K2 |x_d|/x̄ + K3 |F_t|/F̄)` (MODEL.md §4).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RewardParams {
+    /// C.
+    pub constant: f64,
+    /// K1.
+    pub body_acc_weight: f64,
+    /// K2.
+    pub deflection_weight: f64,
+    /// K3.
+    pub tire_load_weight: f64,
+    /// ā, m/s².
+    pub body_acc_scale_mps2: f64,
+    /// x̄, m.
+    pub deflection_scale_m: f64,
+    /// F̄, N.
+    pub tire_load_scale_n: f64,
+}
+
+impl Default for RewardParams {
+    /// The paper's weights; the scales are the passive car's stationary RMS values on the
+    /// default training road (class C at 20 m/s, MODEL.md §3 check values).
+    fn default() -> Self {
+        Self {
+            constant: 5.0,
+            body_acc_weight: 1.0,
+            deflection_weight: 0.5,
+            tire_load_weight: 0.5,
+            body_acc_scale_mps2: 1.400,
+            deflection_scale_m: 0.010_87,
+            tire_load_scale_n: 783.6,
+        }
+    }
+}
+
+impl RewardParams {
+    /// Checks that weights are finite and scales positive.
+    pub fn validate(self) -> Result<Self, ParamError> {
+        in_range("constant", self.constant, -1e9, 1e9)?;
+        in_range("body_acc_weight", self.body_acc_weight, -1e9, 1e9)?;
+        in_range("deflection_weight", self.deflection_weight, -1e9, 1e9)?;
+        in_range("tire_load_weight", self.tire_load_weight, -1e9, 1e9)?;
+        positive("body_acc_scale_mps2", self.body_acc_scale_mps2)?;
+        positive("deflection_scale_m", self.deflection_scale_m)?;
+        positive("tire_load_scale_n", self.tire_load_scale_n)?;
+        Ok(self)
+    }
+
+    /// The four terms `[C, −K1|a|/ā, −K2|x|/x̄, −K3|F|/F̄]` at `outputs`.
+    #[inline]
+    pub fn terms(&self, o: &Outputs) -> [f64; REWARD_TERMS] {
+        [
+            self.constant,
+            -self.body_acc_weight * libm::fabs(o.body_acc_mps2) / self.body_acc_scale_mps2,
+            -self.deflection_weight * libm::fabs(o.suspension_deflection_m) / self.deflection_scale_m,
+            -self.tire_load_weight * libm::fabs(o.dynamic_tire_load_n) / self.tire_load_scale_n,
+        ]
+    }
+}
+
+/// The reward as the sum of its terms, always added in this order (so callers can check it
+/// to the bit).
+#[inline]
+pub fn reward_from_terms(terms: &[f64; REWARD_TERMS]) -> f64 {
+    ((terms[0] + terms[1]) + terms[2]) + terms[3]
+}
+
+/// A set of road classes, one drawn uniformly per episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RoadClassSet {
+    mask: u8,
+}
+
+impl RoadClassSet {
+    /// The set of the classes in `classes` (duplicates ignored); must not be empty.
+    pub fn new(classes: &[RoadClass]) -> Result<Self, ParamError> {
+        let mask = classes.iter().fold(0u8, |m, c| m | (1 << *c as u8));
+        if mask == 0 {
+            return Err(ParamError::new("road_classes", ParamErrorKind::OutOfRange, 0.0));
+        }
+        Ok(Self { mask })
+    }
+
+    /// Number of classes.
+    pub fn len(&self) -> usize {
+        self.mask.count_ones() as usize
+    }
+
+    /// Never true for a validated set.
+    pub fn is_empty(&self) -> bool {
+        self.mask == 0
+    }
+
+    /// The `k`-th class in A–H order (`k < len()`).
+    pub fn nth(&self, k: usize) -> RoadClass {
+        RoadClass::ALL.into_iter().filter(|c| self.mask & (1 << *c as u8) != 0).nth(k).unwrap_or(RoadClass::C)
+    }
+
+    /// True if `class` is in the set.
+    pub fn contains(&self, class: RoadClass) -> bool {
+        self.mask & (1 << class as u8) != 0
+    }
+}
+
+/// Everything that defines the environment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnvParams {
+    /// Nominal car.
+    pub car: QuarterCarParams,
+    /// MR damper.
+    pub damper: MrDamperParams,
+    /// Control period and integration.
+    pub integrator: IntegratorParams,
+    /// Vehicle speed, m/s.
+    pub speed_mps: f64,
+    /// Road classes drawn from, one per episode.
+    pub road_classes: RoadClassSet,
+    /// Control periods per episode.
+    pub episode_steps: u32,
+    /// Control periods simulated at 0 A before the first observation of an episode.
+    pub warmup_steps: u32,
+    /// Relative half-width `r` of the uniform randomisation of m_s, m_u, k_s, k_t (0 ≤ r < 1).
+    pub randomization: f64,
+    /// Action table.
+    pub levels: CurrentLevels,
+    /// Reward.
+    pub reward: RewardParams,
+}
+
+impl EnvParams {
+    /// Defaults of every part, with episodes of 5 s on class C roads and no randomisation.
+    pub fn default_for(damper: MrDamperParams) -> Result<Self, ParamError> {
+        let damper = damper.validate()?;
+        Ok(Self {
+            car: QuarterCarParams::default(),
+            damper,
+            integrator: IntegratorParams::default(),
+            speed_mps: 20.0,
+            road_classes: RoadClassSet::new(&[RoadClass::C])?,
+            episode_steps: 5_000,
+            warmup_steps: 500,
+            randomization: 0.0,
+            levels: CurrentLevels::evenly_spaced(damper.max_current_a, 6)?,
+            reward: RewardParams::default(),
+        })
+    }
+
+    /// Checks every part and that the levels fit the damper.
+    pub fn validate(self) -> Result<Self, ParamError> {
+        self.car.validate()?;
+        let damper = self.damper.validate()?;
+        self.integrator.validate()?;
+        IsoRoadParams::new(RoadClass::C, self.speed_mps, self.integrator.control_period_s)?;
+        if self.episode_steps == 0 {
+            return Err(ParamError::new("episode_duration_s", ParamErrorKind::NotPositive, 0.0));
+        }
+        in_range("randomization", self.randomization, 0.0, 0.9)?;
+        CurrentLevels::new(self.levels.levels(), damper.max_current_a)?;
+        self.reward.validate()?;
+        Ok(self)
+    }
+}
+
+/// A diverged environment, reported instead of returning non-finite numbers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnvError {
+    /// Index of the env in its batch.
+    pub env_index: usize,
+    /// Simulated time within the episode, s.
+    pub time_s: f64,
+    /// The car state when divergence was detected.
+    pub state: CarState,
+    /// The damper's hysteresis state, m.
+    pub hysteresis_m: f64,
+}
+
+impl core::fmt::Display for EnvError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let s = &self.state;
+        write!(
+            f,
+            "env {} diverged at t = {:.4} s: body {:e} m, {:e} m/s; wheel {:e} m, {:e} m/s; z {:e} m",
+            self.env_index,
+            self.time_s,
+            s.body_pos_m,
+            s.body_vel_mps,
+            s.wheel_pos_m,
+            s.wheel_vel_mps,
+            self.hysteresis_m
+        )
+    }
+}
+
+/// The draws that define one episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeSetup {
+    /// Road class of this episode.
+    pub road_class: RoadClass,
+    /// Seed of the road realisation (stream 0 of [`IsoRoad::seeded`]).
+    pub road_seed: u64,
+    /// Multipliers of `[m_s, m_u, k_s, k_t]` applied to the nominal car.
+    pub car_scale: [f64; 4],
+    /// The car of this episode.
+    pub car: QuarterCarParams,
+}
+
+/// What an episode ended with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeSummary {
+    /// The episode's draws.
+    pub setup: EpisodeSetup,
+    /// Control periods taken.
+    pub length: u32,
+    /// Sum of rewards.
+    pub episode_return: f64,
+    /// Sums of each reward term.
+    pub term_sums: [f64; REWARD_TERMS],
+    /// RMS and peaks over the episode.
+    pub metrics: RideMetrics,
+}
+
+/// What one step produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutcome {
+    /// Observation after the step.
+    pub observation: [f32; OBSERVATION_SIZE],
+    /// Reward (equal to [`reward_from_terms`] of `terms`).
+    pub reward: f64,
+    /// The reward terms.
+    pub terms: [f64; REWARD_TERMS],
+    /// Always false: the task has no terminal state (divergence is an error instead).
+    pub terminated: bool,
+    /// True on the last step of an episode.
+    pub truncated: bool,
+    /// Current applied during the step, A.
+    pub current_a: f64,
+}
+
+type EnvSim = Simulation<MrDamper, ConstantCurrent, IsoRoad>;
+
+/// One environment. Its random stream is `(seed, index)`, so env `i` of a batch behaves the
+/// same whatever the batch size.
+#[derive(Debug, Clone)]
+pub struct QuarterCarEnv {
+    params: EnvParams,
+    index: u64,
+    rng: Xoshiro256PlusPlus,
+    sim: EnvSim,
+    setup: EpisodeSetup,
+    step_in_episode: u32,
+    episode_return: f64,
+    term_sums: [f64; REWARD_TERMS],
+    metrics: RideMetrics,
+    observation: [f32; OBSERVATION_SIZE],
+}
+
+impl QuarterCarEnv {
+    /// An env with validated `params`, stream `index`, seeded with `seed`, already reset.
+    pub fn new(params: EnvParams, seed: u64, index: u64) -> Result<Self, ParamError> {
+        let params = params.validate()?;
+        let damper = MrDamper::new(params.damper)?;
+        let road =
+            IsoRoad::seeded(IsoRoadParams::new(RoadClass::C, params.speed_mps, params.integrator.control_period_s)?, 0);
+        let sim = Simulation::new(params.car, params.integrator, damper, ConstantCurrent { current_a: 0.0 }, road);
+        let setup = EpisodeSetup { road_class: RoadClass::C, road_seed: 0, car_scale: [1.0; 4], car: params.car };
+        let mut env = Self {
+            params,
+            index,
+            rng: Xoshiro256PlusPlus::new(seed, index),
+            sim,
+            setup,
+            step_in_episode: 0,
+            episode_return: 0.0,
+            term_sums: [0.0; REWARD_TERMS],
+            metrics: RideMetrics::default(),
+            observation: [0.0; OBSERVATION_SIZE],
+        };
+        env.reset(None);
+        Ok(env)
+    }
+
+    /// Starts a new episode (reseeding the stream first when `seed` is given) and returns its
+    /// first observation.
+    pub fn reset(&mut self, seed: Option<u64>) -> [f32; OBSERVATION_SIZE] {
+        if let Some(s) = seed {
+            self.rng = Xoshiro256PlusPlus::new(s, self.index);
+        }
+        let p = &self.params;
+        let class = p.road_classes.nth((self.rng.next_u64() % p.road_classes.len() as u64) as usize);
+        let road_seed = self.rng.next_u64();
+        let r = p.randomization;
+        let car_scale: [f64; 4] = core::array::from_fn(|_| self.rng.uniform(1.0 - r, 1.0 + r));
+        let car = QuarterCarParams {
+            sprung_mass_kg: p.car.sprung_mass_kg * car_scale[0],
+            unsprung_mass_kg: p.car.unsprung_mass_kg * car_scale[1],
+            suspension_stiffness_npm: p.car.suspension_stiffness_npm * car_scale[2],
+            tire_stiffness_npm: p.car.tire_stiffness_npm * car_scale[3],
+        };
+        self.setup = EpisodeSetup { road_class: class, road_seed, car_scale, car };
+        // The parameters were validated at construction; positive multipliers keep them valid.
+        let road_params =
+            IsoRoadParams { class, speed_mps: p.speed_mps, sample_period_s: p.integrator.control_period_s };
+        let mut damper = *self.sim.damper();
+        crate::damper::Damper::reset(&mut damper);
+        self.sim = Simulation::new(
+            car,
+            p.integrator,
+            damper,
+            ConstantCurrent { current_a: 0.0 },
+            IsoRoad::seeded(road_params, road_seed),
+        );
+        for _ in 0..p.warmup_steps {
+            let m = self.sim.measurement();
+            self.sim.step_with_current(m, 0.0);
+        }
+        self.step_in_episode = 0;
+        self.episode_return = 0.0;
+        self.term_sums = [0.0; REWARD_TERMS];
+        self.metrics = RideMetrics::default();
+        self.observation = observe(&self.sim.measurement());
+        self.observation
+    }
+
+    /// One control period with action `action` (an index into the level table). An index out
+    /// of range is treated as the lowest level; callers validate actions before stepping.
+    pub fn step(&mut self, action: usize) -> Result<StepOutcome, EnvError> {
+        let levels = self.params.levels.levels();
+        let current = levels.get(action).copied().unwrap_or(levels[0]);
+        let m = self.sim.measurement();
+        let rec = self.sim.step_with_current(m, current);
+        let s = self.sim.state();
+        let z = crate::damper::Damper::internal_state(self.sim.damper());
+        let bounded = |x: f64| x.is_finite() && libm::fabs(x) < DIVERGENCE_LIMIT;
+        if !(bounded(s.body_pos_m)
+            && bounded(s.body_vel_mps)
+            && bounded(s.wheel_pos_m)
+            && bounded(s.wheel_vel_mps)
+            && z.is_finite())
+        {
+            return Err(EnvError {
+                env_index: self.index as usize,
+                time_s: self.step_in_episode as f64 * self.params.integrator.control_period_s,
+                state: *s,
+                hysteresis_m: z,
+            });
+        }
+        let terms = self.params.reward.terms(&rec.outputs);
+        let reward = reward_from_terms(&terms);
+        self.step_in_episode += 1;
+        self.episode_return += reward;
+        for (acc, t) in self.term_sums.iter_mut().zip(terms) {
+            *acc += t;
+        }
+        self.metrics.push(&rec.outputs, rec.damper_force_n, rec.effective_current_a);
+        self.observation = observe(&self.sim.measurement());
+        if self.observation.iter().any(|o| o.is_nan() || libm::fabsf(*o) > OBSERVATION_LIMIT) {
+            return Err(EnvError {
+                env_index: self.index as usize,
+                time_s: self.step_in_episode as f64 * self.params.integrator.control_period_s,
+                state: *self.sim.state(),
+                hysteresis_m: crate::damper::Damper::internal_state(self.sim.damper()),
+            });
+        }
+        Ok(StepOutcome {
+            observation: self.observation,
+            reward,
+            terms,
+            terminated: false,
+            truncated: self.step_in_episode >= self.params.episode_steps,
+            current_a: current,
+        })
+    }
+
+    /// Summary of the episode so far.
+    pub fn summary(&self) -> EpisodeSummary {
+        EpisodeSummary {
+            setup: self.setup,
+            length: self.step_in_episode,
+            episode_return: self.episode_return,
+            term_sums: self.term_sums,
+            metrics: self.metrics,
+        }
+    }
+
+    /// Draws of the current episode.
+    pub fn setup(&self) -> &EpisodeSetup {
+        &self.setup
+    }
+
+    /// The latest observation.
+    pub fn observation(&self) -> [f32; OBSERVATION_SIZE] {
+        self.observation
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &EnvParams {
+        &self.params
+    }
+
+    /// Stream index.
+    pub fn index(&self) -> u64 {
+        self.index
+    }
+}
+
+/// Output slices of a batch step, one row per env (`observations` and `final_observations`
+/// hold `OBSERVATION_SIZE` values per env, `terms` `REWARD_TERMS`).
+pub struct BatchOutput<'a> {
+    /// Observations after the step (the next episode's first one where an episode ended).
+    pub observations: &'a mut [f32],
+    /// Rewards.
+    pub rewards: &'a mut [f64],
+    /// Reward terms.
+    pub terms: &'a mut [f64],
+    /// Terminations (always false).
+    pub terminated: &'a mut [bool],
+    /// Truncations (episode length reached).
+    pub truncated: &'a mut [bool],
+    /// Current applied, A.
+    pub currents_a: &'a mut [f64],
+    /// The last observation of an episode that ended in this step (others untouched).
+    pub final_observations: &'a mut [f32],
+    /// Summary of each episode that ended in this step (`None` elsewhere).
+    pub summaries: &'a mut [Option<EpisodeSummary>],
+}
+
+/// Steps every env with its action and resets those whose episode ended in the same call
+/// (Gymnasium's "same-step" autoreset). Stops at the first diverged env.
+pub fn step_batch(envs: &mut [QuarterCarEnv], actions: &[usize], out: BatchOutput<'_>) -> Result<(), EnvError> {
+    const O: usize = OBSERVATION_SIZE;
+    for (i, (env, &action)) in envs.iter_mut().zip(actions).enumerate() {
+        let r = env.step(action)?;
+        out.rewards[i] = r.reward;
+        out.terms[i * REWARD_TERMS..(i + 1) * REWARD_TERMS].copy_from_slice(&r.terms);
+        out.terminated[i] = r.terminated;
+        out.truncated[i] = r.truncated;
+        out.currents_a[i] = r.current_a;
+        let obs = if r.terminated || r.truncated {
+            out.final_observations[i * O..(i + 1) * O].copy_from_slice(&r.observation);
+            out.summaries[i] = Some(env.summary());
+            env.reset(None)
+        } else {
+            out.summaries[i] = None;
+            r.observation
+        };
+        out.observations[i * O..(i + 1) * O].copy_from_slice(&obs);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> EnvParams {
+        EnvParams { episode_steps: 50, warmup_steps: 10, ..EnvParams::default_for(MrDamperParams::default()).unwrap() }
+    }
+
+    #[test]
+    fn reward_is_sum_of_terms() {
+        let mut env = QuarterCarEnv::new(params(), 1, 0).unwrap();
+        for k in 0..40 {
+            let r = env.step(k % 7).unwrap();
+            assert_eq!(r.reward.to_bits(), reward_from_terms(&r.terms).to_bits());
+            assert!(r.terms[1] <= 0.0 && r.terms[2] <= 0.0 && r.terms[3] <= 0.0);
+        }
+    }
+
+    #[test]
+    fn stream_depends_on_index_not_batch() {
+        let mut a = QuarterCarEnv::new(params(), 7, 3).unwrap();
+        let mut b = QuarterCarEnv::new(params(), 7, 3).unwrap();
+        let c = QuarterCarEnv::new(params(), 7, 4).unwrap();
+        assert_eq!(a.setup(), b.setup());
+        assert_ne!(a.setup().road_seed, c.setup().road_seed);
+        for k in 0..60 {
+            assert_eq!(a.step(k % 5).unwrap(), b.step(k % 5).unwrap());
+        }
+    }
+
+    #[test]
+    fn randomisation_stays_in_bounds() {
+        let p = EnvParams { randomization: 0.2, ..params() };
+        let mut env = QuarterCarEnv::new(p, 3, 0).unwrap();
+        for _ in 0..200 {
+            env.reset(None);
+            for s in env.setup().car_scale {
+                assert!((0.8..1.2).contains(&s));
+            }
+        }
+    }
+
+    #[test]
+    fn truncates_and_batch_autoresets() {
+        let p = params();
+        let mut envs = [QuarterCarEnv::new(p, 5, 0).unwrap(), QuarterCarEnv::new(p, 5, 1).unwrap()];
+        let (mut obs, mut fin) = ([0f32; 8], [0f32; 8]);
+        let (mut rew, mut terms, mut cur) = ([0.0; 2], [0.0; 8], [0.0; 2]);
+        let (mut term, mut trunc) = ([false; 2], [false; 2]);
+        let mut sums = [None; 2];
+        for k in 0..50 {
+            let out = BatchOutput {
+                observations: &mut obs,
+                rewards: &mut rew,
+                terms: &mut terms,
+                terminated: &mut term,
+                truncated: &mut trunc,
+                currents_a: &mut cur,
+                final_observations: &mut fin,
+                summaries: &mut sums,
+            };
+            step_batch(&mut envs, &[1, 6], out).unwrap();
+            assert_eq!(trunc, [k == 49; 2]);
+        }
+        let s = sums[0].unwrap();
+        assert_eq!(s.length, 50);
+        assert_eq!(envs[0].summary().length, 0);
+        assert_eq!(cur, [0.5, 3.0]);
+        assert_ne!(&obs[..4], &fin[..4]);
+    }
+
+    #[test]
+    fn rejects_bad_params() {
+        assert!(CurrentLevels::new(&[], 3.0).is_err());
+        assert!(CurrentLevels::new(&[0.0, 4.0], 3.0).is_err());
+        assert!(RoadClassSet::new(&[]).is_err());
+        let p = EnvParams { randomization: 1.5, ..params() };
+        assert_eq!(p.validate().unwrap_err().field, "randomization");
+        let p = EnvParams { reward: RewardParams { tire_load_scale_n: 0.0, ..Default::default() }, ..params() };
+        assert_eq!(p.validate().unwrap_err().field, "tire_load_scale_n");
+    }
+
+    #[test]
+    fn levels_are_evenly_spaced() {
+        let l = CurrentLevels::evenly_spaced(3.0, 6).unwrap();
+        assert_eq!(l.levels(), &[0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]);
+    }
+}

@@ -1,0 +1,124 @@
+"""A stable-baselines3 ``VecEnv`` over the Rust batch (SB3's same-step reset convention).
+
+Import this module only when SB3 is wanted: it imports torch through stable-baselines3.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import numpy.typing as npt
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
+
+from mrd import _core
+from mrd.config import Config, ConfigError
+from mrd.env import _config, _seed_value, observation_space
+
+
+class RustVecEnv(VecEnv):
+    """``num_envs`` quarter-car envs stepped in Rust; plugs straight into SB3's PPO.
+
+    Done envs are reset in the same step: ``infos[i]["terminal_observation"]`` holds the last
+    observation, ``infos[i]["TimeLimit.truncated"]`` says the episode was cut by its length,
+    and ``infos[i]["episode"]`` (``r``, ``l``, ``t``) plus ``infos[i]["episode_summary"]`` (RMS
+    metrics, reward term sums, the episode's draws) describe it. ``seed(s)`` reseeds the whole
+    batch at the next reset: env ``i`` uses stream ``i`` of ``s``.
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        config: Config | None = None,
+        num_threads: int | None = None,
+        seed: int | None = None,
+        **env_overrides: Any,
+    ) -> None:
+        self.config = _config(config, env_overrides)
+        try:
+            self.batch = _core.EnvBatch(self.config, num_envs, _seed_value(seed) or 0, num_threads)
+        except ValueError as e:
+            raise ConfigError(str(e)) from e
+        self.current_levels_a = list(self.batch.current_levels_a)
+        self.render_mode = None
+        self._batch_seed: int | None = _seed_value(seed)
+        self._actions: npt.NDArray[np.int64] | None = None
+        self._elapsed_s = 0.0
+        super().__init__(num_envs, observation_space(), spaces.Discrete(len(self.current_levels_a)))
+
+    # -- VecEnv API ----------------------------------------------------------------------
+    def reset(self) -> npt.NDArray[np.float32]:
+        self.batch.reset(self._batch_seed)
+        self._batch_seed = None
+        self._reset_seeds()
+        self._reset_options()
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        obs: npt.NDArray[np.float32] = self.batch.observations.copy()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._actions is None:
+            raise RuntimeError("step_wait() called without step_async()")
+        b = self.batch
+        ended = b.step(self._actions)
+        self._actions = None
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if ended:
+            for i, summary in b.episode_summaries():
+                info = infos[i]
+                info["terminal_observation"] = b.final_observations[i].copy()
+                info["TimeLimit.truncated"] = bool(b.truncated[i] and not b.terminated[i])
+                info["episode"] = {
+                    "r": summary["return"],
+                    "l": summary["length"],
+                    "t": summary["length"] * b.control_period_s,
+                }
+                info["episode_summary"] = summary
+        dones = b.terminated | b.truncated
+        return b.observations.copy(), b.rewards.astype(np.float32), dones, infos
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        if seed is None:
+            seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))
+        self._batch_seed = _seed_value(seed)
+        return [seed] * self.num_envs
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        idx = list(self._get_indices(indices))
+        if attr_name == "render_mode":
+            return [None for _ in idx]
+        if attr_name in ("current_levels_a", "config"):
+            return [getattr(self, attr_name) for _ in idx]
+        if attr_name == "episode_setup":
+            setups = self.batch.setups()
+            return [setups[i] for i in idx]
+        raise AttributeError(f"RustVecEnv envs have no attribute {attr_name!r}")
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        raise AttributeError(f"RustVecEnv envs do not support setting {attr_name!r}; build a new batch instead")
+
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **kwargs: Any
+    ) -> list[Any]:
+        idx = list(self._get_indices(indices))
+        if method_name == "episode_setup":
+            setups = self.batch.setups()
+            return [setups[i] for i in idx]
+        if method_name == "current_levels_a":
+            return [list(self.current_levels_a) for _ in idx]
+        raise AttributeError(f"RustVecEnv envs have no method {method_name!r}")
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
+        return super()._get_indices(indices)
