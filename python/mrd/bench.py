@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import platform
 import time
 from datetime import date
@@ -67,4 +68,130 @@ def bench_sim(
             "target_max_rel_error": TARGET_MAX_REL_ERROR,
         },
         "meets_targets": (1.0 / best) >= TARGET_REALTIME_FACTOR and max_err <= TARGET_MAX_REL_ERROR,
+    }
+
+
+#: Targets of the environment benchmark.
+TARGET_SIM_S_PER_WALL_S_AT_64 = 1000.0
+TARGET_RUST_OVER_NUMPY = 30.0
+TARGET_16_OVER_64_PER_ENV = 0.5
+
+
+def _load_numpy_oracle() -> Any:
+    """The NumPy oracle lives under tests/ (the one allowed second copy of the physics)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "tests" / "numpy_oracle.py"
+    if not path.exists():
+        return None
+    spec = importlib.util.spec_from_file_location("numpy_oracle", path)
+    if spec is None or spec.loader is None:
+        return None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _rate(step: Any, actions: Any, num_envs: int, min_seconds: float) -> float:
+    """Env-steps per wall-clock second of ``step(actions[k])`` repeated for ``min_seconds``."""
+    for k in range(min(20, len(actions))):  # warm-up
+        step(actions[k])
+    calls = 0
+    t0 = time.perf_counter()
+    while True:
+        step(actions[calls % len(actions)])
+        calls += 1
+        elapsed = time.perf_counter() - t0
+        if elapsed >= min_seconds and calls >= 10:
+            return calls * num_envs / elapsed
+
+
+def bench_env(
+    num_envs: list[int], seconds: float = 1.0, num_threads: int | None = None, baselines: bool = True
+) -> dict[str, Any]:
+    """Env-steps per second of (a) the Rust batch through the SB3 VecEnv API, (b) the NumPy
+    oracle vectorised over envs, (c) Gymnasium's SyncVectorEnv over the single env."""
+    import gymnasium as gym
+    import numpy as np
+
+    from mrd.env import QuarterCarEnv, QuarterCarVectorEnv
+    from mrd.road import road_profile
+    from mrd.sb3 import RustVecEnv
+
+    cfg = default_config()
+    period = float(cfg["sim"]["control_period_s"])
+    oracle_mod = _load_numpy_oracle() if baselines else None
+    rows = []
+    for n in num_envs:
+        rng = np.random.default_rng(0)
+        actions = rng.integers(0, 7, size=(512, n))
+        sb3_env = RustVecEnv(n, config=cfg, num_threads=num_threads, seed=1)
+        sb3_env.reset()
+        rust = _rate(sb3_env.step, actions, n, seconds)
+        venv = QuarterCarVectorEnv(n, config=cfg, num_threads=num_threads)
+        venv.reset(seed=1)
+        gym_rate = _rate(venv.step, actions, n, seconds)
+        row: dict[str, Any] = {
+            "num_envs": n,
+            "rust_env_steps_per_s": rust,
+            "rust_sim_s_per_wall_s": rust * period,
+            "rust_gymnasium_vector_env_steps_per_s": gym_rate,
+            "threads": sb3_env.batch.num_threads if n >= 32 else 1,
+        }
+        if oracle_mod is not None:
+            steps = 600
+            setups = sb3_env.batch.setups()
+            roads = np.array(
+                [
+                    road_profile(s["road_class"], cfg["road"]["speed_mps"], (steps + 600) * period, i)[1]
+                    for i, s in enumerate(setups)
+                ]
+            )
+            keys = ("sprung_mass_kg", "unsprung_mass_kg", "suspension_stiffness_npm", "tire_stiffness_npm")
+            cars = {k: np.array([s[k] for s in setups]) for k in keys}
+            oracle = oracle_mod.NumpyQuarterCarBatch(cfg, cars, roads)
+            oracle.reset()
+            t0 = time.perf_counter()
+            done = 0
+            while done < steps and (time.perf_counter() - t0 < seconds or done < 10):
+                oracle.step(actions[done % len(actions)])
+                done += 1
+            row["numpy_oracle_env_steps_per_s"] = done * n / (time.perf_counter() - t0)
+            row["rust_over_numpy"] = rust / row["numpy_oracle_env_steps_per_s"]
+        if baselines:
+            sync = gym.vector.SyncVectorEnv(
+                [functools.partial(QuarterCarEnv, config=cfg, env_index=i) for i in range(n)]
+            )
+            sync.reset(seed=1)
+            row["sync_vector_env_steps_per_s"] = _rate(sync.step, actions, n, min(seconds, 0.5))
+            row["rust_over_sync"] = rust / row["sync_vector_env_steps_per_s"]
+            sync.close()
+        rows.append(row)
+    by_n = {r["num_envs"]: r for r in rows}
+    checks: dict[str, Any] = {}
+    if 64 in by_n:
+        checks["sim_s_per_wall_s_at_64"] = by_n[64]["rust_sim_s_per_wall_s"]
+        checks["meets_1000_sim_s_per_wall_s_at_64"] = by_n[64]["rust_sim_s_per_wall_s"] >= TARGET_SIM_S_PER_WALL_S_AT_64
+        if "rust_over_numpy" in by_n[64]:
+            checks["rust_over_numpy_at_64"] = by_n[64]["rust_over_numpy"]
+            checks["meets_30x_numpy_at_64"] = by_n[64]["rust_over_numpy"] >= TARGET_RUST_OVER_NUMPY
+        if 16 in by_n:
+            ratio = (by_n[16]["rust_env_steps_per_s"] / 16) / (by_n[64]["rust_env_steps_per_s"] / 64)
+            checks["per_env_rate_16_over_64"] = ratio
+            checks["meets_16_over_64_half"] = ratio >= TARGET_16_OVER_64_PER_ENV
+    return {
+        "benchmark": "env",
+        "date": date.today().isoformat(),
+        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "control_period_s": period,
+        "substeps": cfg["sim"]["substeps"],
+        "api": "mrd.sb3.RustVecEnv.step (step_async + step_wait, infos included), wall clock",
+        "results": rows,
+        "targets": {
+            "sim_s_per_wall_s_at_64": TARGET_SIM_S_PER_WALL_S_AT_64,
+            "rust_over_numpy_at_64": TARGET_RUST_OVER_NUMPY,
+            "per_env_rate_16_over_64": TARGET_16_OVER_64_PER_ENV,
+        },
+        "checks": checks,
     }

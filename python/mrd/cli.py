@@ -156,6 +156,32 @@ def cmd_config(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_env(args: argparse.Namespace) -> int:
+    from mrd.bench import bench_env
+
+    result = bench_env(args.num_envs, seconds=args.seconds, num_threads=args.threads, baselines=not args.rust_only)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        for r in result["results"]:
+            extra = ""
+            if "rust_over_numpy" in r:
+                extra = f"  ({r['rust_over_numpy']:.0f}x NumPy oracle, {r['rust_over_sync']:.0f}x SyncVectorEnv)"
+            print(f"{r['num_envs']:>5} envs: {r['rust_env_steps_per_s']:>12,.0f} env-steps/s{extra}")
+        print(json.dumps(result["checks"]))
+    return 0
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
+    return values
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from mrd.bench import bench_sim
 
@@ -240,6 +266,16 @@ def build_parser() -> argparse.ArgumentParser:
     bs.add_argument("--config", default=None)
     bs.add_argument("--json", action="store_true")
     bs.set_defaults(func=cmd_bench)
+    be = bsub.add_parser(
+        "env",
+        help="env-steps/s of the Rust VecEnv vs the NumPy oracle and Gymnasium's SyncVectorEnv",
+    )
+    be.add_argument("--num-envs", type=_int_list, default=[1, 16, 64, 256], help="comma-separated batch sizes")
+    be.add_argument("--seconds", type=_positive_float, default=1.0, help="wall-clock seconds per measurement")
+    be.add_argument("--threads", type=int, default=None, help="Rust threads for batches of >= 32 envs (default 2)")
+    be.add_argument("--rust-only", action="store_true", help="skip the NumPy and SyncVectorEnv baselines")
+    be.add_argument("--json", action="store_true")
+    be.set_defaults(func=cmd_bench_env)
 
     rp = sub.add_parser("reproduce", help="run the main job and write report/ (baseline comparison for now)")
     rp.add_argument("--out", default="report", help="output directory")

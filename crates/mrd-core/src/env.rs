@@ -383,7 +383,8 @@ impl QuarterCarEnv {
         }
         let p = &self.params;
         let class = p.road_classes.nth((self.rng.next_u64() % p.road_classes.len() as u64) as usize);
-        let road_seed = self.rng.next_u64();
+        // 63 bits, so the seed fits a signed 64-bit integer wherever it is reported.
+        let road_seed = self.rng.next_u64() >> 1;
         let r = p.randomization;
         let car_scale: [f64; 4] = core::array::from_fn(|_| self.rng.uniform(1.0 - r, 1.0 + r));
         let car = QuarterCarParams {
