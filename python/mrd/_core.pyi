@@ -1,5 +1,6 @@
 """Type stub of the native module built from ``crates/mrd-py`` (checked by ``mypy.stubtest``)."""
 
+from collections.abc import Callable
 from typing import Any, final
 
 import numpy as np
@@ -13,12 +14,17 @@ __all__ = [
     "damper_force",
     "damper_summary",
     "default_config",
+    "identified_parameter_names",
     "iso_psd_m3",
+    "model_force",
+    "mrfo_identify",
     "observation_limit",
     "observation_scale",
     "reward_term_names",
+    "rig_fitness",
     "road_profile",
     "simulate",
+    "spencer_sinusoid",
 ]
 
 __version__: str
@@ -67,6 +73,55 @@ def observation_limit() -> float:
 
 def reward_term_names() -> list[str]:
     """Names of the reward terms in the order of the ``terms`` arrays."""
+
+_RigTestTuple = tuple[float, npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]
+
+def identified_parameter_names() -> list[str]:
+    """Names of the identified vector theta, in order."""
+
+def rig_fitness(
+    config: dict[str, dict[str, Any]],
+    tests: list[_RigTestTuple],
+    thetas: npt.NDArray[np.float64],
+    num_threads: int | None = None,
+) -> npt.NDArray[np.float64]:
+    """Pooled RMS force error (N) of each row of ``thetas``."""
+
+def mrfo_identify(
+    config: dict[str, dict[str, Any]],
+    tests: list[_RigTestTuple],
+    lower: list[float],
+    upper: list[float],
+    population: int,
+    iterations: int,
+    seed: int,
+    num_threads: int | None = None,
+    callback: Callable[[int, float], None] | None = None,
+) -> dict[str, Any]:
+    """MRFO over theta: ``{"theta", "fitness_n", "evaluations", "history"}``."""
+
+def model_force(
+    config: dict[str, dict[str, Any]],
+    current_a: float,
+    time_s: npt.NDArray[np.float64],
+    velocity_mps: npt.NDArray[np.float64],
+) -> npt.NDArray[np.float64]:
+    """Model force replaying one test from rest."""
+
+def spencer_sinusoid(
+    config: dict[str, dict[str, Any]],
+    k0_npm: float,
+    k1_npm: float,
+    x0_m: float,
+    current_a: float,
+    amplitude_m: float,
+    frequency_hz: float,
+    duration_s: float,
+    sample_period_s: float,
+    preroll_s: float = 0.5,
+    step_s: float = 1e-6,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """``(t_s, x_m, v_mps, force_n)`` of the full Spencer model under a sinusoid."""
 
 @final
 class Env:

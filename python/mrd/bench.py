@@ -195,3 +195,51 @@ def bench_env(
         },
         "checks": checks,
     }
+
+
+def bench_identify(
+    data: str, second: str | None, seeds: int = 5, budget: int = 4000, population: int = 30
+) -> dict[str, Any]:
+    """MRFO against scipy's differential evolution at equal evaluation budget over ``seeds``
+    seeds on ``data``, and MRFO's relative fitness on the ``second`` data set."""
+    import statistics
+
+    from mrd.identify import identify, read_rig_csv
+
+    tests = read_rig_csv(data)
+    runs: dict[str, list[dict[str, Any]]] = {"mrfo": [], "de": []}
+    for seed in range(1, seeds + 1):
+        for algorithm in ("mrfo", "de"):
+            r = identify(tests, algorithm, budget, seed, population)
+            runs[algorithm].append(
+                {
+                    "seed": seed,
+                    "fitness_kn": r.fitness_kn,
+                    "relative_fitness": r.relative_fitness,
+                    "evaluations": r.evaluations,
+                    "seconds": r.seconds,
+                }
+            )
+    median = {a: statistics.median(x["fitness_kn"] for x in v) for a, v in runs.items()}
+    out: dict[str, Any] = {
+        "benchmark": "identify",
+        "date": date.today().isoformat(),
+        "data": data,
+        "budget": budget,
+        "population": population,
+        "runs": runs,
+        "median_fitness_kn": median,
+        "mrfo_not_worse_than_de": median["mrfo"] <= median["de"],
+        "default_run_seconds": runs["mrfo"][0]["seconds"],
+        "max_force_kn": max(float(abs(t.force_n).max()) for t in tests) / 1e3,
+    }
+    if second is not None:
+        r2 = identify(read_rig_csv(second), "mrfo", budget, 1, population)
+        out["second_data"] = {
+            "data": second,
+            "fitness_kn": r2.fitness_kn,
+            "relative_fitness": r2.relative_fitness,
+            "seconds": r2.seconds,
+            "params": r2.params,
+        }
+    return out

@@ -172,6 +172,73 @@ def cmd_bench_env(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_identify(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from mrd.identify import identify, read_rig_csv, write_damper_toml
+
+    config = load_config(args.config)
+    tests = read_rig_csv(args.data)
+    population = args.population
+    total = (
+        (args.budget - population) // (2 * population) if args.algorithm == "mrfo" else args.budget // population - 1
+    )
+    with tqdm(total=total, desc=f"{args.algorithm} ({args.budget} evaluations)", unit="it", disable=args.quiet) as bar:
+
+        def progress(_it: int, best_n: float) -> None:
+            bar.set_postfix(rms_force_n=f"{best_n:.1f}")
+            bar.update(1)
+
+        result = identify(
+            tests,
+            args.algorithm,
+            args.budget,
+            args.seed,
+            population,
+            config,
+            num_threads=args.threads,
+            progress=progress,
+        )
+    if args.out is not None:
+        write_damper_toml(args.out, result, config, str(args.data))
+    if args.plot is not None:
+        from mrd.plotting import plot_identification
+
+        fitted = {k: dict(v) for k, v in config.items()}
+        fitted["damper"].update(result.params)
+        plot_identification(tests, fitted, args.plot)
+    if args.json:
+        print(json.dumps(result.to_json(), indent=2))
+    else:
+        print(
+            f"{result.algorithm}: RMS force error {result.fitness_kn * 1e3:.1f} N = "
+            f"{100 * result.relative_fitness:.2f} % of max |F| {result.max_force_kn * 1e3:.0f} N, "
+            f"{result.evaluations} evaluations in {result.seconds:.1f} s"
+        )
+        for k, v in result.params.items():
+            print(f"  {k:<20} {v:.6g}")
+        if args.out is not None:
+            print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_rig_data(args: argparse.Namespace) -> int:
+    from mrd.rigdata import SECOND, SHIPPED, generate
+
+    damper = {"shipped": SHIPPED, "second": SECOND}[args.damper]
+    n = generate(args.out, damper, seed=args.seed)
+    print(f"wrote {args.out}: {n} synthetic tests of the {damper.name!r} true damper")
+    return 0
+
+
+def cmd_bench_identify(args: argparse.Namespace) -> int:
+    from mrd.bench import bench_identify
+
+    result = bench_identify(args.data, args.second, seeds=args.seeds, budget=args.budget)
+    print(json.dumps(result, indent=2) if args.json else json.dumps(result["median_fitness_kn"]))
+    return 0
+
+
 def _int_list(text: str) -> list[int]:
     try:
         values = [int(x) for x in text.split(",") if x.strip()]
@@ -276,6 +343,41 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--rust-only", action="store_true", help="skip the NumPy and SyncVectorEnv baselines")
     be.add_argument("--json", action="store_true")
     be.set_defaults(func=cmd_bench_env)
+    bi = bsub.add_parser("identify", help="MRFO vs differential evolution at equal budget, and timing")
+    bi.add_argument("--data", default="data/mr_damper_rig.csv")
+    bi.add_argument("--second", default="data/mr_damper_rig_second.csv", help="second data set (MRFO only)")
+    bi.add_argument("--seeds", type=int, default=5)
+    bi.add_argument("--budget", type=int, default=4000)
+    bi.add_argument("--json", action="store_true")
+    bi.set_defaults(func=cmd_bench_identify)
+
+    idp = sub.add_parser(
+        "identify",
+        help="fit the MR damper model to rig data (MRFO or differential evolution)",
+        formatter_class=_FORMATTER,
+        description="Fit the 9 parameters of the MR damper model to rig tests by minimising the pooled RMS\n"
+        "force error (paper eq. 3). Rig CSV: test_id,t_s,displacement_m,current_a,force_n[,velocity_mps].",
+    )
+    idp.add_argument("--data", required=True, help="rig CSV (for example data/mr_damper_rig.csv)")
+    idp.add_argument("--algorithm", choices=["mrfo", "de"], default="mrfo", help="optimiser (default mrfo)")
+    idp.add_argument("--budget", type=int, default=4000, help="objective evaluations (default 4000)")
+    idp.add_argument("--population", type=int, default=30, help="agents / DE population (default 30)")
+    idp.add_argument("--seed", type=_seed, default=1)
+    idp.add_argument("--threads", type=int, default=None, help="threads for the objective (default 2)")
+    idp.add_argument(
+        "--config", default=None, help="TOML config (its [damper] max_current_a and current_lag_s are kept)"
+    )
+    idp.add_argument("--out", default=None, metavar="damper.toml", help="write the identified [damper] section")
+    idp.add_argument("--plot", default=None, metavar="FILE.png", help="model vs measured loops (paper Figure 3)")
+    idp.add_argument("--json", action="store_true")
+    idp.add_argument("--quiet", action="store_true", help="no progress bar")
+    idp.set_defaults(func=cmd_identify)
+
+    rd = sub.add_parser("rig-data", help="regenerate the synthetic rig data set (see data/README.md)")
+    rd.add_argument("--damper", choices=["shipped", "second"], default="shipped", help="which true damper")
+    rd.add_argument("--seed", type=_seed, default=2026, help="noise seed")
+    rd.add_argument("--out", required=True)
+    rd.set_defaults(func=cmd_rig_data)
 
     rp = sub.add_parser("reproduce", help="run the main job and write report/ (baseline comparison for now)")
     rp.add_argument("--out", default="report", help="output directory")

@@ -142,3 +142,48 @@ def plot_comparison(table: dict[str, dict[str, dict[str, float]]], path: str | P
     axes[0].set_ylabel("change vs passive [%] (lower is better)")
     axes[0].legend()
     _save(fig, path)
+
+
+def plot_identification(tests: Sequence[object], config: dict[str, dict[str, object]], path: str | Path) -> None:
+    """Paper Figure 3: measured vs model force-displacement and force-velocity loops at each
+    current, for the largest-amplitude tests at the frequency nearest 1.5 Hz."""
+    from mrd.identify import RigTest, model_forces
+
+    rig = [t for t in tests if isinstance(t, RigTest)]
+
+    def amplitude(t: RigTest) -> float:
+        return float(np.ptp(t.displacement_m)) / 2
+
+    def frequency(t: RigTest) -> float:
+        x = t.displacement_m - t.displacement_m.mean()
+        spectrum = np.abs(np.fft.rfft(x))
+        freqs = np.fft.rfftfreq(x.size, float(np.mean(np.diff(t.time_s))))
+        return float(freqs[1 + int(np.argmax(spectrum[1:]))])
+
+    a_max = max(amplitude(t) for t in rig)
+    big = [t for t in rig if amplitude(t) > 0.8 * a_max]
+    f_show = frequency(min(big, key=lambda t: abs(frequency(t) - 1.5)))
+    chosen = sorted((t for t in big if abs(frequency(t) - f_show) < 0.15 * f_show), key=lambda t: t.current_a)
+    forces = model_forces(chosen, config)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.6))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, (t, f_all) in enumerate(zip(chosen, forces, strict=True)):
+        c = colors[k % len(colors)]
+        # Skip the model's start from rest (a few samples) so the loops show the steady cycle.
+        keep = slice(t.time_s.size // 20, None)
+        t = RigTest(
+            t.test_id, t.current_a, t.time_s[keep], t.displacement_m[keep], t.velocity_mps[keep], t.force_n[keep]
+        )
+        f = f_all[keep]
+        a1.plot(t.displacement_m * 1e3, t.force_n / 1e3, ".", ms=1.5, color=c, alpha=0.5)
+        a1.plot(t.displacement_m * 1e3, f / 1e3, "-", lw=1.2, color=c, label=f"{t.current_a:g} A")
+        a2.plot(t.velocity_mps, t.force_n / 1e3, ".", ms=1.5, color=c, alpha=0.5)
+        a2.plot(t.velocity_mps, f / 1e3, "-", lw=1.2, color=c)
+    a1.set_xlabel("displacement [mm]")
+    a2.set_xlabel("velocity [m/s]")
+    for ax in (a1, a2):
+        ax.set_ylabel("force [kN]")
+        ax.grid(alpha=0.3)
+    a1.legend(title="model (lines) vs measured (dots)", fontsize=8)
+    fig.suptitle(f"Identified MR damper model vs rig data, ±{a_max * 1e3:.0f} mm at {f_show:.2g} Hz")
+    _save(fig, path)

@@ -169,8 +169,12 @@ impl Damper for VariableLinearDamper {
 /// α = α_a + α_b I,  c0 = c0_a + c0_b I,  c1 = c1_a + c1_b I
 /// ```
 ///
-/// The defaults are chosen to size the damper to the default car (MODEL.md §2: `F_y(0 A)` ≈
-/// 85 N, `c_eq(0 A)` ≈ 357 N·s/m, `F_y(3 A)` ≈ 800 N, `c_eq(3 A)` ≈ 1 830 N·s/m ≈ 1.22 c_s).
+/// The defaults are the identification of the shipped synthetic rig data:
+/// `mrd identify --data data/mr_damper_rig.csv --algorithm mrfo --budget 4000 --population 30
+/// --seed 1` (RMS force error 30.5 N, 1.95 % of the largest measured force; `tests/test_identify.py`
+/// re-runs it and checks these values to the bit). They size the damper to the default car
+/// as MODEL.md §2 asks: `F_y(0 A)` ≈ 80 N, `c_eq(0 A)` ≈ 300 N·s/m, `F_y(3 A)` ≈ 830 N,
+/// `c_eq(3 A)` ≈ 1 840 N·s/m ≈ 1.23 c_s.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MrDamperParams {
     /// α at 0 A, N/m.
@@ -200,15 +204,15 @@ pub struct MrDamperParams {
 impl Default for MrDamperParams {
     fn default() -> Self {
         Self {
-            alpha_a_npm: 14_000.0,
-            alpha_b_npm_per_a: 40_000.0,
-            c0_a_nspm: 380.0,
-            c0_b_nspm_per_a: 520.0,
-            c1_a_nspm: 6_000.0,
-            c1_b_nspm_per_a: 8_000.0,
-            beta_per_m2: 3.6e6,
-            gamma_per_m2: 3.6e6,
-            a_hysteresis: 300.0,
+            alpha_a_npm: 18_601.268_042_558_517,
+            alpha_b_npm_per_a: 62_351.748_666_910_11,
+            c0_a_nspm: 310.532_441_915_706_3,
+            c0_b_nspm_per_a: 552.489_044_753_931_5,
+            c1_a_nspm: 7_250.790_627_100_446,
+            c1_b_nspm_per_a: 8_871.551_938_598_004,
+            beta_per_m2: 2_716_338.341_627_827_4,
+            gamma_per_m2: 9_513_713.828_058_373,
+            a_hysteresis: 235.238_240_657_492_55,
             max_current_a: 3.0,
             current_lag_s: 0.0,
         }

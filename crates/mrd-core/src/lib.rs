@@ -7,6 +7,7 @@ pub mod control;
 pub mod damper;
 pub mod env;
 pub mod error;
+pub mod identify;
 pub mod integrate;
 pub mod metrics;
 pub mod quarter_car;

@@ -5,6 +5,7 @@ mod config;
 mod damper;
 mod env;
 mod errors;
+mod identify;
 mod road;
 mod simulate;
 
@@ -25,5 +26,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(env::observation_scale, m)?)?;
     m.add_function(wrap_pyfunction!(env::observation_limit, m)?)?;
     m.add_function(wrap_pyfunction!(env::reward_term_names, m)?)?;
+    m.add_function(wrap_pyfunction!(identify::identified_parameter_names, m)?)?;
+    m.add_function(wrap_pyfunction!(identify::rig_fitness, m)?)?;
+    m.add_function(wrap_pyfunction!(identify::mrfo_identify, m)?)?;
+    m.add_function(wrap_pyfunction!(identify::model_force, m)?)?;
+    m.add_function(wrap_pyfunction!(identify::spencer_sinusoid, m)?)?;
     Ok(())
 }

@@ -1,0 +1,131 @@
+"""Synthetic MR-damper test-rig data: what ``data/mr_damper_rig.csv`` is made of.
+
+The shipped data set is **synthetic**. Each test drives a *richer* damper than the one the
+project identifies — Spencer's full phenomenological model with the series stiffness ``k0`` and
+the accumulator stiffness ``k1`` and preload that the simplified model omits (simulated in Rust,
+``mrd_core::identify::rig``, explicit RK4 at 2 µs) — with a sinusoidal displacement at one
+constant current, after 0.5 s of unrecorded motion. The recorded signals then get what a real
+rig adds: Gaussian sensor noise on force and displacement and ADC quantisation. Velocity is
+*not* recorded; :mod:`mrd.identify` derives it from the displacement, as a user would.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mrd import _core
+from mrd.config import Config, default_config
+from mrd.io import atomic_open
+
+
+@dataclass(frozen=True)
+class TrueDamper:
+    """Parameters of the "true" damper and of the rig's sensors."""
+
+    name: str
+    core: dict[str, float]
+    k0_npm: float
+    k1_npm: float
+    x0_m: float
+    force_noise_n: float
+    force_lsb_n: float
+    displacement_noise_m: float
+    displacement_lsb_m: float
+
+
+#: The damper behind ``data/mr_damper_rig.csv``.
+SHIPPED = TrueDamper(
+    name="shipped",
+    core={
+        "alpha_a_npm": 12_000.0,
+        "alpha_b_npm_per_a": 42_000.0,
+        "c0_a_nspm": 420.0,
+        "c0_b_nspm_per_a": 480.0,
+        "c1_a_nspm": 7_000.0,
+        "c1_b_nspm_per_a": 9_000.0,
+        "beta_per_m2": 2.5e6,
+        "gamma_per_m2": 4.0e6,
+        "a_hysteresis": 280.0,
+    },
+    k0_npm=800.0,
+    k1_npm=400.0,
+    x0_m=-0.05,
+    force_noise_n=10.0,
+    force_lsb_n=10_000.0 / 2**16,
+    displacement_noise_m=2e-6,
+    displacement_lsb_m=1e-6,
+)
+
+#: A second, different damper and noisier rig (``data/mr_damper_rig_second.csv``).
+SECOND = TrueDamper(
+    name="second",
+    core={
+        "alpha_a_npm": 20_000.0,
+        "alpha_b_npm_per_a": 30_000.0,
+        "c0_a_nspm": 300.0,
+        "c0_b_nspm_per_a": 600.0,
+        "c1_a_nspm": 5_000.0,
+        "c1_b_nspm_per_a": 12_000.0,
+        "beta_per_m2": 1.5e6,
+        "gamma_per_m2": 5.0e6,
+        "a_hysteresis": 350.0,
+    },
+    k0_npm=1_500.0,
+    k1_npm=600.0,
+    x0_m=-0.04,
+    force_noise_n=20.0,
+    force_lsb_n=10_000.0 / 2**14,
+    displacement_noise_m=5e-6,
+    displacement_lsb_m=2e-6,
+)
+
+
+@dataclass(frozen=True)
+class TestMatrix:
+    """Amplitudes x frequencies x currents, each test ``cycles`` periods long."""
+
+    amplitudes_m: tuple[float, ...] = (0.005, 0.01, 0.02)
+    frequencies_hz: tuple[float, ...] = (0.5, 1.5, 3.0)
+    currents_a: tuple[float, ...] = (0.0, 0.75, 1.5, 2.25, 3.0)
+    cycles: float = 2.0
+    sample_rate_hz: float = 500.0
+
+
+def generate(path: str | Path, damper: TrueDamper = SHIPPED, matrix: TestMatrix | None = None, seed: int = 2026) -> int:
+    """Write the rig CSV for ``damper`` over ``matrix``; returns the number of tests."""
+    matrix = matrix or TestMatrix()
+    cfg: Config = default_config()
+    cfg["damper"].update(damper.core)
+    rng = np.random.default_rng(seed)
+    test_id = 0
+    with atomic_open(path) as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(["test_id", "t_s", "displacement_m", "current_a", "force_n"])
+        for amplitude in matrix.amplitudes_m:
+            for frequency in matrix.frequencies_hz:
+                for current in matrix.currents_a:
+                    t, x, _v, force = _core.spencer_sinusoid(
+                        cfg,
+                        damper.k0_npm,
+                        damper.k1_npm,
+                        damper.x0_m,
+                        current,
+                        amplitude,
+                        frequency,
+                        matrix.cycles / frequency,
+                        1.0 / matrix.sample_rate_hz,
+                        0.5,
+                        2e-6,
+                    )
+                    xm = x + rng.normal(0.0, damper.displacement_noise_m, x.size)
+                    xm = np.round(xm / damper.displacement_lsb_m) * damper.displacement_lsb_m
+                    fm = force + rng.normal(0.0, damper.force_noise_n, force.size)
+                    fm = np.round(fm / damper.force_lsb_n) * damper.force_lsb_n
+                    for k in range(t.size):
+                        w.writerow([test_id, f"{t[k]:.4f}", f"{xm[k]:.6f}", f"{current:g}", f"{fm[k]:.2f}"])
+                    test_id += 1
+    return test_id
