@@ -48,19 +48,19 @@ def test_two_seeded_rollouts_identical_to_the_bit() -> None:
 
 def test_thread_count_and_batch_size_do_not_change_bits() -> None:
     cfg = _config(randomization=0.2, road_classes="BCD")
-    one = _core.EnvBatch(cfg, 40, 5, num_threads=1)
-    two = _core.EnvBatch(cfg, 40, 5, num_threads=2)
+    one = _core.EnvBatch(cfg, 160, 5, num_threads=1)
+    two = _core.EnvBatch(cfg, 160, 5, num_threads=2)
     assert two.num_threads == 2
     r1, r2 = _rollout(one, 350, 3), _rollout(two, 350, 3)
     for x, y in zip(r1, r2, strict=True):
         assert x.tobytes() == y.tobytes()
-    # Env i's stream does not depend on the batch size: the first 5 envs of a 40-env batch
+    # Env i's stream does not depend on the batch size: the first 5 envs of a 160-env batch
     # equal a 5-env batch stepped with the same actions.
     small = _core.EnvBatch(cfg, 5, 5)
-    big = _core.EnvBatch(cfg, 40, 5)
+    big = _core.EnvBatch(cfg, 160, 5)
     rng = np.random.default_rng(0)
     for _ in range(350):
-        acts = rng.integers(0, 7, size=40)
+        acts = rng.integers(0, 7, size=160)
         small.step(acts[:5])
         big.step(acts)
         assert small.observations.tobytes() == big.observations[:5].tobytes()

@@ -137,7 +137,7 @@ def bench_env(
             "rust_env_steps_per_s": rust,
             "rust_sim_s_per_wall_s": rust * period,
             "rust_gymnasium_vector_env_steps_per_s": gym_rate,
-            "threads": sb3_env.batch.num_threads if n >= 32 else 1,
+            "threads": sb3_env.batch.num_threads if n >= 128 else 1,
         }
         if oracle_mod is not None:
             steps = 600

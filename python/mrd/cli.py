@@ -339,7 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     be.add_argument("--num-envs", type=_int_list, default=[1, 16, 64, 256], help="comma-separated batch sizes")
     be.add_argument("--seconds", type=_positive_float, default=1.0, help="wall-clock seconds per measurement")
-    be.add_argument("--threads", type=int, default=None, help="Rust threads for batches of >= 32 envs (default 2)")
+    be.add_argument("--threads", type=int, default=None, help="Rust threads for batches of >= 128 envs (default 2)")
     be.add_argument("--rust-only", action="store_true", help="skip the NumPy and SyncVectorEnv baselines")
     be.add_argument("--json", action="store_true")
     be.set_defaults(func=cmd_bench_env)

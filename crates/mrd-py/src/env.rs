@@ -13,8 +13,9 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 /// Batches at least this large are split over threads; smaller ones step on the caller's
-/// thread, where thread hand-off would cost more than it saves.
-const MIN_ENVS_FOR_THREADS: usize = 32;
+/// thread, where waking a worker costs more than it saves (measured on the 2-core target:
+/// at 64 envs one thread was 25–35 % faster than two; see docs/benchmarks.md).
+const MIN_ENVS_FOR_THREADS: usize = 128;
 
 /// Names of the reward terms, in the order of the `terms` arrays.
 pub const REWARD_TERM_NAMES: [&str; REWARD_TERMS] =
@@ -193,7 +194,7 @@ impl EnvBatch {
 #[pymethods]
 impl EnvBatch {
     /// `num_envs` envs from `config`, seeded with `seed`; `num_threads` (default: up to 2, the
-    /// cores of the target machine) for batches of 32 envs or more.
+    /// cores of the target machine) for batches of 128 envs or more.
     #[new]
     #[pyo3(signature = (config, num_envs, seed = 0, num_threads = None))]
     fn new(
@@ -332,7 +333,7 @@ impl EnvBatch {
     fn num_envs(&self) -> usize {
         self.envs.len()
     }
-    /// Threads used for batches of at least 32 envs.
+    /// Threads used for batches of at least 128 envs.
     #[getter]
     fn num_threads(&self) -> usize {
         self.num_threads
