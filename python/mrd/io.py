@@ -18,22 +18,30 @@ def _umask_mode() -> int:
 
 
 @contextlib.contextmanager
-def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO[str]]:
-    """Open a temporary file beside ``path``; on success it replaces ``path`` in one rename."""
-    path = Path(path)
+def _replacing(path: Path) -> Iterator[str]:
+    """A temporary file name beside ``path`` (same suffix, so writers that infer the format
+    from it still work); on success it replaces ``path`` in one rename, on failure it is
+    removed and ``path`` is left as it was."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, mode, encoding="utf-8", newline="") as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
+        yield tmp
         os.chmod(tmp, _umask_mode())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+@contextlib.contextmanager
+def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO[str]]:
+    """Open a temporary file beside ``path``; on success it replaces ``path`` in one rename."""
+    with _replacing(Path(path)) as tmp, open(tmp, mode, encoding="utf-8", newline="") as f:
+        yield f
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
@@ -44,17 +52,6 @@ def atomic_write_text(path: str | Path, text: str) -> None:
 
 def atomic_save(path: str | Path, save: Callable[[str], None]) -> None:
     """Call ``save(tmp_path)`` (a writer that takes a file name, such as ``savefig``) and move
-    the result to ``path`` atomically. The temporary name keeps the suffix so writers that
-    infer the format from it still work."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
+    the result to ``path`` atomically."""
+    with _replacing(Path(path)) as tmp:
         save(tmp)
-        os.chmod(tmp, _umask_mode())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise

@@ -92,6 +92,24 @@ fn greedy(ws: &mut MrfoWorkspace<'_>, dims: usize) -> usize {
     best
 }
 
+/// Evaluates the candidates, keeps those that improve on their agent and updates the best
+/// point; returns the new best value.
+fn evaluate_and_keep<O: BatchObjective>(
+    objective: &mut O,
+    ws: &mut MrfoWorkspace<'_>,
+    d: usize,
+    best_value: f64,
+) -> f64 {
+    objective.evaluate(ws.candidates, d, ws.candidate_fitness);
+    sanitize(ws.candidate_fitness);
+    let best_i = greedy(ws, d);
+    if ws.fitness[best_i] < best_value {
+        ws.best.copy_from_slice(&ws.positions[best_i * d..(best_i + 1) * d]);
+        return ws.fitness[best_i];
+    }
+    best_value
+}
+
 /// Minimises `objective` over the box `lower ..= upper` (equal lengths, `lower ≤ upper`).
 /// `on_iteration(t, best_value)` is called after each iteration. Returns `None` when the
 /// workspace or bounds have inconsistent sizes.
@@ -126,7 +144,7 @@ pub fn minimize<O: BatchObjective>(
     objective.evaluate(ws.positions, d, ws.fitness);
     sanitize(ws.fitness);
     let mut evaluations = n;
-    let mut best_i = (0..n).fold(0, |b, i| if ws.fitness[i] < ws.fitness[b] { i } else { b });
+    let best_i = (0..n).fold(0, |b, i| if ws.fitness[i] < ws.fitness[b] { i } else { b });
     ws.best.copy_from_slice(&ws.positions[best_i * d..(best_i + 1) * d]);
     let mut best_value = ws.fitness[best_i];
     let t_max = params.iterations as f64;
@@ -153,14 +171,8 @@ pub fn minimize<O: BatchObjective>(
                 ws.candidates[i * d + j] = clip(value, j);
             }
         }
-        objective.evaluate(ws.candidates, d, ws.candidate_fitness);
-        sanitize(ws.candidate_fitness);
+        best_value = evaluate_and_keep(objective, ws, d, best_value);
         evaluations += n;
-        best_i = greedy(ws, d);
-        if ws.fitness[best_i] < best_value {
-            best_value = ws.fitness[best_i];
-            ws.best.copy_from_slice(&ws.positions[best_i * d..(best_i + 1) * d]);
-        }
         for i in 0..n {
             for j in 0..d {
                 let x = ws.positions[i * d + j];
@@ -168,14 +180,8 @@ pub fn minimize<O: BatchObjective>(
                 ws.candidates[i * d + j] = clip(x + params.somersault_factor * (r2 * ws.best[j] - r3 * x), j);
             }
         }
-        objective.evaluate(ws.candidates, d, ws.candidate_fitness);
-        sanitize(ws.candidate_fitness);
+        best_value = evaluate_and_keep(objective, ws, d, best_value);
         evaluations += n;
-        best_i = greedy(ws, d);
-        if ws.fitness[best_i] < best_value {
-            best_value = ws.fitness[best_i];
-            ws.best.copy_from_slice(&ws.positions[best_i * d..(best_i + 1) * d]);
-        }
         on_iteration(t, best_value);
     }
     Some(MrfoOutcome { best_value, evaluations })
