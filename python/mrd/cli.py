@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 
@@ -278,8 +279,10 @@ def build_parser() -> argparse.ArgumentParser:
         prog="mrd",
         description="Semi-active MR-damper suspension: simulate baselines, generate roads, inspect the damper.",
         formatter_class=_FORMATTER,
-        epilog="Config files are TOML with sections [car] [damper] [road] [sim] [control];\n"
-        "`mrd config` prints every key with its default and unit.",
+        epilog="Config files are TOML with sections [car] [damper] [road] [sim] [control] [env] [reward];\n"
+        "`mrd config` prints every key with its default and unit.\n\n"
+        "Exit codes: 0 success; 2 bad input (arguments, config, data file: the message names it);\n"
+        "3 a run that could not complete (for example a diverged simulation).",
     )
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -398,6 +401,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RuntimeError as e:
         print(f"mrd: error: {e}", file=sys.stderr)
         return 3
+    except BrokenPipeError:
+        # The reader (for example `| head`) closed the pipe: not an error of ours.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
     return code
 
 
