@@ -382,7 +382,9 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--out", required=True)
     rd.set_defaults(func=cmd_rig_data)
 
-    rp = sub.add_parser("reproduce", help="run the main job and write report/ (baseline comparison for now)")
+    rp = sub.add_parser(
+        "reproduce", help="run the main job and write report/ (damper identification and baseline comparison for now)"
+    )
     rp.add_argument("--out", default="report", help="output directory")
     rp.add_argument("--duration", type=_positive_float, default=120.0, help="seconds per run")
     rp.add_argument("--seed", type=_seed, default=1)

@@ -59,12 +59,34 @@ def markdown_table(table: dict[str, dict[str, dict[str, float]]]) -> str:
     return "\n".join(lines)
 
 
+#: The shipped rig data the pipeline identifies the damper from.
+RIG_DATA = Path(__file__).resolve().parents[2] / "data" / "mr_damper_rig.csv"
+
+
+def _identification(out: Path, cfg: Config, progress: bool) -> dict[str, Any]:
+    """Identify the damper from the shipped rig data (the documented default run), check it
+    against the project's default damper, and draw Figure 3."""
+    from mrd.identify import PARAMETER_NAMES, identify, read_rig_csv
+    from mrd.plotting import plot_identification
+
+    tests = read_rig_csv(RIG_DATA)
+    with tqdm(total=66, desc="identifying damper (MRFO)", unit="it", disable=not progress) as bar:
+        result = identify(tests, "mrfo", 4000, 1, 30, cfg, progress=lambda _i, _b: bar.update(1))
+    fitted = {k: dict(v) for k, v in cfg.items()}
+    fitted["damper"].update(result.params)
+    plot_identification(tests, fitted, out / "identification.png")
+    same = all(cfg["damper"][k] == result.params[k] for k in PARAMETER_NAMES)
+    return {**result.to_json(), "data": str(RIG_DATA.name), "equals_default_damper": same}
+
+
 def reproduce(
     out_dir: str | Path = "report", duration_s: float = 120.0, seed: int = 1, progress: bool = True
 ) -> dict[str, Any]:
-    """Run the comparison and write the report; returns the ``results.json`` object."""
+    """Identify the damper, run the baseline comparison and write the report; returns the
+    ``results.json`` object."""
     out = Path(out_dir)
     cfg = default_config()
+    ident = _identification(out, cfg, progress)
     runs = compare("BCD", duration_s=duration_s, seed=seed, config=cfg, progress=progress)
     table = metrics_table(runs)
     plot_comparison(table, out / "baselines_vs_passive.png")
@@ -72,6 +94,7 @@ def reproduce(
         shown = [runs[road][c] for c in ("passive", "mrd-max", "skyhook", "skyhook-onoff")]
         plot_histories(shown, out / f"histories_{road}.png", window_s=3.0)
     results = {
+        "identification": ident,
         "baselines": {
             "duration_s": duration_s,
             "seed": seed,
@@ -83,7 +106,20 @@ def reproduce(
     atomic_write_text(out / "results.json", json.dumps(results, indent=2) + "\n")
     report = "\n".join(
         [
-            "# MR-damper suspension: baseline comparison",
+            "# MR-damper suspension: identification and baseline comparison",
+            "",
+            "## Damper identification",
+            "",
+            f"MRFO ({ident['evaluations']} evaluations, seed {ident['seed']}) on the synthetic rig data "
+            f"`data/{ident['data']}`: RMS force error {ident['fitness_kn'] * 1e3:.1f} N = "
+            f"{100 * ident['relative_fitness']:.2f} % of the largest measured force "
+            f"({ident['max_force_kn'] * 1e3:.0f} N; paper: 0.241 kN, about 4 %). The identified parameters "
+            + ("are" if ident["equals_default_damper"] else "are **not**")
+            + " the project's default damper.",
+            "",
+            "![identified model vs rig data](identification.png)",
+            "",
+            "## Baselines",
             "",
             f"Each controller runs {duration_s:g} s (after {cfg['sim']['warmup_s']:g} s of warm-up) on the same",
             f"seeded ISO 8608 road realisation per class (seed {seed}) at {cfg['road']['speed_mps']:g} m/s,",
