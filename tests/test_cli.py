@@ -140,3 +140,17 @@ def test_config_command_prints_loadable_toml(cli, tmp_path) -> None:
     p = tmp_path / "c.toml"
     p.write_text(text)
     cli("simulate", "--config", str(p), "--duration", "1")
+
+
+def test_unwritable_output_and_bad_numbers_exit_2(cli, tmp_path) -> None:
+    p = cli("road", "--duration", "1", "--out", str(tmp_path), check=False)
+    assert p.returncode == 2 and "is a directory" in p.stderr and "Traceback" not in p.stderr
+    for args in (
+        ("simulate", "--duration", "0"),
+        ("bench", "sim", "--repeats", "0"),
+        ("road", "--duration", "0.0001", "--out", str(tmp_path / "r.csv")),
+    ):
+        p = cli(*args, check=False)
+        assert p.returncode == 2 and "Traceback" not in p.stderr, args
+    p = cli("damper", "--amplitude", "1e300", "--json", check=False)
+    assert p.returncode == 2 and "Infinity" not in p.stdout

@@ -83,3 +83,26 @@ def test_bad_call_arguments() -> None:
     cfg["car"]["sprung_mass_kg"] = -5.0
     with pytest.raises(ConfigError, match=r"\[car\] sprung_mass_kg"):
         simulate("passive", config=cfg)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[env]\nwarmup_s = 1e6\n", r"\[env\] warmup_s: is out of range"),
+        ("[env]\nepisode_duration_s = 0.0016\n", r"not a whole number of control periods"),
+        ("[env]\nroad_classes = ''\n", r"\[env\] road_classes: must name at least one"),
+        ("[env]\ncurrent_levels_a = []\n", r"\[env\] current_levels_a: is out of range"),
+        ("[sim]\nsubsteps = 10000000000000000000000\n", r"\[sim\] substeps: integer out of range"),
+        ("[sim]\nwarmup_s = 1e300\n", r"\[sim\] warmup_s: is out of range"),
+    ],
+)
+def test_env_and_sim_limits_are_checked_without_running(tmp_path, text: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        load_config(_write(tmp_path, text))
+
+
+def test_non_utf8_file(tmp_path) -> None:
+    p = tmp_path / "car.toml"
+    p.write_bytes(b"\xff\xfe[car]\n")
+    with pytest.raises(ConfigError, match="not UTF-8"):
+        load_config(p)

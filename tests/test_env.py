@@ -233,3 +233,26 @@ def test_golden_trajectory_reproduced_exactly() -> None:
         assert current == float(row["current_a"]) and trunc == (row["truncated"] == "1")
         if trunc:
             env.reset(None)
+
+
+def test_divergence_during_reset_is_an_error_not_nan() -> None:
+    cfg = default_config()
+    cfg["sim"].update(integrator="rk4", control_period_s=0.05, substeps=1)
+    with pytest.raises(RuntimeError, match="diverged"):
+        QuarterCarEnv(config=cfg)
+    with pytest.raises(RuntimeError, match="diverged"):
+        QuarterCarVectorEnv(2, config=cfg)
+    with pytest.raises(RuntimeError, match="diverged"):
+        mrd.simulate("passive", config=cfg, duration_s=1.0)
+
+
+def test_bad_constructor_arguments() -> None:
+    for bad in (-1, 2.5, 0):
+        with pytest.raises(mrd.ConfigError, match="num_envs"):
+            QuarterCarVectorEnv(bad)
+    with pytest.raises(mrd.ConfigError, match="env_index"):
+        QuarterCarEnv(env_index=-1)
+    env = QuarterCarEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="out of range"):
+        env.step(2**70)

@@ -180,3 +180,19 @@ def test_default_damper_is_the_identification_of_the_shipped_data() -> None:
     defaults = default_config()["damper"]
     assert {k: defaults[k] for k in PARAMETER_NAMES} == result.params
     assert result.relative_fitness <= 0.04
+
+
+def test_unusable_rig_data_is_refused(tmp_path) -> None:
+    rows = "\n".join(f"0,{k * 0.01},{k * 1e-4},{{current}},{{force}}" for k in range(10))
+    p = tmp_path / "rig.csv"
+    p.write_text(HEAD + rows.format(current=50, force=10) + "\n")
+    with pytest.raises(ConfigError, match=r"test '0' \(line 2\): current 50.0 A is outside 0..3 A"):
+        identify(read_rig_csv(p), budget=90)
+    p.write_text(HEAD + rows.format(current=1, force=0) + "\n")
+    with pytest.raises(ConfigError, match="every measured force is zero"):
+        identify(read_rig_csv(p), budget=90)
+    tests = _model_tests(default_config())
+    with pytest.raises(ConfigError, match="population"):
+        identify(tests, population=1)
+    with pytest.raises(ConfigError, match="budget"):
+        identify(tests, budget=10**11)

@@ -25,12 +25,16 @@ __all__ = [
     "road_profile",
     "simulate",
     "spencer_sinusoid",
+    "validate_config",
 ]
 
 __version__: str
 
 def default_config() -> dict[str, dict[str, Any]]:
     """Every default parameter, by section."""
+
+def validate_config(config: dict[str, dict[str, Any]]) -> None:
+    """Check every section of ``config``; raises ``ValueError`` naming the field."""
 
 def simulate(
     config: dict[str, dict[str, Any]],

@@ -24,6 +24,16 @@ def _positive_float(text: str) -> float:
     return v
 
 
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return v
+
+
 def _seed(text: str) -> int:
     try:
         v = int(text)
@@ -95,7 +105,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         for name in names
     ]
     if args.json:
-        objs = [r.to_json() for r in results]
+        objs = [r.to_json() | ({"road_csv": args.road_csv} if args.road_csv else {}) for r in results]
         print(json.dumps(objs[0] if len(objs) == 1 else objs, indent=2))
     else:
         _print_table(results)
@@ -181,9 +191,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     tests = read_rig_csv(args.data)
     population = args.population
-    total = (
-        (args.budget - population) // (2 * population) if args.algorithm == "mrfo" else args.budget // population - 1
-    )
+    per_iteration = 2 * population if args.algorithm == "mrfo" else population
+    total = max(0, (args.budget - population) // per_iteration)
     with tqdm(total=total, desc=f"{args.algorithm} ({args.budget} evaluations)", unit="it", disable=args.quiet) as bar:
 
         def progress(_it: int, best_n: float) -> None:
@@ -296,7 +305,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--controller", default="skyhook", choices=[*CONTROLLERS, "all"], metavar="NAME")
     s.add_argument("--road", type=_road_class, default=None, help="ISO 8608 class A-H (default: [road] class)")
     s.add_argument("--speed", type=_positive_float, default=None, help="speed in m/s (default: [road] speed_mps)")
-    s.add_argument("--duration", type=float, default=120.0, help="recorded seconds after warm-up (default 120)")
+    s.add_argument(
+        "--duration", type=_positive_float, default=120.0, help="recorded seconds after warm-up (default 120)"
+    )
     s.add_argument("--seed", type=_seed, default=1, help="road seed (default 1)")
     s.add_argument("--config", default=None, help="TOML config file")
     s.add_argument("--road-csv", default=None, help="replay a measured profile (t_s,z_m CSV) instead")
@@ -332,7 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
     bsub = b.add_subparsers(dest="bench", required=True, metavar="WHAT")
     bs = bsub.add_parser("sim", help="CPU time per simulated second with the MR damper, and accuracy vs RK4")
     bs.add_argument("--duration", type=_positive_float, default=200.0, help="simulated seconds per timed run")
-    bs.add_argument("--repeats", type=int, default=5)
+    bs.add_argument("--repeats", type=_positive_int, default=5)
     bs.add_argument("--config", default=None)
     bs.add_argument("--json", action="store_true")
     bs.set_defaults(func=cmd_bench)
@@ -363,10 +374,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     idp.add_argument("--data", required=True, help="rig CSV (for example data/mr_damper_rig.csv)")
     idp.add_argument("--algorithm", choices=["mrfo", "de"], default="mrfo", help="optimiser (default mrfo)")
-    idp.add_argument("--budget", type=int, default=4000, help="objective evaluations (default 4000)")
-    idp.add_argument("--population", type=int, default=30, help="agents / DE population (default 30)")
+    idp.add_argument("--budget", type=_positive_int, default=4000, help="objective evaluations (default 4000)")
+    idp.add_argument("--population", type=_positive_int, default=30, help="agents / DE population (default 30)")
     idp.add_argument("--seed", type=_seed, default=1)
-    idp.add_argument("--threads", type=int, default=None, help="threads for the objective (default 2)")
+    idp.add_argument("--threads", type=_positive_int, default=None, help="threads for the objective (default 2)")
     idp.add_argument(
         "--config", default=None, help="TOML config (its [damper] max_current_a and current_lag_s are kept)"
     )
@@ -408,6 +419,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
+    except OSError as e:
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"mrd: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
     return code
 
 

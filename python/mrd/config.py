@@ -134,6 +134,8 @@ def load_config(path: str | Path | None = None) -> Config:
         text = path.read_text(encoding="utf-8")
     except OSError as e:
         raise ConfigError(f"{path}: cannot read config file: {e.strerror}") from e
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {e.start})") from e
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -146,8 +148,7 @@ def load_config(path: str | Path | None = None) -> Config:
 def validate(config: Config, source: str = "config") -> None:
     """Lets the Rust core check every value; raises :class:`ConfigError` naming the field."""
     try:
-        _core.damper_summary(config)
-        _core.Env(config)
+        _core.validate_config(config)
     except ValueError as e:
         raise ConfigError(f"{source}: {e}") from e
 

@@ -42,6 +42,8 @@ def hysteresis_loops(
         raise ConfigError(f"amplitude: must be > 0 m, got {amplitude_m}")
     if not (np.isfinite(frequency_hz) and frequency_hz > 0):
         raise ConfigError(f"frequency: must be > 0 Hz, got {frequency_hz}")
+    if not (isinstance(cycles, int) and cycles >= 1 and isinstance(samples_per_cycle, int) and samples_per_cycle >= 8):
+        raise ConfigError(f"cycles >= 1 and samples_per_cycle >= 8 are needed, got {cycles}, {samples_per_cycle}")
     cfg = default_config() if config is None else config
     dt = 1.0 / (frequency_hz * samples_per_cycle)
     t = np.arange(cycles * samples_per_cycle + 1) * dt
@@ -52,7 +54,7 @@ def hysteresis_loops(
     for current in currents_a:
         try:
             f = _core.damper_force(cfg, float(current), v, dt)
-        except ValueError as e:
+        except (ValueError, RuntimeError) as e:
             raise ConfigError(str(e)) from e
         last = slice(-samples_per_cycle - 1, None)
         loops.append(HysteresisLoop(float(current), x[last], v[last], f[last]))

@@ -54,6 +54,15 @@ def _config(config: Config | None, overrides: dict[str, Any] | None) -> Config:
     return cfg
 
 
+def _check_batch_args(num_envs: Any, num_threads: Any) -> None:
+    if isinstance(num_envs, bool) or not isinstance(num_envs, int) or not 1 <= num_envs <= 2**20:
+        raise ConfigError(f"num_envs: expected an integer in 1..=1048576, got {num_envs!r}")
+    if num_threads is not None and (
+        isinstance(num_threads, bool) or not isinstance(num_threads, int) or not 1 <= num_threads <= 256
+    ):
+        raise ConfigError(f"num_threads: expected an integer in 1..=256, got {num_threads!r}")
+
+
 def _seed_value(seed: int | None) -> int | None:
     if seed is None:
         return None
@@ -73,6 +82,8 @@ class QuarterCarEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
 
     def __init__(self, config: Config | None = None, env_index: int = 0, **env_overrides: Any) -> None:
+        if isinstance(env_index, bool) or not isinstance(env_index, int) or not 0 <= env_index < 2**64:
+            raise ConfigError(f"env_index: expected an integer in 0..2^64, got {env_index!r}")
         self.config = _config(config, env_overrides)
         try:
             self._env = _core.Env(self.config, 0, env_index)
@@ -94,6 +105,8 @@ class QuarterCarEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
         if isinstance(action, bool | float) or not isinstance(action, int | np.integer):
             if not (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu"):
                 raise ValueError(f"action: expected an integer index, got {type(action).__name__} {action!r}")
+        if not 0 <= int(action) < len(self.current_levels_a):
+            raise ValueError(f"action {int(action)} is out of range 0..{len(self.current_levels_a)}")
         obs, reward, terminated, truncated, terms, current = self._env.step(int(action))
         info: dict[str, Any] = {
             "reward_terms": dict(zip(REWARD_TERMS, terms.tolist(), strict=True)),
@@ -120,6 +133,7 @@ class QuarterCarVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.int6
         num_threads: int | None = None,
         **env_overrides: Any,
     ) -> None:
+        _check_batch_args(num_envs, num_threads)
         self.config = _config(config, env_overrides)
         try:
             self.batch = _core.EnvBatch(self.config, num_envs, 0, num_threads)

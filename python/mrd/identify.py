@@ -93,7 +93,11 @@ def read_rig_csv(path: str | Path) -> list[RigTest]:
     except OSError as e:
         raise ConfigError(f"{path}: cannot read rig data: {e.strerror}") from e
     with f:
-        reader = csv.reader(f)
+        try:
+            lines = f.read().splitlines()
+        except UnicodeDecodeError as e:
+            raise ConfigError(f"{path}: not UTF-8 text (byte {e.start})") from e
+        reader = csv.reader(lines)
         header = next(reader, None)
         if header is None:
             raise ConfigError(f"{path}: empty file")
@@ -181,23 +185,45 @@ def identify(
     box = bounds or DEFAULT_BOUNDS
     lower = [float(box[n][0]) for n in PARAMETER_NAMES]
     upper = [float(box[n][1]) for n in PARAMETER_NAMES]
-    if budget < 3 * population:
-        raise ConfigError(f"budget: need at least 3 x population = {3 * population} evaluations, got {budget}")
-    t0 = time.perf_counter()
-    if algorithm == "mrfo":
-        iterations = (budget - population) // (2 * population)
-        out = _core.mrfo_identify(
-            cfg, _tuples(tests), lower, upper, population, iterations, seed, num_threads, progress
+    if isinstance(population, bool) or not isinstance(population, int) or not 2 <= population <= 100_000:
+        raise ConfigError(f"population: expected an integer in 2..=100000, got {population!r}")
+    if isinstance(budget, bool) or not isinstance(budget, int) or not 3 * population <= budget <= 10**8:
+        raise ConfigError(
+            f"budget: expected {3 * population}..=1e8 evaluations (3 x population at least), got {budget!r}"
         )
-        theta, best, evaluations, history = out["theta"], out["fitness_n"], out["evaluations"], out["history"]
-    elif algorithm == "de":
-        theta, best, evaluations, history = _differential_evolution(
-            tests, cfg, lower, upper, budget, population, seed, num_threads, progress
-        )
-    else:
-        raise ConfigError(f"algorithm: expected 'mrfo' or 'de', got {algorithm!r}")
-    seconds = time.perf_counter() - t0
+    if num_threads is not None and not 1 <= num_threads <= 256:
+        raise ConfigError(f"threads: expected 1..=256, got {num_threads!r}")
+    max_current = float(cfg["damper"]["max_current_a"])
+    for t in tests:
+        if not 0.0 <= t.current_a <= max_current:
+            raise ConfigError(
+                f"test {t.test_id!r} (line {t.first_line}): current {t.current_a} A is outside "
+                f"0..{max_current:g} A ([damper] max_current_a)"
+            )
     max_force = max(float(np.max(np.abs(t.force_n))) for t in tests)
+    if max_force == 0.0:
+        raise ConfigError("rig data: every measured force is zero")
+    t0 = time.perf_counter()
+    try:
+        if algorithm == "mrfo":
+            iterations = (budget - population) // (2 * population)
+            out = _core.mrfo_identify(
+                cfg, _tuples(tests), lower, upper, population, iterations, seed, num_threads, progress
+            )
+            theta, best, evaluations, history = out["theta"], out["fitness_n"], out["evaluations"], out["history"]
+        elif algorithm == "de":
+            theta, best, evaluations, history = _differential_evolution(
+                tests, cfg, lower, upper, budget, population, seed, num_threads, progress
+            )
+        else:
+            raise ConfigError(f"algorithm: expected 'mrfo' or 'de', got {algorithm!r}")
+    except ConfigError:
+        raise
+    except ValueError as e:
+        raise ConfigError(str(e)) from e
+    if not np.isfinite(best):
+        raise ConfigError("identification found no valid damper inside the search box (every fitness was infinite)")
+    seconds = time.perf_counter() - t0
     return IdentificationResult(
         algorithm=algorithm,
         fitness_kn=best / 1e3,

@@ -22,6 +22,8 @@ def _replacing(path: Path) -> Iterator[str]:
     """A temporary file name beside ``path`` (same suffix, so writers that infer the format
     from it still work); on success it replaces ``path`` in one rename, on failure it is
     removed and ``path`` is left as it was."""
+    if path.is_dir():
+        raise IsADirectoryError(21, "is a directory, not a file name", str(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
     os.close(fd)

@@ -20,6 +20,10 @@ def road_profile(
     road_class: str, speed_mps: float, duration_s: float, seed: int, sample_period_s: float = 1e-3
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Times (s) and heights (m) of a seeded random road of ``road_class`` at ``speed_mps``."""
+    if not isinstance(road_class, str):
+        raise ConfigError(f"road class: expected a letter A-H, got {road_class!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
+        raise ConfigError(f"seed: expected an integer in 0..2^64, got {seed!r}")
     try:
         z = _core.road_profile(road_class.upper(), speed_mps, duration_s, sample_period_s, seed)
     except ValueError as e:
@@ -47,7 +51,11 @@ def read_road_csv(path: str | Path) -> tuple[npt.NDArray[np.float64], npt.NDArra
     except OSError as e:
         raise ConfigError(f"{path}: cannot read road file: {e.strerror}") from e
     with f:
-        reader = csv.reader(f)
+        try:
+            lines = f.read().splitlines()
+        except UnicodeDecodeError as e:
+            raise ConfigError(f"{path}: not UTF-8 text (byte {e.start})") from e
+        reader = csv.reader(lines)
         header = next(reader, None)
         if header is None or [h.strip() for h in header[:2]] != ["t_s", "z_m"]:
             raise ConfigError(f"{path}:1: expected the header 't_s,z_m', got {header!r}")
@@ -74,6 +82,8 @@ def resample(
 ) -> npt.NDArray[np.float64]:
     """The profile at ``0, period_s, 2 period_s, ...`` (linear interpolation; the profile must
     cover ``duration_s``)."""
+    if not (np.isfinite(duration_s) and duration_s > 0 and np.isfinite(period_s) and period_s > 0):
+        raise ConfigError(f"duration {duration_s} s and period {period_s} s must be positive and finite")
     end = t_s[0] + duration_s
     if t_s[-1] < end - 1e-9:
         raise ConfigError(f"road profile covers {t_s[-1] - t_s[0]:.3f} s, but {duration_s:.3f} s are needed")

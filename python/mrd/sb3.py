@@ -16,7 +16,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from mrd import _core
 from mrd.config import Config, ConfigError
-from mrd.env import _config, _seed_value, observation_space
+from mrd.env import _check_batch_args, _config, _seed_value, observation_space
 
 
 class RustVecEnv(VecEnv):
@@ -37,6 +37,7 @@ class RustVecEnv(VecEnv):
         seed: int | None = None,
         **env_overrides: Any,
     ) -> None:
+        _check_batch_args(num_envs, num_threads)
         self.config = _config(config, env_overrides)
         try:
             self.batch = _core.EnvBatch(self.config, num_envs, _seed_value(seed) or 0, num_threads)

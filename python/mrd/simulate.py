@@ -69,6 +69,10 @@ def simulate(
         raise ConfigError(f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)}")
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
         raise ConfigError(f"seed: expected an integer in 0..2^64, got {seed!r}")
+    if config is not None and not (isinstance(config, dict) and all(isinstance(v, dict) for v in config.values())):
+        raise ConfigError(f"config: expected a dict of sections, got {type(config).__name__}")
+    if road_class is not None and not isinstance(road_class, str):
+        raise ConfigError(f"road_class: expected a letter A-H, got {road_class!r}")
     cfg = default_config() if config is None else {k: dict(v) for k, v in config.items()}
     if road_class is not None:
         cfg["road"]["class"] = road_class.upper()
@@ -85,7 +89,7 @@ def simulate(
         raise ConfigError(str(e)) from e
     return SimulationResult(
         controller=controller,
-        road_class=str(cfg["road"]["class"]),
+        road_class="replayed profile" if samples is not None else str(cfg["road"]["class"]),
         speed_mps=float(cfg["road"]["speed_mps"]),
         duration_s=float(duration_s),
         seed=seed,

@@ -33,8 +33,7 @@ pub const MAX_CURRENT_LEVELS: usize = 16;
 /// Number of reward terms (constant, body acceleration, deflection, tire load).
 pub const REWARD_TERMS: usize = 4;
 
-/// State magnitude beyond which an env is reported as diverged (m or m/s).
-const DIVERGENCE_LIMIT: f64 = 1e3;
+use crate::simulation::DIVERGENCE_LIMIT;
 
 /// The scaled observation of a measurement.
 #[inline]
@@ -287,6 +286,30 @@ impl core::fmt::Display for EnvError {
     }
 }
 
+/// Why an env could not be built.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum EnvBuildError {
+    /// A parameter was rejected.
+    Param(ParamError),
+    /// The first episode diverged during its warm-up.
+    Diverged(EnvError),
+}
+
+impl core::fmt::Display for EnvBuildError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            EnvBuildError::Param(e) => e.fmt(f),
+            EnvBuildError::Diverged(e) => e.fmt(f),
+        }
+    }
+}
+
+impl From<ParamError> for EnvBuildError {
+    fn from(e: ParamError) -> Self {
+        EnvBuildError::Param(e)
+    }
+}
+
 /// The draws that define one episode.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EpisodeSetup {
@@ -352,7 +375,7 @@ pub struct QuarterCarEnv {
 
 impl QuarterCarEnv {
     /// An env with validated `params`, stream `index`, seeded with `seed`, already reset.
-    pub fn new(params: EnvParams, seed: u64, index: u64) -> Result<Self, ParamError> {
+    pub fn new(params: EnvParams, seed: u64, index: u64) -> Result<Self, EnvBuildError> {
         let params = params.validate()?;
         let damper = MrDamper::new(params.damper)?;
         let road =
@@ -371,13 +394,29 @@ impl QuarterCarEnv {
             metrics: RideMetrics::default(),
             observation: [0.0; OBSERVATION_SIZE],
         };
-        env.reset(None);
+        env.reset(None).map_err(EnvBuildError::Diverged)?;
         Ok(env)
     }
 
+    fn diverged_if_unbounded(&self) -> Result<(), EnvError> {
+        let z = crate::damper::Damper::internal_state(self.sim.damper());
+        if self.sim.state().is_bounded(DIVERGENCE_LIMIT)
+            && z.is_finite()
+            && self.observation.iter().all(|o| !o.is_nan() && libm::fabsf(*o) <= OBSERVATION_LIMIT)
+        {
+            return Ok(());
+        }
+        Err(EnvError {
+            env_index: self.index as usize,
+            time_s: self.step_in_episode as f64 * self.params.integrator.control_period_s,
+            state: *self.sim.state(),
+            hysteresis_m: z,
+        })
+    }
+
     /// Starts a new episode (reseeding the stream first when `seed` is given) and returns its
-    /// first observation.
-    pub fn reset(&mut self, seed: Option<u64>) -> [f32; OBSERVATION_SIZE] {
+    /// first observation, or the divergence of its warm-up.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<[f32; OBSERVATION_SIZE], EnvError> {
         if let Some(s) = seed {
             self.rng = Xoshiro256PlusPlus::new(s, self.index);
         }
@@ -415,7 +454,8 @@ impl QuarterCarEnv {
         self.term_sums = [0.0; REWARD_TERMS];
         self.metrics = RideMetrics::default();
         self.observation = observe(&self.sim.measurement());
-        self.observation
+        self.diverged_if_unbounded()?;
+        Ok(self.observation)
     }
 
     /// One control period with action `action` (an index into the level table). An index out
@@ -425,22 +465,6 @@ impl QuarterCarEnv {
         let current = levels.get(action).copied().unwrap_or(levels[0]);
         let m = self.sim.measurement();
         let rec = self.sim.step_with_current(m, current);
-        let s = self.sim.state();
-        let z = crate::damper::Damper::internal_state(self.sim.damper());
-        let bounded = |x: f64| x.is_finite() && libm::fabs(x) < DIVERGENCE_LIMIT;
-        if !(bounded(s.body_pos_m)
-            && bounded(s.body_vel_mps)
-            && bounded(s.wheel_pos_m)
-            && bounded(s.wheel_vel_mps)
-            && z.is_finite())
-        {
-            return Err(EnvError {
-                env_index: self.index as usize,
-                time_s: self.step_in_episode as f64 * self.params.integrator.control_period_s,
-                state: *s,
-                hysteresis_m: z,
-            });
-        }
         let terms = self.params.reward.terms(&rec.outputs);
         let reward = reward_from_terms(&terms);
         self.step_in_episode += 1;
@@ -450,14 +474,7 @@ impl QuarterCarEnv {
         }
         self.metrics.push(&rec.outputs, rec.damper_force_n, rec.effective_current_a);
         self.observation = observe(&self.sim.measurement());
-        if self.observation.iter().any(|o| o.is_nan() || libm::fabsf(*o) > OBSERVATION_LIMIT) {
-            return Err(EnvError {
-                env_index: self.index as usize,
-                time_s: self.step_in_episode as f64 * self.params.integrator.control_period_s,
-                state: *self.sim.state(),
-                hysteresis_m: crate::damper::Damper::internal_state(self.sim.damper()),
-            });
-        }
+        self.diverged_if_unbounded()?;
         Ok(StepOutcome {
             observation: self.observation,
             reward,
@@ -535,7 +552,7 @@ pub fn step_batch(envs: &mut [QuarterCarEnv], actions: &[usize], out: BatchOutpu
         let obs = if r.terminated || r.truncated {
             out.final_observations[i * O..(i + 1) * O].copy_from_slice(&r.observation);
             out.summaries[i] = Some(env.summary());
-            env.reset(None)
+            env.reset(None)?
         } else {
             out.summaries[i] = None;
             r.observation
@@ -580,7 +597,7 @@ mod tests {
         let p = EnvParams { randomization: 0.2, ..params() };
         let mut env = QuarterCarEnv::new(p, 3, 0).unwrap();
         for _ in 0..200 {
-            env.reset(None);
+            env.reset(None).unwrap();
             for s in env.setup().car_scale {
                 assert!((0.8..1.2).contains(&s));
             }

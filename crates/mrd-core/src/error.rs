@@ -51,7 +51,7 @@ impl fmt::Display for ParamError {
             ParamErrorKind::Inconsistent => "is inconsistent with another parameter",
         };
         write!(f, "{}: {}, got {}", self.field, what, self.value)?;
-        if self.kind == ParamErrorKind::OutOfRange {
+        if self.kind == ParamErrorKind::OutOfRange && self.bounds.0.is_finite() && self.bounds.1.is_finite() {
             write!(f, " (allowed {} ..= {})", self.bounds.0, self.bounds.1)?;
         }
         Ok(())

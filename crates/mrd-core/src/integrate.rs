@@ -38,7 +38,7 @@ pub struct IntegratorParams {
 }
 
 impl Default for IntegratorParams {
-    /// 1 kHz control, 2 substeps of 500 µs (within 0.15 % of the RK4 reference, see
+    /// 1 kHz control, 2 substeps of 500 µs (within 0.1 % of the RK4 reference, see
     /// `tests/test_integrate.py`).
     fn default() -> Self {
         Self { scheme: Scheme::Split, control_period_s: 1e-3, substeps: 2 }

@@ -118,6 +118,13 @@ impl CarState {
         }
     }
 
+    /// True when every field is finite and below `limit` in magnitude (m or m/s): a state
+    /// beyond any physical range is treated as diverged.
+    pub fn is_bounded(&self, limit: f64) -> bool {
+        let ok = |x: f64| x.is_finite() && libm::fabs(x) < limit;
+        ok(self.body_pos_m) && ok(self.body_vel_mps) && ok(self.wheel_pos_m) && ok(self.wheel_vel_mps)
+    }
+
     /// True when every field is finite.
     pub fn is_finite(&self) -> bool {
         self.body_pos_m.is_finite()

@@ -103,7 +103,8 @@ pub struct IsoRoadParams {
 impl IsoRoadParams {
     /// Checks the speed and sample period.
     pub fn new(class: RoadClass, speed_mps: f64, sample_period_s: f64) -> Result<Self, ParamError> {
-        in_range("speed_mps", speed_mps, f64::MIN_POSITIVE, MAX_SPEED_MPS)?;
+        positive("speed_mps", speed_mps)?;
+        in_range("speed_mps", speed_mps, 0.0, MAX_SPEED_MPS)?;
         positive("sample_period_s", sample_period_s)?;
         Ok(Self { class, speed_mps, sample_period_s })
     }

@@ -7,6 +7,9 @@ use crate::metrics::RideMetrics;
 use crate::quarter_car::{CarState, Outputs, QuarterCarParams};
 use crate::road::RoadProfile;
 
+/// Magnitude of a position (m) or velocity (m/s) beyond which a run counts as diverged.
+pub const DIVERGENCE_LIMIT: f64 = 1e3;
+
 /// What happened in one control period.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StepRecord {
@@ -111,9 +114,9 @@ impl<D: Damper, C: Controller, R: RoadProfile> Simulation<D, C, R> {
         self.is_finite()
     }
 
-    /// True while every state is finite.
+    /// True while every state is finite and within [`DIVERGENCE_LIMIT`] (m, m/s).
     pub fn is_finite(&self) -> bool {
-        self.state.is_finite() && self.damper.internal_state().is_finite()
+        self.state.is_bounded(DIVERGENCE_LIMIT) && self.damper.internal_state().is_finite()
     }
 
     /// Car state.

@@ -28,7 +28,7 @@ fn env_reproduces_golden_trajectory() {
         ..EnvParams::default_for(MrDamperParams::default()).unwrap()
     };
     let mut env = QuarterCarEnv::new(params, seed, index).unwrap();
-    env.reset(Some(seed));
+    env.reset(Some(seed)).unwrap();
     let mut rows = 0;
     for line in GOLDEN.lines().skip(2) {
         let cells: Vec<&str> = line.split(',').collect();
@@ -47,7 +47,7 @@ fn env_reproduces_golden_trajectory() {
         assert_eq!(r.truncated, cells[11] == "1", "row {k} truncated");
         assert_eq!(r.current_a.to_bits(), f(12).to_bits(), "row {k} current");
         if r.truncated {
-            env.reset(None);
+            env.reset(None).unwrap();
         }
         rows += 1;
     }

@@ -43,7 +43,7 @@ fn integer(sec: &Bound<'_, PyDict>, name: &str, key: &str) -> PyResult<i64> {
     if item.is_instance_of::<PyBool>() || !item.is_instance_of::<PyInt>() {
         return Err(value_error(format!("[{name}] {key}: expected an integer, got {}", item.get_type().name()?)));
     }
-    item.extract::<i64>()
+    item.extract::<i64>().map_err(|_| value_error(format!("[{name}] {key}: integer out of range")))
 }
 
 fn number_list(sec: &Bound<'_, PyDict>, name: &str, key: &str) -> PyResult<Vec<f64>> {
@@ -132,7 +132,7 @@ pub fn parse(config: &Bound<'_, PyDict>) -> PyResult<Config> {
     }
     .validate()
     .map_err(|e| param_error("sim", e))?;
-    let warmup_s = mrd_core::error::non_negative("warmup_s", number(&sim, "sim", "warmup_s")?)
+    let warmup_s = mrd_core::error::in_range("warmup_s", number(&sim, "sim", "warmup_s")?, 0.0, 3600.0)
         .map_err(|e| param_error("sim", e))?;
 
     let r = section(config, "road")?;
@@ -159,12 +159,15 @@ pub fn parse(config: &Bound<'_, PyDict>) -> PyResult<Config> {
     Ok(Config { car: carp, passive_damping_nspm, damper, road, integrator, warmup_s, gains, constant_current_a })
 }
 
-/// Whole control periods in `seconds`, for `[section] key`.
-fn periods(seconds: f64, period_s: f64, section: &str, key: &'static str) -> PyResult<u32> {
-    let s = mrd_core::error::non_negative(key, seconds).map_err(|e| param_error(section, e))?;
+/// Whole control periods in `seconds` (within `0 ..= max_s`, and a multiple of the control
+/// period, so nothing is silently rounded), for `[section] key`.
+fn periods(seconds: f64, period_s: f64, max_s: f64, section: &str, key: &'static str) -> PyResult<u32> {
+    let s = mrd_core::error::in_range(key, seconds, 0.0, max_s).map_err(|e| param_error(section, e))?;
     let n = (s / period_s).round();
-    if n > u32::MAX as f64 {
-        return Err(value_error(format!("[{section}] {key}: too long ({s} s)")));
+    if (n * period_s - s).abs() > 1e-9 * period_s.max(s) {
+        return Err(value_error(format!(
+            "[{section}] {key}: {s} s is not a whole number of control periods ({period_s} s)"
+        )));
     }
     Ok(n as u32)
 }
@@ -175,12 +178,15 @@ pub fn parse_env(config: &Bound<'_, PyDict>) -> PyResult<EnvParams> {
     let base = parse(config)?;
     let e = section(config, "env")?;
     let period = base.integrator.control_period_s;
-    let episode_steps = periods(number(&e, "env", "episode_duration_s")?, period, "env", "episode_duration_s")?;
-    let warmup_steps = periods(number(&e, "env", "warmup_s")?, period, "env", "warmup_s")?;
+    let episode_steps = periods(number(&e, "env", "episode_duration_s")?, period, 3600.0, "env", "episode_duration_s")?;
+    let warmup_steps = periods(number(&e, "env", "warmup_s")?, period, 600.0, "env", "warmup_s")?;
     let classes_text = string(&e, "env", "road_classes")?;
     let mut classes = Vec::new();
     for c in classes_text.chars().filter(|c| !matches!(c, ',' | ' ')) {
         classes.push(road_class(&c.to_string(), "[env] road_classes")?);
+    }
+    if classes.is_empty() {
+        return Err(value_error("[env] road_classes: must name at least one ISO 8608 class (A-H)"));
     }
     let road_classes = RoadClassSet::new(&classes).map_err(|e| param_error("env", e))?;
     let levels = CurrentLevels::new(&number_list(&e, "env", "current_levels_a")?, base.damper.max_current_a)
@@ -212,6 +218,12 @@ pub fn parse_env(config: &Bound<'_, PyDict>) -> PyResult<EnvParams> {
     };
     // Car, damper, road and reward were validated above; what is left belongs to [env].
     params.validate().map_err(|err| param_error("env", err))
+}
+
+/// Checks every section of `config` (structure, types and values) without running anything.
+#[pyfunction]
+pub fn validate_config(config: &Bound<'_, PyDict>) -> PyResult<()> {
+    parse_env(config).map(|_| ())
 }
 
 /// The defaults of every section, from the core's `Default` impls: the only copy.

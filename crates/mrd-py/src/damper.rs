@@ -48,6 +48,12 @@ pub fn damper_force<'py>(
         }
         out
     });
+    if let Some(k) = forces.iter().position(|f| !f.is_finite()) {
+        return Err(crate::errors::diverged(
+            &format!("damper_force: force at sample {k} (velocity too large?)"),
+            k as f64 * sample_period_s,
+        ));
+    }
     Ok(PyArray1::from_vec(py, forces))
 }
 

@@ -4,8 +4,8 @@
 use crate::config::parse_env;
 use crate::errors::{param_error, value_error};
 use mrd_core::env::{
-    step_batch, BatchOutput, EnvError, EnvParams, EpisodeSetup, EpisodeSummary, QuarterCarEnv, OBSERVATION_LIMIT,
-    OBSERVATION_SCALE, OBSERVATION_SIZE, REWARD_TERMS,
+    step_batch, BatchOutput, EnvBuildError, EnvError, EnvParams, EpisodeSetup, EpisodeSummary, QuarterCarEnv,
+    OBSERVATION_LIMIT, OBSERVATION_SCALE, OBSERVATION_SIZE, REWARD_TERMS,
 };
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::PyRuntimeError;
@@ -23,6 +23,13 @@ pub const REWARD_TERM_NAMES: [&str; REWARD_TERMS] =
 
 fn diverged(e: EnvError) -> PyErr {
     PyRuntimeError::new_err(e.to_string())
+}
+
+fn build_error(e: EnvBuildError) -> PyErr {
+    match e {
+        EnvBuildError::Param(p) => param_error("env", p),
+        EnvBuildError::Diverged(d) => diverged(d),
+    }
 }
 
 fn setup_dict<'py>(py: Python<'py>, s: &EpisodeSetup) -> PyResult<Bound<'py, PyDict>> {
@@ -108,13 +115,13 @@ impl Env {
     #[pyo3(signature = (config, seed = 0, index = 0))]
     fn new(config: &Bound<'_, PyDict>, seed: u64, index: u64) -> PyResult<Self> {
         let params = parse_env(config)?;
-        Ok(Self { env: QuarterCarEnv::new(params, seed, index).map_err(|e| param_error("env", e))? })
+        Ok(Self { env: QuarterCarEnv::new(params, seed, index).map_err(build_error)? })
     }
 
     /// Starts an episode; returns its first observation.
     #[pyo3(signature = (seed = None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> Bound<'py, PyArray1<f32>> {
-        PyArray1::from_slice(py, &self.env.reset(seed))
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        Ok(PyArray1::from_slice(py, &self.env.reset(seed).map_err(diverged)?))
     }
 
     /// `(observation, reward, terminated, truncated, terms, current_a)`.
@@ -211,7 +218,7 @@ impl EnvBatch {
         let envs = (0..num_envs)
             .map(|i| QuarterCarEnv::new(params, seed, i as u64))
             .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| param_error("env", e))?;
+            .map_err(build_error)?;
         let available = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
         let num_threads = num_threads.unwrap_or(available.min(2));
         if num_threads == 0 || num_threads > 256 {
@@ -261,9 +268,11 @@ impl EnvBatch {
         let envs = &mut self.envs;
         py.detach(|| {
             for (row, env) in s.chunks_exact_mut(OBSERVATION_SIZE).zip(envs.iter_mut()) {
-                row.copy_from_slice(&env.reset(seed));
+                row.copy_from_slice(&env.reset(seed)?);
             }
-        });
+            Ok(())
+        })
+        .map_err(diverged)?;
         self.summaries.iter_mut().for_each(|x| *x = None);
         Ok(())
     }

@@ -17,5 +17,7 @@ pub fn value_error(msg: impl Into<String>) -> PyErr {
 
 /// The simulation left the finite range: reported, never returned as NaN.
 pub fn diverged(what: &str, time_s: f64) -> PyErr {
-    PyRuntimeError::new_err(format!("{what}: the state became non-finite at t = {time_s:.6} s"))
+    PyRuntimeError::new_err(format!(
+        "{what}: the state diverged (non-finite, or beyond 1e3 m or m/s) at t = {time_s:.6} s"
+    ))
 }

@@ -23,6 +23,11 @@ pub fn road_profile<'py>(
         return Err(value_error(format!("duration_s: must be finite, >= 0 and at most 1e9 samples, got {duration_s}")));
     }
     let n = (duration_s / sample_period_s).round() as usize + 1;
+    if n < 2 {
+        return Err(value_error(format!(
+            "duration_s: {duration_s} s is shorter than one sample period ({sample_period_s} s)"
+        )));
+    }
     let samples = py.detach(|| {
         let mut road = IsoRoad::seeded(params, seed);
         (0..n).map(|_| road.next_m()).collect::<Vec<f64>>()

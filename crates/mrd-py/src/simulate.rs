@@ -181,11 +181,15 @@ fn run_named(
     })
 }
 
-fn steps_for(duration_s: f64, period_s: f64, what: &str) -> PyResult<u64> {
+fn steps_for(duration_s: f64, period_s: f64, what: &str, min_steps: u64) -> PyResult<u64> {
     if !(0.0..=1e7).contains(&duration_s) {
         return Err(value_error(format!("{what}: must be a finite number of seconds in 0..=1e7, got {duration_s}")));
     }
-    Ok((duration_s / period_s).round() as u64)
+    let steps = (duration_s / period_s).round() as u64;
+    if steps < min_steps {
+        return Err(value_error(format!("{what}: {duration_s} s is shorter than one control period ({period_s} s)")));
+    }
+    Ok(steps)
 }
 
 /// Metrics of a run as a dict.
@@ -219,14 +223,23 @@ pub fn simulate<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let cfg = parse(config)?;
     let period = cfg.integrator.control_period_s;
-    let warmup_steps = steps_for(cfg.warmup_s, period, "[sim] warmup_s")?;
-    let steps = steps_for(duration_s, period, "duration_s")?;
+    let warmup_steps = steps_for(cfg.warmup_s, period, "[sim] warmup_s", 0)?;
+    let steps = steps_for(duration_s, period, "duration_s", 1)?;
     let samples: Option<Vec<f64>> = match &road_samples_m {
         Some(a) => {
             Some(a.as_slice().map_err(|_| value_error("road_samples_m: must be a contiguous float64 array"))?.to_vec())
         }
         None => None,
     };
+    if let Some(s) = &samples {
+        let needed = warmup_steps + steps + 1;
+        if (s.len() as u64) < needed {
+            return Err(value_error(format!(
+                "road_samples_m: {} samples cover less than warm-up + duration ({needed} samples at {period} s)",
+                s.len()
+            )));
+        }
+    }
     let controller = controller.to_owned();
     let mut history = record.then(History::default);
     let outcome = py.detach(|| -> PyResult<Result<RideMetrics, f64>> {
