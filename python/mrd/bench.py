@@ -204,22 +204,24 @@ def bench_identify(
     seeds on ``data``, and MRFO's relative fitness on the ``second`` data set."""
     import statistics
 
+    from tqdm import tqdm
+
     from mrd.identify import identify, read_rig_csv
 
     tests = read_rig_csv(data)
     runs: dict[str, list[dict[str, Any]]] = {"mrfo": [], "de": []}
-    for seed in range(1, seeds + 1):
-        for algorithm in ("mrfo", "de"):
-            r = identify(tests, algorithm, budget, seed, population)
-            runs[algorithm].append(
-                {
-                    "seed": seed,
-                    "fitness_kn": r.fitness_kn,
-                    "relative_fitness": r.relative_fitness,
-                    "evaluations": r.evaluations,
-                    "seconds": r.seconds,
-                }
-            )
+    jobs = [(seed, algorithm) for seed in range(1, seeds + 1) for algorithm in ("mrfo", "de")]
+    for seed, algorithm in tqdm(jobs, desc="identification runs", unit="run"):
+        r = identify(tests, algorithm, budget, seed, population)
+        runs[algorithm].append(
+            {
+                "seed": seed,
+                "fitness_kn": r.fitness_kn,
+                "relative_fitness": r.relative_fitness,
+                "evaluations": r.evaluations,
+                "seconds": r.seconds,
+            }
+        )
     median = {a: statistics.median(x["fitness_kn"] for x in v) for a, v in runs.items()}
     out: dict[str, Any] = {
         "benchmark": "identify",
