@@ -232,6 +232,26 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_tune_skyhook(args: argparse.Namespace) -> int:
+    from mrd.tuning import tune_skyhook
+
+    tuning = tune_skyhook(
+        args.roads, tuple(args.seeds), args.duration, config=load_config(args.config), progress=not args.json
+    )
+    if args.plot is not None:
+        from mrd.plotting import plot_skyhook_tuning
+
+        plot_skyhook_tuning(tuning, args.plot)
+    if args.json:
+        print(json.dumps(tuning.to_json(), indent=2))
+    else:
+        for law, gain in tuning.best_gain_nspm.items():
+            k = tuning.gains_nspm.index(gain)
+            rel = ", ".join(f"{r}: {100 * (v[k] - 1):+.1f} %" for r, v in tuning.relative[law].items())
+            print(f"{law:<14} best c_sky = {gain:g} N s/m  (body acc. vs passive {rel})")
+    return 0
+
+
 def cmd_rig_data(args: argparse.Namespace) -> int:
     from mrd.rigdata import SECOND, SHIPPED, generate
 
@@ -386,6 +406,15 @@ def build_parser() -> argparse.ArgumentParser:
     idp.add_argument("--json", action="store_true")
     idp.add_argument("--quiet", action="store_true", help="no progress bar")
     idp.set_defaults(func=cmd_identify)
+
+    ts = sub.add_parser("tune-skyhook", help="sweep the Skyhook gain c_sky and report the best one per law")
+    ts.add_argument("--roads", default="CD", help="ISO 8608 classes to tune on (default CD)")
+    ts.add_argument("--seeds", type=_int_list, default=[1, 2], help="comma-separated road seeds")
+    ts.add_argument("--duration", type=_positive_float, default=60.0, help="seconds per run")
+    ts.add_argument("--config", default=None)
+    ts.add_argument("--plot", default=None, metavar="FILE.png")
+    ts.add_argument("--json", action="store_true")
+    ts.set_defaults(func=cmd_tune_skyhook)
 
     rd = sub.add_parser("rig-data", help="regenerate the synthetic rig data set (see data/README.md)")
     rd.add_argument("--damper", choices=["shipped", "second"], default="shipped", help="which true damper")

@@ -187,3 +187,22 @@ def plot_identification(tests: Sequence[object], config: dict[str, dict[str, obj
     a1.legend(title="model (lines) vs measured (dots)", fontsize=8)
     fig.suptitle(f"Identified MR damper model vs rig data, ±{a_max * 1e3:.0f} mm at {f_show:.2g} Hz")
     _save(fig, path)
+
+
+def plot_skyhook_tuning(tuning: object, path: str | Path) -> None:
+    """Body-acceleration RMS over passive against c_sky, per law and road."""
+    from mrd.tuning import SkyhookTuning
+
+    assert isinstance(tuning, SkyhookTuning)
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for law, per_road in tuning.relative.items():
+        for road, values in per_road.items():
+            ax.semilogx(tuning.gains_nspm, values, "o-", ms=3, label=f"{law}, class {road}")
+        ax.axvline(tuning.best_gain_nspm[law], color="k", lw=0.6, ls=":")
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_xlabel("c_sky [N s/m]")
+    ax.set_ylabel("RMS body acc. / passive")
+    ax.set_title("Skyhook gain sweep (dotted: chosen gains)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    _save(fig, path)

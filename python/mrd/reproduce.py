@@ -12,8 +12,9 @@ from tqdm import tqdm
 
 from mrd.config import Config, default_config
 from mrd.io import atomic_write_text
-from mrd.plotting import plot_comparison, plot_histories
+from mrd.plotting import plot_comparison, plot_histories, plot_skyhook_tuning
 from mrd.simulate import CONTROLLERS, RMS_METRICS, SimulationResult, simulate
+from mrd.tuning import tune_skyhook
 
 #: Controllers in the comparison (``constant`` is a user tool, not a baseline).
 BASELINES = [c for c in CONTROLLERS if c != "constant"]
@@ -26,14 +27,20 @@ def compare(
     config: Config | None = None,
     controllers: list[str] | None = None,
     progress: bool = True,
+    skyhook_gains_nspm: dict[str, float] | None = None,
 ) -> dict[str, dict[str, SimulationResult]]:
-    """Every baseline on every road, all on the same road realisation per class (same seed)."""
+    """Every baseline on every road, all on the same road realisation per class (same seed).
+    ``skyhook_gains_nspm`` gives a tuned ``c_sky`` per Skyhook law."""
     cfg = default_config() if config is None else config
     names = BASELINES if controllers is None else controllers
     jobs = [(r, c) for r in roads for c in names]
     out: dict[str, dict[str, SimulationResult]] = {r: {} for r in roads}
     for road, ctrl in tqdm(jobs, desc="simulating", unit="run", disable=not progress):
-        out[road][ctrl] = simulate(ctrl, road_class=road, duration_s=duration_s, seed=seed, config=cfg, record=True)
+        c = cfg
+        if skyhook_gains_nspm and ctrl in skyhook_gains_nspm:
+            c = {k: dict(v) for k, v in cfg.items()}
+            c["control"]["skyhook_nspm"] = skyhook_gains_nspm[ctrl]
+        out[road][ctrl] = simulate(ctrl, road_class=road, duration_s=duration_s, seed=seed, config=c, record=True)
     return out
 
 
@@ -87,7 +94,17 @@ def reproduce(
     out = Path(out_dir)
     cfg = default_config()
     ident = _identification(out, cfg, progress)
-    runs = compare("BCD", duration_s=duration_s, seed=seed, config=cfg, progress=progress)
+    # Tune on other road realisations than the comparison's (seeds offset by 100).
+    tuning = tune_skyhook("CD", seeds=(seed + 100, seed + 101), config=cfg, progress=progress)
+    plot_skyhook_tuning(tuning, out / "skyhook_tuning.png")
+    runs = compare(
+        "BCD",
+        duration_s=duration_s,
+        seed=seed,
+        config=cfg,
+        progress=progress,
+        skyhook_gains_nspm=tuning.best_gain_nspm,
+    )
     table = metrics_table(runs)
     plot_comparison(table, out / "baselines_vs_passive.png")
     for road in runs:
@@ -95,6 +112,7 @@ def reproduce(
         plot_histories(shown, out / f"histories_{road}.png", window_s=3.0)
     results = {
         "identification": ident,
+        "skyhook_tuning": tuning.to_json(),
         "baselines": {
             "duration_s": duration_s,
             "seed": seed,
@@ -120,6 +138,11 @@ def reproduce(
             "![identified model vs rig data](identification.png)",
             "",
             "## Baselines",
+            "",
+            "Skyhook gains were tuned first by a c_sky sweep on other road realisations (classes C and D):",
+            ", ".join(f"`{law}` c_sky = {g:g} N·s/m" for law, g in tuning.best_gain_nspm.items()) + ".",
+            "",
+            "![Skyhook gain sweep](skyhook_tuning.png)",
             "",
             f"Each controller runs {duration_s:g} s (after {cfg['sim']['warmup_s']:g} s of warm-up) on the same",
             f"seeded ISO 8608 road realisation per class (seed {seed}) at {cfg['road']['speed_mps']:g} m/s,",
