@@ -14,6 +14,8 @@ def test_reproduce_writes_report_results_and_figures(tmp_path) -> None:
     ident = on_disk["identification"]
     assert ident["equals_default_damper"] is True
     assert ident["relative_fitness"] <= 0.04
+    assert set(on_disk["skyhook_tuning"]["best_gain_nspm"]) == {"skyhook", "skyhook-ideal"}
+    assert "skyhook_tuning.png" in (tmp_path / "report.md").read_text()
     roads = on_disk["baselines"]["roads"]
     assert set(roads) == {"B", "C", "D"}
     assert all(set(per) == set(BASELINES) for per in roads.values())
