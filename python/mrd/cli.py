@@ -252,6 +252,28 @@ def cmd_tune_skyhook(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    from mrd.train import load_train_config, train
+
+    if args.resume is not None:
+        out = args.resume
+        tc, env_cfg = load_train_config(f"{out}/config.toml", timesteps=args.timesteps)
+    else:
+        if args.out is None:
+            raise ConfigError("train: give --out DIR (or --resume DIR)")
+        out = args.out
+        tc, env_cfg = load_train_config(
+            args.config, agent=args.agent, timesteps=args.timesteps, seed=args.seed, num_envs=args.num_envs
+        )
+    try:
+        model = train(out, tc, env_cfg, resume=args.resume is not None, progress=not args.quiet)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: checkpoint saved in {out}/checkpoint.zip; continue with `mrd train --resume {out}`")
+        return 130
+    print(f"wrote {model}, {out}/config.toml, {out}/episodes.csv, {out}/training_curve.png, {out}/tb/")
+    return 0
+
+
 def cmd_rig_data(args: argparse.Namespace) -> int:
     from mrd.rigdata import SECOND, SHIPPED, generate
 
@@ -406,6 +428,24 @@ def build_parser() -> argparse.ArgumentParser:
     idp.add_argument("--json", action="store_true")
     idp.add_argument("--quiet", action="store_true", help="no progress bar")
     idp.set_defaults(func=cmd_identify)
+
+    tr = sub.add_parser(
+        "train",
+        help="train a PPO agent (A: nominal plant, B: +-20 % randomisation) on the Rust vector env",
+        formatter_class=_FORMATTER,
+        description="stable-baselines3 PPO with the paper's settings (see `python -m pydoc mrd.train.TrainConfig`).\n"
+        "Writes DIR/model.zip, checkpoint.zip, config.toml, episodes.csv, training_curve.png and tb/\n"
+        "(TensorBoard). Ctrl-C leaves a usable checkpoint; --resume DIR continues it.",
+    )
+    tr.add_argument("--agent", choices=["A", "B"], default=None, help="agent (default A)")
+    tr.add_argument("--timesteps", type=_positive_int, default=None, help="total env steps (default 200000)")
+    tr.add_argument("--seed", type=_seed, default=None)
+    tr.add_argument("--num-envs", type=_positive_int, default=None, help="envs per batch (default 16)")
+    tr.add_argument("--out", default=None, metavar="DIR")
+    tr.add_argument("--config", default=None, help="TOML with [train] and physics sections")
+    tr.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR from its checkpoint")
+    tr.add_argument("--quiet", action="store_true", help="no progress bar")
+    tr.set_defaults(func=cmd_train)
 
     ts = sub.add_parser("tune-skyhook", help="sweep the Skyhook gain c_sky and report the best one per law")
     ts.add_argument("--roads", default="CD", help="ISO 8608 classes to tune on (default CD)")

@@ -1,0 +1,260 @@
+"""PPO training of the current-choosing agent (``mrd train``), MODEL.md §4 and §7.
+
+Agent A trains on the nominal plant, Agent B with m_s, m_u, k_s, k_t drawn within ±20 % per
+episode. stable-baselines3 PPO runs on the Rust vector env with the paper's settings:
+separate actor and critic 4 → 64 → 64 → 64 (ReLU), softmax over the current levels, Adam
+5e-4, gradient clipping 1, clip 0.2, gamma 0.99, GAE lambda 0.95, minibatch 256.
+
+Status: training, checkpoints, ``--resume`` and the outputs work; a resumed run continues from
+the last checkpoint but is not yet bit-identical to an uninterrupted one (the Rust env state is
+not checkpointed), and evaluation against the baselines is still to come.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mrd.config import Config, ConfigError, default_config, merge, to_toml, validate
+from mrd.io import atomic_open, atomic_save, atomic_write_text
+
+#: Parameter randomisation of each agent (MODEL.md §4).
+AGENT_RANDOMIZATION = {"A": 0.0, "B": 0.2}
+
+
+@dataclass
+class TrainConfig:
+    """PPO settings. Fields marked (paper) come from the paper; the others are chosen."""
+
+    agent: str = "A"
+    """Which agent: "A" (nominal plant) or "B" (±20 % randomisation)."""
+    timesteps: int = 200_000
+    """Environment steps to train for (chosen; one step is one 1 ms control period)."""
+    seed: int = 1
+    """Seed of the env batch and of torch/NumPy."""
+    num_envs: int = 16
+    """Envs stepped together in Rust (chosen)."""
+    n_steps: int = 512
+    """Rollout length per env between updates (chosen): 16 x 512 = 8192 steps per update."""
+    batch_size: int = 256
+    """Minibatch size (paper)."""
+    n_epochs: int = 5
+    """Passes over each rollout (chosen)."""
+    learning_rate: float = 5e-4
+    """Adam learning rate of actor and critic (paper)."""
+    gamma: float = 0.99
+    """Discount (paper)."""
+    gae_lambda: float = 0.95
+    """GAE λ (paper)."""
+    clip_range: float = 0.2
+    """PPO clip (paper)."""
+    ent_coef: float = 0.01
+    """Entropy weight (chosen: the MATLAB toolbox default the paper's layer names suggest)."""
+    vf_coef: float = 0.5
+    """Value-loss weight (chosen, SB3 default)."""
+    max_grad_norm: float = 1.0
+    """Gradient clipping (paper)."""
+    hidden_sizes: list[int] = field(default_factory=lambda: [64, 64, 64])
+    """Hidden layers of both the actor and the (separate) critic (paper)."""
+    torch_threads: int = 1
+    """Torch threads: one, so the Rust env keeps the second core of the 2-core machine."""
+    checkpoint_every: int = 50_000
+    """Steps between atomic checkpoints."""
+
+    def validate(self) -> TrainConfig:
+        if self.agent not in AGENT_RANDOMIZATION:
+            raise ConfigError(f"[train] agent: expected 'A' or 'B', got {self.agent!r}")
+        for name in ("timesteps", "num_envs", "n_steps", "batch_size", "n_epochs", "torch_threads", "checkpoint_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"[train] {name}: expected a positive integer, got {v!r}")
+        for name in ("learning_rate", "gamma", "gae_lambda", "clip_range", "max_grad_norm"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and 0 < v and np.isfinite(v)):
+                raise ConfigError(f"[train] {name}: expected a positive number, got {v!r}")
+        if not (self.gamma <= 1 and self.gae_lambda <= 1):
+            raise ConfigError("[train] gamma and gae_lambda must be <= 1")
+        if not self.hidden_sizes or any(not isinstance(h, int) or h < 1 for h in self.hidden_sizes):
+            raise ConfigError(f"[train] hidden_sizes: expected positive integers, got {self.hidden_sizes!r}")
+        return self
+
+
+def load_train_config(path: str | Path | None, **overrides: Any) -> tuple[TrainConfig, Config]:
+    """A run's settings: ``[train]`` plus every physics section, from a TOML file (or the
+    defaults) with keyword overrides of ``[train]`` keys."""
+    env_cfg = default_config()
+    train_fields = {f.name for f in dataclasses.fields(TrainConfig)}
+    values: dict[str, Any] = {}
+    if path is not None:
+        try:
+            data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+        except OSError as e:
+            raise ConfigError(f"{path}: cannot read: {e.strerror}") from e
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+            raise ConfigError(f"{path}: invalid TOML: {e}") from e
+        train = data.pop("train", {})
+        unknown = set(train) - train_fields
+        if unknown:
+            raise ConfigError(f"{path}: [train] unknown key(s) {', '.join(sorted(unknown))}")
+        values.update(train)
+        env_cfg = merge(env_cfg, data, str(path))
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    tc = TrainConfig(**values).validate()
+    env_cfg["env"]["randomization"] = AGENT_RANDOMIZATION[tc.agent]
+    validate(env_cfg, str(path or "config"))
+    return tc, env_cfg
+
+
+def run_toml(tc: TrainConfig, env_cfg: Config) -> str:
+    """``config.toml`` of a run: ``[train]`` and every physics section."""
+    lines = ["[train]"]
+    for f in dataclasses.fields(tc):
+        v = getattr(tc, f.name)
+        lines.append(f"{f.name} = {v!r}" if not isinstance(v, str) else f'{f.name} = "{v}"')
+    return "\n".join(lines) + "\n\n" + to_toml(env_cfg)
+
+
+def _episode_rows_to_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    keys = [
+        "episode",
+        "timesteps",
+        "return",
+        "length",
+        "rms_body_acc_mps2",
+        "rms_suspension_deflection_m",
+        "rms_dynamic_tire_load_n",
+        "mean_current_a",
+    ]
+    with atomic_open(path) as f:
+        w = csv.DictWriter(f, fieldnames=keys, lineterminator="\n", extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+
+
+def plot_training_curve(rows: list[dict[str, Any]], path: Path, agent: str) -> None:
+    """Paper Figure 7: episode return against episodes, with a moving average."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    if rows:
+        ret = np.array([r["return"] for r in rows])
+        ax.plot(np.arange(1, ret.size + 1), ret, lw=0.6, alpha=0.5, label="episode return")
+        k = max(1, min(50, ret.size // 5))
+        ax.plot(np.arange(k, ret.size + 1), np.convolve(ret, np.ones(k) / k, "valid"), lw=1.5, label=f"mean of {k}")
+        ax.legend()
+    ax.set_xlabel("episode")
+    ax.set_ylabel("return")
+    ax.set_title(f"PPO training, agent {agent}")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=120))
+    plt.close(fig)
+
+
+def train(out_dir: str | Path, tc: TrainConfig, env_cfg: Config, resume: bool = False, progress: bool = True) -> Path:
+    """Train and write ``model.zip``, ``checkpoint.zip``, ``config.toml``, ``tb/``,
+    ``episodes.csv`` and ``training_curve.png`` into ``out_dir``; returns the model path.
+    A ``KeyboardInterrupt`` writes a checkpoint before it propagates."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from tqdm import tqdm
+
+    from mrd.sb3 import RustVecEnv
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(tc.torch_threads)
+    env = RustVecEnv(tc.num_envs, config=env_cfg, seed=tc.seed)
+    checkpoint = out / "checkpoint.zip"
+    rows: list[dict[str, Any]] = []
+    if resume:
+        if not checkpoint.exists():
+            raise ConfigError(f"{checkpoint}: no checkpoint to resume from")
+        model = PPO.load(checkpoint, env=env, device="cpu")
+        if (out / "episodes.csv").exists():
+            with (out / "episodes.csv").open() as f:
+                rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+    else:
+        atomic_write_text(out / "config.toml", run_toml(tc, env_cfg))
+        model = PPO(
+            "MlpPolicy",
+            env,
+            learning_rate=tc.learning_rate,
+            n_steps=tc.n_steps,
+            batch_size=tc.batch_size,
+            n_epochs=tc.n_epochs,
+            gamma=tc.gamma,
+            gae_lambda=tc.gae_lambda,
+            clip_range=tc.clip_range,
+            ent_coef=tc.ent_coef,
+            vf_coef=tc.vf_coef,
+            max_grad_norm=tc.max_grad_norm,
+            policy_kwargs={
+                "net_arch": {"pi": list(tc.hidden_sizes), "vf": list(tc.hidden_sizes)},
+                "activation_fn": torch.nn.ReLU,
+            },
+            tensorboard_log=str(out / "tb"),
+            seed=tc.seed,
+            device="cpu",
+            verbose=0,
+        )
+
+    def save_checkpoint() -> None:
+        atomic_save(checkpoint, lambda tmp: model.save(tmp))
+        _episode_rows_to_csv(out / "episodes.csv", rows)
+
+    class Progress(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.bar = tqdm(total=tc.timesteps, initial=model.num_timesteps, unit="step", disable=not progress)
+            self.last_saved = model.num_timesteps
+
+        def _on_step(self) -> bool:
+            for info in self.locals.get("infos", []):
+                summary = info.get("episode_summary")
+                if summary is not None:
+                    row = {
+                        k: summary[k]
+                        for k in (
+                            "return",
+                            "length",
+                            "rms_body_acc_mps2",
+                            "rms_suspension_deflection_m",
+                            "rms_dynamic_tire_load_n",
+                            "mean_current_a",
+                        )
+                    }
+                    rows.append({"episode": len(rows) + 1, "timesteps": self.num_timesteps, **row})
+            self.bar.n = self.num_timesteps
+            if rows:
+                self.bar.set_postfix(reward=f"{np.mean([r['return'] for r in rows[-10:]]):.0f}", refresh=False)
+            self.bar.refresh()
+            if self.num_timesteps - self.last_saved >= tc.checkpoint_every:
+                save_checkpoint()
+                self.last_saved = self.num_timesteps
+            return True
+
+    callback = Progress()
+    try:
+        model.learn(
+            total_timesteps=max(0, tc.timesteps - model.num_timesteps),
+            callback=callback,
+            reset_num_timesteps=not resume,
+            tb_log_name=f"agent_{tc.agent}",
+        )
+    except KeyboardInterrupt:
+        save_checkpoint()
+        callback.bar.close()
+        raise
+    callback.bar.close()
+    save_checkpoint()
+    atomic_save(out / "model.zip", lambda tmp: model.save(tmp))
+    plot_training_curve(rows, out / "training_curve.png", tc.agent)
+    return out / "model.zip"
