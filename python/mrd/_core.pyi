@@ -7,6 +7,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "ClosedLoop",
     "Env",
     "EnvBatch",
     "__version__",
@@ -126,6 +127,24 @@ def spencer_sinusoid(
     step_s: float = 1e-6,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """``(t_s, x_m, v_mps, force_n)`` of the full Spencer model under a sinusoid."""
+
+@final
+class ClosedLoop:
+    """Closed-loop runs whose current is chosen from outside each control period."""
+
+    def __new__(cls, config: dict[str, dict[str, Any]], road_classes: list[str], seeds: list[int]) -> ClosedLoop: ...
+    def observations(self) -> npt.NDArray[np.float32]:
+        """``(K, 4)`` scaled observations now."""
+    def step(self, actions: npt.NDArray[np.int64]) -> None:
+        """One control period of every run."""
+    def metrics(self) -> list[dict[str, float]]:
+        """Metrics of every run so far."""
+    def currents_a(self) -> list[float]:
+        """Effective current of every run, A."""
+    @property
+    def recorded_steps(self) -> int: ...
+    @property
+    def warmup_steps(self) -> int: ...
 
 @final
 class Env:

@@ -1,6 +1,7 @@
 //! `mrd._core`: thin PyO3 bindings of `mrd-core`. No physics lives here; every function
 //! converts arguments, calls the core with the GIL released, and converts results back.
 
+mod closed_loop;
 mod config;
 mod damper;
 mod env;
@@ -22,6 +23,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(road::iso_psd_m3, m)?)?;
     m.add_function(wrap_pyfunction!(damper::damper_force, m)?)?;
     m.add_function(wrap_pyfunction!(damper::damper_summary, m)?)?;
+    m.add_class::<closed_loop::ClosedLoop>()?;
     m.add_class::<env::Env>()?;
     m.add_class::<env::EnvBatch>()?;
     m.add_function(wrap_pyfunction!(env::observation_scale, m)?)?;

@@ -193,7 +193,7 @@ fn steps_for(duration_s: f64, period_s: f64, what: &str, min_steps: u64) -> PyRe
 }
 
 /// Metrics of a run as a dict.
-fn metrics_dict<'py>(py: Python<'py>, m: &RideMetrics) -> PyResult<Bound<'py, PyDict>> {
+pub fn metrics_dict<'py>(py: Python<'py>, m: &RideMetrics) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("rms_body_acc_mps2", m.body_acc_mps2.rms())?;
     d.set_item("rms_suspension_deflection_m", m.suspension_deflection_m.rms())?;
