@@ -24,7 +24,7 @@ import numpy.typing as npt
 
 from mrd import _core
 from mrd.config import Config, ConfigError, default_config
-from mrd.io import atomic_write_text
+from mrd.io import atomic_write_text, read_text
 
 #: Names of the identified vector θ, in order.
 PARAMETER_NAMES: tuple[str, ...] = tuple(_core.identified_parameter_names())
@@ -88,61 +88,52 @@ class IdentificationResult:
 def read_rig_csv(path: str | Path) -> list[RigTest]:
     """Parse a rig file; every problem is reported with the file, line and column."""
     path = Path(path)
-    try:
-        f = path.open(newline="", encoding="utf-8")
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read rig data: {e.strerror}") from e
-    with f:
-        try:
-            lines = f.read().splitlines()
-        except UnicodeDecodeError as e:
-            raise ConfigError(f"{path}: not UTF-8 text (byte {e.start})") from e
-        reader = csv.reader(lines)
-        header = next(reader, None)
-        if header is None:
-            raise ConfigError(f"{path}: empty file")
-        header = [h.strip() for h in header]
-        missing = [c for c in REQUIRED_COLUMNS if c not in header]
-        if missing:
-            raise ConfigError(f"{path}:1: missing column(s) {', '.join(missing)} (header: {','.join(header)})")
-        numeric = [c for c in (*REQUIRED_COLUMNS[1:], "velocity_mps") if c in header]
-        index = {c: header.index(c) for c in (*REQUIRED_COLUMNS, *numeric)}
-        rows: dict[str, dict[str, list[float]]] = {}
-        first_line: dict[str, int] = {}
-        order: list[str] = []
-        for lineno, row in enumerate(reader, start=2):
-            if not row or all(not c.strip() for c in row):
-                continue
-            if len(row) != len(header):
-                raise ConfigError(f"{path}:{lineno}: expected {len(header)} columns, got {len(row)}")
-            tid = row[index["test_id"]].strip()
-            if not tid:
-                raise ConfigError(f"{path}:{lineno}: column test_id: empty")
-            if tid not in rows:
-                rows[tid] = {c: [] for c in numeric}
-                first_line[tid] = lineno
-                order.append(tid)
-            elif order[-1] != tid:
-                raise ConfigError(f"{path}:{lineno}: column test_id: rows of test {tid!r} are not contiguous")
-            for c in numeric:
-                text = row[index[c]]
-                try:
-                    value = float(text)
-                except ValueError:
-                    raise ConfigError(f"{path}:{lineno}: column {c}: not a number: {text!r}") from None
-                if not np.isfinite(value):
-                    raise ConfigError(f"{path}:{lineno}: column {c}: not finite: {text!r}")
-                values = rows[tid][c]
-                if c == "t_s" and values and value <= values[-1]:
-                    raise ConfigError(
-                        f"{path}:{lineno}: column t_s: time does not increase within test {tid!r} "
-                        f"({values[-1]} then {value})"
-                    )
-                if c == "current_a" and values and value != values[0]:
-                    raise ConfigError(
-                        f"{path}:{lineno}: column current_a: changes within test {tid!r} ({values[0]} then {value})"
-                    )
-                values.append(value)
+    reader = csv.reader(read_text(path, "rig data").splitlines())
+    header = next(reader, None)
+    if header is None:
+        raise ConfigError(f"{path}: empty file")
+    header = [h.strip() for h in header]
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    if missing:
+        raise ConfigError(f"{path}:1: missing column(s) {', '.join(missing)} (header: {','.join(header)})")
+    numeric = [c for c in (*REQUIRED_COLUMNS[1:], "velocity_mps") if c in header]
+    index = {c: header.index(c) for c in (*REQUIRED_COLUMNS, *numeric)}
+    rows: dict[str, dict[str, list[float]]] = {}
+    first_line: dict[str, int] = {}
+    order: list[str] = []
+    for lineno, row in enumerate(reader, start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) != len(header):
+            raise ConfigError(f"{path}:{lineno}: expected {len(header)} columns, got {len(row)}")
+        tid = row[index["test_id"]].strip()
+        if not tid:
+            raise ConfigError(f"{path}:{lineno}: column test_id: empty")
+        if tid not in rows:
+            rows[tid] = {c: [] for c in numeric}
+            first_line[tid] = lineno
+            order.append(tid)
+        elif order[-1] != tid:
+            raise ConfigError(f"{path}:{lineno}: column test_id: rows of test {tid!r} are not contiguous")
+        for c in numeric:
+            text = row[index[c]]
+            try:
+                value = float(text)
+            except ValueError:
+                raise ConfigError(f"{path}:{lineno}: column {c}: not a number: {text!r}") from None
+            if not np.isfinite(value):
+                raise ConfigError(f"{path}:{lineno}: column {c}: not finite: {text!r}")
+            values = rows[tid][c]
+            if c == "t_s" and values and value <= values[-1]:
+                raise ConfigError(
+                    f"{path}:{lineno}: column t_s: time does not increase within test {tid!r} "
+                    f"({values[-1]} then {value})"
+                )
+            if c == "current_a" and values and value != values[0]:
+                raise ConfigError(
+                    f"{path}:{lineno}: column current_a: changes within test {tid!r} ({values[0]} then {value})"
+                )
+            values.append(value)
     if not order:
         raise ConfigError(f"{path}: no data rows")
     tests = []

@@ -9,6 +9,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO
 
+from mrd.config import ConfigError
+
 
 def _umask_mode() -> int:
     """The mode a plain ``open`` would give a new file (mkstemp would give 0600)."""
@@ -57,3 +59,14 @@ def atomic_save(path: str | Path, save: Callable[[str], None]) -> None:
     the result to ``path`` atomically."""
     with _replacing(Path(path)) as tmp:
         save(tmp)
+
+
+def read_text(path: Path, what: str) -> str:
+    """The UTF-8 text of ``path``; an unreadable or non-UTF-8 file is a :class:`ConfigError`
+    naming the file and ``what`` it was meant to be."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read {what}: {e.strerror}") from e
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {e.start})") from e

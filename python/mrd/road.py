@@ -10,7 +10,7 @@ import numpy.typing as npt
 
 from mrd import _core
 from mrd.config import ConfigError
-from mrd.io import atomic_open
+from mrd.io import atomic_open, read_text
 
 #: The ISO 8608 classes.
 ROAD_CLASSES = "ABCDEFGH"
@@ -46,32 +46,23 @@ def read_road_csv(path: str | Path) -> tuple[npt.NDArray[np.float64], npt.NDArra
     path = Path(path)
     ts: list[float] = []
     zs: list[float] = []
-    try:
-        f = path.open(newline="", encoding="utf-8")
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read road file: {e.strerror}") from e
-    with f:
-        try:
-            lines = f.read().splitlines()
-        except UnicodeDecodeError as e:
-            raise ConfigError(f"{path}: not UTF-8 text (byte {e.start})") from e
-        reader = csv.reader(lines)
-        header = next(reader, None)
-        if header is None or [h.strip() for h in header[:2]] != ["t_s", "z_m"]:
-            raise ConfigError(f"{path}:1: expected the header 't_s,z_m', got {header!r}")
-        for lineno, row in enumerate(reader, start=2):
-            if len(row) < 2:
-                raise ConfigError(f"{path}:{lineno}: expected 2 columns, got {len(row)}")
-            for col, text in zip(("t_s", "z_m"), row[:2], strict=True):
-                try:
-                    value = float(text)
-                except ValueError:
-                    raise ConfigError(f"{path}:{lineno}: column {col}: not a number: {text!r}") from None
-                if not np.isfinite(value):
-                    raise ConfigError(f"{path}:{lineno}: column {col}: not finite: {text!r}")
-                (ts if col == "t_s" else zs).append(value)
-            if len(ts) > 1 and ts[-1] <= ts[-2]:
-                raise ConfigError(f"{path}:{lineno}: column t_s: time does not increase ({ts[-2]} then {ts[-1]})")
+    reader = csv.reader(read_text(path, "road file").splitlines())
+    header = next(reader, None)
+    if header is None or [h.strip() for h in header[:2]] != ["t_s", "z_m"]:
+        raise ConfigError(f"{path}:1: expected the header 't_s,z_m', got {header!r}")
+    for lineno, row in enumerate(reader, start=2):
+        if len(row) < 2:
+            raise ConfigError(f"{path}:{lineno}: expected 2 columns, got {len(row)}")
+        for col, text in zip(("t_s", "z_m"), row[:2], strict=True):
+            try:
+                value = float(text)
+            except ValueError:
+                raise ConfigError(f"{path}:{lineno}: column {col}: not a number: {text!r}") from None
+            if not np.isfinite(value):
+                raise ConfigError(f"{path}:{lineno}: column {col}: not finite: {text!r}")
+            (ts if col == "t_s" else zs).append(value)
+        if len(ts) > 1 and ts[-1] <= ts[-2]:
+            raise ConfigError(f"{path}:{lineno}: column t_s: time does not increase ({ts[-2]} then {ts[-1]})")
     if len(ts) < 2:
         raise ConfigError(f"{path}: needs at least two samples")
     return np.asarray(ts), np.asarray(zs)
