@@ -371,6 +371,9 @@ pub struct QuarterCarEnv {
     term_sums: [f64; REWARD_TERMS],
     metrics: RideMetrics,
     observation: [f32; OBSERVATION_SIZE],
+    /// The measurement behind `observation`: the next step starts from it, so it is not
+    /// recomputed there.
+    measurement: Measurement,
 }
 
 impl QuarterCarEnv {
@@ -393,6 +396,7 @@ impl QuarterCarEnv {
             term_sums: [0.0; REWARD_TERMS],
             metrics: RideMetrics::default(),
             observation: [0.0; OBSERVATION_SIZE],
+            measurement: Measurement::default(),
         };
         env.reset(None).map_err(EnvBuildError::Diverged)?;
         Ok(env)
@@ -453,7 +457,8 @@ impl QuarterCarEnv {
         self.episode_return = 0.0;
         self.term_sums = [0.0; REWARD_TERMS];
         self.metrics = RideMetrics::default();
-        self.observation = observe(&self.sim.measurement());
+        self.measurement = self.sim.measurement();
+        self.observation = observe(&self.measurement);
         self.diverged_if_unbounded()?;
         Ok(self.observation)
     }
@@ -463,8 +468,7 @@ impl QuarterCarEnv {
     pub fn step(&mut self, action: usize) -> Result<StepOutcome, EnvError> {
         let levels = self.params.levels.levels();
         let current = levels.get(action).copied().unwrap_or(levels[0]);
-        let m = self.sim.measurement();
-        let rec = self.sim.step_with_current(m, current);
+        let rec = self.sim.step_with_current(self.measurement, current);
         let terms = self.params.reward.terms(&rec.outputs);
         let reward = reward_from_terms(&terms);
         self.step_in_episode += 1;
@@ -473,7 +477,8 @@ impl QuarterCarEnv {
             *acc += t;
         }
         self.metrics.push(&rec.outputs, rec.damper_force_n, rec.effective_current_a);
-        self.observation = observe(&self.sim.measurement());
+        self.measurement = self.sim.measurement();
+        self.observation = observe(&self.measurement);
         self.diverged_if_unbounded()?;
         Ok(StepOutcome {
             observation: self.observation,
