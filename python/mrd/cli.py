@@ -469,6 +469,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--duration", type=_positive_float, default=120.0, help="seconds per run")
     rp.add_argument("--seed", type=_seed, default=1)
     rp.set_defaults(func=cmd_reproduce)
+
+    from mrd import export_cli
+
+    export_cli.add_parsers(sub, formatter=_FORMATTER)
     return p
 
 
