@@ -8,7 +8,7 @@ from mrd.reproduce import BASELINES, reproduce
 
 
 def test_reproduce_writes_report_results_and_figures(tmp_path) -> None:
-    results = reproduce(tmp_path, duration_s=2.0, seed=3, progress=False)
+    results = reproduce(tmp_path, budget="smoke", seed=3, progress=False)
     on_disk = json.loads((tmp_path / "results.json").read_text())
     assert on_disk == json.loads(json.dumps(results))
     ident = on_disk["identification"]
@@ -23,3 +23,14 @@ def test_reproduce_writes_report_results_and_figures(tmp_path) -> None:
     for name in ("identification.png", "baselines_vs_passive.png", "histories_C.png"):
         assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
         assert name in report
+    ev = on_disk["evaluation"]
+    for road in "BCD":
+        per = ev["roads"][road]
+        assert {"passive", "skyhook", "skyhook-continuous", "skyhook-ideal", "agent_a", "agent_b"} <= set(per)
+        assert per["skyhook"]["law"] in ("skyhook-onoff", "skyhook-continuous", "skyhook-ideal")
+        assert "rms_body_acc_mps2" in per["agent_b"] and "change_vs_passive_pct" in per["agent_b"]
+    assert ev["robustness"]["n_plants"] == 2
+    for name in ("fig7_training_agent_a.png", "fig8_responses_C.png", "fig11_agents_C.png", "robustness_boxplots.png"):
+        assert name in report and (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "agent_b_eval_log.csv").stat().st_size > 0
+    assert on_disk["deployment"]["export"]["weights"]

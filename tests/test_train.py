@@ -47,7 +47,9 @@ def test_tiny_training_run_writes_everything_and_resumes(tmp_path, cli) -> None:
 
     model = PPO.load(out / "model.zip")
     assert model.num_timesteps == 4096
-    assert len(list(csv.DictReader((out / "episodes.csv").open()))) == 16
+    # 1024 steps per env = 5 whole episodes each: the episode in progress at the checkpoint
+    # continues after the resume instead of restarting.
+    assert len(list(csv.DictReader((out / "episodes.csv").open()))) == 20
 
 
 def test_bad_train_settings_are_refused(tmp_path) -> None:
@@ -61,3 +63,61 @@ def test_bad_train_settings_are_refused(tmp_path) -> None:
         load_train_config(p)
     with pytest.raises(ConfigError, match="no checkpoint"):
         train(tmp_path / "empty", TrainConfig(), load_train_config(None)[1], resume=True, progress=False)
+
+
+def _policy_params(path):
+    from stable_baselines3 import PPO
+
+    model = PPO.load(path, device="cpu")
+    return model.num_timesteps, {k: v.numpy().copy() for k, v in model.policy.state_dict().items()}
+
+
+def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tmp_path, monkeypatch) -> None:
+    import numpy as np
+    from mrd.sb3 import RustVecEnv
+    from mrd.train import TrainingInterrupted
+
+    cfg_file = tmp_path / "run.toml"
+    cfg_file.write_text(
+        "[train]\nn_steps = 128\nbatch_size = 128\nn_epochs = 2\ncheckpoint_every = 512\n"
+        "[env]\nepisode_duration_s = 0.3\nwarmup_s = 0.05\n"
+    )
+    tc, env_cfg = load_train_config(cfg_file, agent="B", timesteps=3072, seed=5, num_envs=4)
+    train(tmp_path / "whole", tc, env_cfg, progress=False)
+
+    # Ctrl-C in the middle of a rollout, after two checkpoints (steps 0 and 1024).
+    real_step_wait = RustVecEnv.step_wait
+    calls = {"n": 0}
+
+    def interrupting_step_wait(self):
+        calls["n"] += 1
+        if calls["n"] == 300:
+            raise KeyboardInterrupt
+        return real_step_wait(self)
+
+    monkeypatch.setattr(RustVecEnv, "step_wait", interrupting_step_wait)
+    with pytest.raises(TrainingInterrupted):
+        train(tmp_path / "split", tc, env_cfg, progress=False)
+    monkeypatch.setattr(RustVecEnv, "step_wait", real_step_wait)
+    assert _policy_params(tmp_path / "split" / "checkpoint.zip")[0] == 1024
+    tc2, env_cfg2 = load_train_config(tmp_path / "split" / "config.toml")
+    train(tmp_path / "split", tc2, env_cfg2, resume=True, progress=False)
+
+    n_whole, whole = _policy_params(tmp_path / "whole" / "model.zip")
+    n_split, split = _policy_params(tmp_path / "split" / "model.zip")
+    assert n_whole == n_split == 3072
+    assert whole.keys() == split.keys()
+    for k in whole:
+        assert np.array_equal(whole[k], split[k]), k
+    assert (tmp_path / "whole" / "episodes.csv").read_text() == (tmp_path / "split" / "episodes.csv").read_text()
+
+
+def test_resume_refuses_a_checkpoint_without_resume_state(tmp_path) -> None:
+    cfg_file = tmp_path / "run.toml"
+    cfg_file.write_text("[train]\nn_steps = 64\nbatch_size = 64\nn_epochs = 1\n[env]\nepisode_duration_s = 0.1\n")
+    tc, env_cfg = load_train_config(cfg_file, timesteps=256, num_envs=2)
+    out = tmp_path / "run"
+    train(out, tc, env_cfg, progress=False)
+    (out / "checkpoint.zip").write_bytes((out / "model.zip").read_bytes())
+    with pytest.raises(ConfigError, match="no resume state"):
+        train(out, tc, env_cfg, resume=True, progress=False)

@@ -132,9 +132,19 @@ def spencer_sinusoid(
 class ClosedLoop:
     """Closed-loop runs whose current is chosen from outside each control period."""
 
-    def __new__(cls, config: dict[str, dict[str, Any]], road_classes: list[str], seeds: list[int]) -> ClosedLoop: ...
+    def __new__(
+        cls,
+        config: dict[str, dict[str, Any]],
+        road_classes: list[str],
+        seeds: list[int],
+        car_scales: list[list[float]] | None = None,
+    ) -> ClosedLoop: ...
     def observations(self) -> npt.NDArray[np.float32]:
         """``(K, 4)`` scaled observations now."""
+    def measurements(self) -> npt.NDArray[np.float64]:
+        """``(K, 4)`` raw measurements now (body acc., body vel., wheel vel., deflection)."""
+    def last_step(self) -> npt.NDArray[np.float64]:
+        """``(K, 5)``: body acc., deflection, dynamic tire load, damper force, commanded current."""
     def step(self, actions: npt.NDArray[np.int64]) -> None:
         """One control period of every run."""
     def metrics(self) -> list[dict[str, float]]:
@@ -177,6 +187,10 @@ class EnvBatch:
         """Step every env in place; returns how many episodes ended."""
     def episode_summaries(self) -> list[tuple[int, dict[str, Any]]]:
         """``(env_index, summary)`` of the episodes that ended in the last step."""
+    def get_state(self) -> bytes:
+        """The batch's full state (envs, roads, random streams) for bit-identical continuation."""
+    def set_state(self, state: bytes) -> None:
+        """Restore a ``get_state`` blob written for the same config and number of envs."""
     def setups(self) -> list[dict[str, Any]]:
         """The draws of each env's current episode."""
     @property

@@ -253,7 +253,7 @@ def cmd_tune_skyhook(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from mrd.train import load_train_config, train
+    from mrd.train import TrainingInterrupted, load_train_config, train
 
     if args.resume is not None:
         out = args.resume
@@ -267,8 +267,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         )
     try:
         model = train(out, tc, env_cfg, resume=args.resume is not None, progress=not args.quiet)
-    except KeyboardInterrupt:
-        print(f"\ninterrupted: checkpoint saved in {out}/checkpoint.zip; continue with `mrd train --resume {out}`")
+    except TrainingInterrupted as e:
+        print(f"\ninterrupted: {e.checkpoint} holds the last update; `mrd train --resume {out}` continues it")
         return 130
     print(f"wrote {model}, {out}/config.toml, {out}/episodes.csv, {out}/training_curve.png, {out}/tb/")
     return 0
@@ -317,10 +317,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    from mrd.evaluate import tables_text
     from mrd.reproduce import markdown_table, reproduce
 
-    results = reproduce(args.out, duration_s=args.duration, seed=args.seed)
+    results = reproduce(args.out, budget=args.budget, seed=args.seed, progress=not args.quiet)
     print(markdown_table(results["baselines"]["roads"]))
+    print()
+    print(tables_text(results["evaluation"]))
     print(f"\nwrote {args.out}/report.md, {args.out}/results.json and figures")
     return 0
 
@@ -463,15 +466,23 @@ def build_parser() -> argparse.ArgumentParser:
     rd.set_defaults(func=cmd_rig_data)
 
     rp = sub.add_parser(
-        "reproduce", help="run the main job and write report/ (damper identification and baseline comparison for now)"
+        "reproduce",
+        help="the whole pipeline: identification, Skyhook tuning, Agents A and B, evaluation, export, replay",
+        formatter_class=_FORMATTER,
+        description="Runs every stage and writes OUT/report.md (every table and figure) and OUT/results.json\n"
+        "(every number). Budgets: quick (4e6 env steps per agent, about 25 min on 2 cores), paper\n"
+        "(5 000 episodes = 2.5e7 steps per agent), smoke (seconds; for tests). A finished agent with the\n"
+        "same settings in OUT is reused.",
     )
-    rp.add_argument("--out", default="report", help="output directory")
-    rp.add_argument("--duration", type=_positive_float, default=120.0, help="seconds per run")
+    rp.add_argument("--out", default="report", help="output directory (default report/)")
+    rp.add_argument("--budget", choices=["quick", "paper", "smoke"], default="quick")
     rp.add_argument("--seed", type=_seed, default=1)
+    rp.add_argument("--quiet", action="store_true", help="no progress bars")
     rp.set_defaults(func=cmd_reproduce)
 
-    from mrd import export_cli
+    from mrd import evaluate_cli, export_cli
 
+    evaluate_cli.add_parsers(sub, formatter=_FORMATTER)
     export_cli.add_parsers(sub, formatter=_FORMATTER)
     return p
 

@@ -1,16 +1,19 @@
-"""Closed-loop evaluation of a learned policy on the roads the baselines see.
+"""``mrd evaluate``: trained agents against passive and the tuned Skyhook laws (paper Tables 4
+and 5, Figures 8 to 11) and the robustness study over perturbed plants.
 
-:func:`run_policy` steps one run per (road class, seed) in Rust and asks ``predict`` for all
-actions at once each control period; road seed ``s`` gives the same road realisation as
-``mrd.simulate(..., seed=s)``, so agents and baselines are compared on common roads.
-
-Status (issue 5): this is the evaluation loop; the tables, figures, robustness study and the
-``mrd evaluate`` command are still to come.
+Every controller runs on the same seeded road realisations: road seed ``s`` of class ``R``
+is the road ``mrd simulate --road R --seed s`` sees, for the baselines (simulated by
+:func:`mrd.simulate.simulate`) and for the agents (stepped in Rust by ``_core.ClosedLoop``,
+with torch choosing the action at every control period). Metrics are taken after
+``[sim] warmup_s``.
 """
 
 from __future__ import annotations
 
+import csv
+import json
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,8 +23,45 @@ from tqdm import tqdm
 
 from mrd import _core
 from mrd.config import Config, ConfigError, default_config
+from mrd.io import atomic_open
+from mrd.simulate import RMS_METRICS, SimulationResult, simulate
 
 Predict = Callable[[npt.NDArray[np.float32]], npt.NDArray[np.int64]]
+
+#: Skyhook laws compared (``mrd simulate`` controller name -> name in the tables); the best
+#: of them per road is also reported as ``skyhook``.
+SKYHOOK_LAWS = {"skyhook-onoff": "skyhook-onoff", "skyhook": "skyhook-continuous", "skyhook-ideal": "skyhook-ideal"}
+#: Plant parameters the robustness study perturbs, with their config keys.
+PERTURBED = (
+    ("car", "sprung_mass_kg"),
+    ("car", "unsprung_mass_kg"),
+    ("car", "suspension_stiffness_npm"),
+    ("car", "tire_stiffness_npm"),
+)
+#: Columns of the closed-loop log (docs/weights-format.md).
+LOG_COLUMNS = (
+    "run",
+    "time_s",
+    "body_acc_mps2",
+    "body_vel_mps",
+    "wheel_vel_mps",
+    "suspension_deflection_m",
+    "action",
+    "current_a",
+    "force_n",
+)
+#: Signals of ``ClosedLoop.last_step()``, in its column order.
+STEP_SIGNALS = ("body_acc_mps2", "suspension_deflection_m", "dynamic_tire_load_n", "damper_force_n", "current_a")
+
+
+@dataclass
+class PolicyRuns:
+    """What :func:`run_policy` measured: metrics per road and seed, and the recorded runs."""
+
+    metrics: dict[str, list[dict[str, float]]]
+    #: ``(road, seed) -> {signal: array}`` of the recorded runs (``t_s``, the raw
+    #: observation, ``action`` and :data:`STEP_SIGNALS`), after the warm-up.
+    histories: dict[tuple[str, int], dict[str, npt.NDArray[Any]]] = field(default_factory=dict)
 
 
 def run_policy(
@@ -31,40 +71,94 @@ def run_policy(
     duration_s: float,
     config: Config | None = None,
     progress: bool = False,
-) -> dict[str, list[dict[str, float]]]:
-    """``{road: [metrics of seed 1, seed 2, ...]}`` of the policy ``predict`` (observations of
-    shape ``(K, 4)`` to action indices of shape ``(K,)``) after ``[sim] warmup_s``."""
+    record: Sequence[tuple[str, int]] = (),
+    car_scales: Sequence[Sequence[float]] | None = None,
+    desc: str = "evaluating",
+) -> PolicyRuns:
+    """Run the policy ``predict`` (scaled observations of shape ``(K, 4)`` to action indices
+    of shape ``(K,)``) on one closed loop per (road, seed) pair for ``duration_s`` after
+    ``[sim] warmup_s``. ``record`` lists the pairs whose time histories are kept;
+    ``car_scales`` (one ``[m_s, m_u, k_s, k_t]`` multiplier row per seed) perturbs the plant
+    of each seed's runs."""
     cfg = default_config() if config is None else config
     pairs = [(r, s) for r in roads for s in seeds]
+    scales = None
+    if car_scales is not None:
+        if len(car_scales) != len(seeds):
+            raise ConfigError(f"car_scales: expected {len(seeds)} rows (one per seed), got {len(car_scales)}")
+        scales = [list(map(float, car_scales[seeds.index(s)])) for _, s in pairs]
     try:
-        loop = _core.ClosedLoop(cfg, [r for r, _ in pairs], [s for _, s in pairs])
+        loop = _core.ClosedLoop(cfg, [r for r, _ in pairs], [s for _, s in pairs], scales)
     except ValueError as e:
         raise ConfigError(str(e)) from e
-    steps = round(duration_s / float(cfg["sim"]["control_period_s"]))
+    period = float(cfg["sim"]["control_period_s"])
+    steps = round(duration_s / period)
     if steps < 1:
         raise ConfigError(f"duration_s: {duration_s} s is shorter than one control period")
-    for _ in tqdm(range(loop.warmup_steps + steps), desc="evaluating", unit="step", disable=not progress):
+    rec_idx = [pairs.index(p) for p in record if p in pairs]
+    n_rec = len(rec_idx)
+    meas = np.empty((steps, n_rec, 4)) if n_rec else None
+    acts = np.empty((steps, n_rec), dtype=np.int64) if n_rec else None
+    sig = np.empty((steps, n_rec, len(STEP_SIGNALS))) if n_rec else None
+    warm = loop.warmup_steps
+    for k in tqdm(range(warm + steps), desc=desc, unit="step", disable=not progress, mininterval=0.5):
         actions = np.asarray(predict(loop.observations()), dtype=np.int64).reshape(len(pairs))
+        j = k - warm
+        if n_rec and j >= 0:
+            meas[j] = loop.measurements()[rec_idx]  # type: ignore[index]
+            acts[j] = actions[rec_idx]  # type: ignore[index]
         loop.step(actions)
-    out: dict[str, list[dict[str, float]]] = {r: [] for r in roads}
+        if n_rec and j >= 0:
+            sig[j] = loop.last_step()[rec_idx]  # type: ignore[index]
+    out = PolicyRuns({r: [] for r in roads})
     for (road, _), metrics in zip(pairs, loop.metrics(), strict=True):
-        out[road].append(metrics)
+        out.metrics[road].append(metrics)
+    if n_rec:
+        t = (warm + np.arange(steps)) * period
+        for i, p in enumerate(pairs[j] for j in rec_idx):
+            h: dict[str, npt.NDArray[Any]] = {"t_s": t}
+            for c, name in enumerate(("body_acc_mps2", "body_vel_mps", "wheel_vel_mps", "deflection_m")):
+                h[f"obs_{name}"] = meas[:, i, c].copy()  # type: ignore[index]
+            h["action"] = acts[:, i].copy()  # type: ignore[index]
+            for c, name in enumerate(STEP_SIGNALS):
+                h[name] = sig[:, i, c].copy()  # type: ignore[index]
+            out.histories[p] = h
     return out
 
 
-def sb3_predictor(model_path: str | Path) -> Predict:
-    """The deterministic (argmax) policy of a stable-baselines3 PPO model file."""
+def torch_predictor(model_path: str | Path) -> Predict:
+    """The greedy policy of a stable-baselines3 PPO model: the first index of the largest
+    logit of its actor (what ``model.predict(obs, deterministic=True)`` picks, and what the
+    exported controller computes)."""
     import torch
     from stable_baselines3 import PPO
 
-    model = PPO.load(model_path, device="cpu")
+    path = Path(model_path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such model file")
+    try:
+        model = PPO.load(path, device="cpu")
+    except Exception as e:  # SB3 raises many types for a file that is not its zip
+        raise ConfigError(f"{path}: not a stable-baselines3 PPO model ({e})") from e
+    policy = model.policy
+    if tuple(model.observation_space.shape or ()) != (4,):
+        raise ConfigError(f"{path}: model observes {model.observation_space.shape}, the env gives (4,)")
+    policy.set_training_mode(False)
 
     def predict(obs: npt.NDArray[np.float32]) -> npt.NDArray[np.int64]:
         with torch.no_grad():
-            action, _ = model.predict(obs, deterministic=True)
-        return np.asarray(action, dtype=np.int64)
+            x = torch.as_tensor(obs, dtype=torch.float32)
+            features = policy.extract_features(x, policy.pi_features_extractor)
+            assert isinstance(features, torch.Tensor)  # one shared (Flatten) extractor
+            logits = policy.action_net(policy.mlp_extractor.forward_actor(features))
+            out: npt.NDArray[np.int64] = logits.argmax(dim=1).numpy().astype(np.int64)
+            return out
 
     return predict
+
+
+#: Kept for callers of the earlier name.
+sb3_predictor = torch_predictor
 
 
 def constant_predictor(action: int) -> Predict:
@@ -83,3 +177,286 @@ def summarize(per_seed: list[dict[str, float]]) -> dict[str, Any]:
         k: {"mean": float(np.mean([m[k] for m in per_seed])), "std": float(np.std([m[k] for m in per_seed]))}
         for k in keys
     }
+
+
+def agent_name(model_path: str | Path, index: int) -> str:
+    """``agent_a`` / ``agent_b`` from the run's ``config.toml`` next to the model, else
+    ``agent_<index+1>``."""
+    cfg = Path(model_path).parent / "config.toml"
+    if cfg.is_file():
+        import tomllib
+
+        try:
+            agent = tomllib.loads(cfg.read_text(encoding="utf-8")).get("train", {}).get("agent")
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError):
+            agent = None
+        if isinstance(agent, str) and agent:
+            return f"agent_{agent.lower()}"
+    return f"agent_{index + 1}"
+
+
+def _entry(per_seed: list[dict[str, float]], passive: list[dict[str, float]] | None) -> dict[str, Any]:
+    """One controller on one road: means (top level), spread and change against passive."""
+    keys = list(per_seed[0])
+    e: dict[str, Any] = {k: float(np.mean([m[k] for m in per_seed])) for k in keys}
+    e["std"] = {k: float(np.std([m[k] for m in per_seed])) for k in RMS_METRICS}
+    if passive is not None:
+        e["change_vs_passive_pct"] = {
+            k: float(100 * (e[k] / np.mean([m[k] for m in passive]) - 1)) for k in RMS_METRICS
+        }
+        # Spread of the per-seed ratio (common roads make it tighter than the raw spread).
+        e["change_vs_passive_pct_std"] = {
+            k: float(np.std([100 * (a[k] / b[k] - 1) for a, b in zip(per_seed, passive, strict=True)]))
+            for k in RMS_METRICS
+        }
+    e["per_seed"] = per_seed
+    return e
+
+
+def _with_gain(cfg: Config, law: str, gains: dict[str, float]) -> Config:
+    if law not in gains:
+        return cfg
+    c = {k: dict(v) for k, v in cfg.items()}
+    c["control"]["skyhook_nspm"] = gains[law]
+    return c
+
+
+@dataclass
+class Evaluation:
+    """Everything ``mrd evaluate`` measured."""
+
+    roads: str
+    seeds: list[int]
+    duration_s: float
+    config: Config
+    skyhook_gains_nspm: dict[str, float]
+    #: ``{road: {controller: per-seed metrics}}`` for passive, the Skyhook laws and the agents.
+    per_seed: dict[str, dict[str, list[dict[str, float]]]]
+    agents: dict[str, str]
+    #: Recorded runs for the figures: ``{controller: {road: SimulationResult}}``.
+    histories: dict[str, dict[str, SimulationResult]] = field(default_factory=dict)
+    robustness: dict[str, Any] | None = None
+
+    def table(self) -> dict[str, Any]:
+        """The JSON object: ``{"roads": {road: {controller: {...}}}, ...}``; ``skyhook`` is the
+        law with the lowest mean body-acceleration RMS on that road."""
+        roads: dict[str, Any] = {}
+        for road, per in self.per_seed.items():
+            passive = per["passive"]
+            entries = {c: _entry(v, None if c == "passive" else passive) for c, v in per.items()}
+            best = min(SKYHOOK_LAWS.values(), key=lambda law: entries[law]["rms_body_acc_mps2"])
+            ordered = {"passive": entries["passive"], "skyhook": {**entries[best], "law": best}}
+            ordered.update({c: e for c, e in entries.items() if c != "passive"})
+            roads[road] = ordered
+        out: dict[str, Any] = {
+            "roads": roads,
+            "seeds": self.seeds,
+            "duration_s": self.duration_s,
+            "speed_mps": self.config["road"]["speed_mps"],
+            "control_period_s": self.config["sim"]["control_period_s"],
+            "skyhook_gains_nspm": self.skyhook_gains_nspm,
+            "agents": self.agents,
+        }
+        if self.robustness is not None:
+            out["robustness"] = self.robustness
+        return out
+
+
+def evaluate(
+    models: Sequence[str | Path],
+    roads: str = "BCD",
+    seeds: Sequence[int] = (1, 2, 3, 4, 5),
+    duration_s: float = 100.0,
+    config: Config | None = None,
+    skyhook_gains_nspm: dict[str, float] | None = None,
+    progress: bool = True,
+    history_road: str = "C",
+    log_out: str | Path | None = None,
+) -> Evaluation:
+    """Table 4/5 data: passive, every Skyhook law (with ``skyhook_gains_nspm``, e.g. from
+    :func:`mrd.tuning.tune_skyhook`) and each model on ``roads`` x ``seeds``. The first seed
+    on ``history_road`` is recorded for the figures; ``log_out`` writes the closed-loop log of
+    the last model on the first seed of every road."""
+    cfg = default_config() if config is None else config
+    gains = dict(skyhook_gains_nspm or {})
+    seeds = list(seeds)
+    if not seeds:
+        raise ConfigError("seeds: give at least one road seed")
+    per_seed: dict[str, dict[str, list[dict[str, float]]]] = {r: {} for r in roads}
+    ev = Evaluation(roads, seeds, duration_s, cfg, gains, per_seed, {})
+    names = {"passive": "passive", **SKYHOOK_LAWS}
+    jobs = [(r, c) for r in roads for c in names]
+    for road, ctrl in tqdm(jobs, desc="baselines", unit="road", disable=not progress):
+        c = _with_gain(cfg, ctrl, gains)
+        name = names[ctrl]
+        per_seed[road][name] = []
+        for s in seeds:
+            rec = road == history_road and s == seeds[0]
+            r = simulate(ctrl, road_class=road, duration_s=duration_s, seed=s, config=c, record=rec)
+            per_seed[road][name].append(r.metrics)
+            if rec:
+                r.controller = name
+                ev.histories.setdefault(name, {})[road] = r
+    for i, path in enumerate(models):
+        name = agent_name(path, i)
+        if name in ev.agents:
+            name = f"{name}_{i + 1}"
+        ev.agents[name] = str(path)
+        predict = torch_predictor(path)
+        record = [(history_road, seeds[0])]
+        if log_out is not None and i == len(models) - 1:
+            record += [(r, seeds[0]) for r in roads if r != history_road]
+        runs = run_policy(predict, list(roads), seeds, duration_s, cfg, progress, record, desc=name)
+        for road in roads:
+            per_seed[road][name] = runs.metrics[road]
+        h = runs.histories.get((history_road, seeds[0]))
+        if h is not None:
+            ev.histories.setdefault(name, {})[history_road] = _as_result(name, history_road, seeds[0], h, cfg)
+        if log_out is not None and i == len(models) - 1:
+            write_log(log_out, name, runs.histories)
+    return ev
+
+
+def _as_result(name: str, road: str, seed: int, h: dict[str, npt.NDArray[Any]], cfg: Config) -> SimulationResult:
+    """A recorded agent run in the shape of a baseline's, for the shared plots."""
+    history = {k: h[k] for k in ("t_s", *STEP_SIGNALS)}
+    history["t_s"] = h["t_s"] + float(cfg["sim"]["control_period_s"])  # end of each step, as simulate
+    return SimulationResult(name, road, float(cfg["road"]["speed_mps"]), float(h["t_s"].size), seed, cfg, {}, history)
+
+
+def write_log(path: str | Path, controller: str, histories: dict[tuple[str, int], dict[str, npt.NDArray[Any]]]) -> int:
+    """The closed-loop log of docs/weights-format.md (17 significant digits, so the runner
+    recovers each observation exactly); returns the number of rows."""
+    rows = 0
+    with atomic_open(Path(path)) as f:
+        f.write(f"# mrd closed-loop log v1: {controller}; observation before each decision, then its action\n")
+        f.write(",".join(LOG_COLUMNS) + "\n")
+        for (road, seed), h in histories.items():
+            run = f"{controller}/{road}/{seed}"
+            cols = [
+                h["t_s"],
+                h["obs_body_acc_mps2"],
+                h["obs_body_vel_mps"],
+                h["obs_wheel_vel_mps"],
+                h["obs_deflection_m"],
+            ]
+            for k in range(h["t_s"].size):
+                f.write(
+                    f"{run},"
+                    + ",".join(f"{c[k]:.17g}" for c in cols)
+                    + f",{int(h['action'][k])},{h['current_a'][k]:.17g},{h['damper_force_n'][k]:.17g}\n"
+                )
+            rows += h["t_s"].size
+    return rows
+
+
+def draw_plants(n: int, half_width: float = 0.2, seed: int = 1) -> npt.NDArray[np.float64]:
+    """``n`` rows of ``[m_s, m_u, k_s, k_t]`` multipliers drawn uniformly within
+    ``1 ± half_width`` (a NumPy generator seeded with ``seed``)."""
+    if n < 1:
+        raise ConfigError(f"robustness: expected a positive number of plants, got {n}")
+    rng = np.random.default_rng(seed)
+    return rng.uniform(1 - half_width, 1 + half_width, size=(n, len(PERTURBED)))
+
+
+def robustness(
+    ev: Evaluation,
+    models: Sequence[str | Path],
+    n_plants: int,
+    road: str = "C",
+    duration_s: float = 30.0,
+    seed: int = 1,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """The agents and the best Skyhook law of ``ev`` on ``n_plants`` plants within ±20 %
+    (each on its own road seed), with passive for reference: per-plant metrics, and how often
+    each agent beats Skyhook in body acceleration."""
+    cfg = ev.config
+    scales = draw_plants(n_plants, 0.2, seed)
+    plant_seeds = [1000 + k for k in range(n_plants)]
+    best = ev.table()["roads"].get(road, {}).get("skyhook", {}).get("law", "skyhook-continuous")
+    law = {v: k for k, v in SKYHOOK_LAWS.items()}[best]
+    per: dict[str, list[dict[str, float]]] = {"passive": [], "skyhook": []}
+    for k in tqdm(range(n_plants), desc=f"plants ({best}, passive)", unit="plant", disable=not progress):
+        c = {s: dict(v) for s, v in cfg.items()}
+        for (sec, key), f in zip(PERTURBED, scales[k], strict=True):
+            c[sec][key] = float(cfg[sec][key]) * float(f)
+        per["passive"].append(
+            simulate("passive", road_class=road, duration_s=duration_s, seed=plant_seeds[k], config=c).metrics
+        )
+        c_sky = _with_gain(c, law, ev.skyhook_gains_nspm)
+        per["skyhook"].append(
+            simulate(law, road_class=road, duration_s=duration_s, seed=plant_seeds[k], config=c_sky).metrics
+        )
+    for name, path in zip(ev.agents, models, strict=True):
+        runs = run_policy(
+            torch_predictor(path), [road], plant_seeds, duration_s, cfg, progress, car_scales=scales.tolist(), desc=name
+        )
+        per[name] = runs.metrics[road]
+    acc = "rms_body_acc_mps2"
+    result: dict[str, Any] = {
+        "road": road,
+        "duration_s": duration_s,
+        "n_plants": n_plants,
+        "half_width": 0.2,
+        "parameters": [key for _, key in PERTURBED],
+        "scales": scales.tolist(),
+        "seeds": plant_seeds,
+        "skyhook_law": best,
+        "controllers": {},
+    }
+    for name, ms in per.items():
+        entry: dict[str, Any] = {
+            k: {"mean": float(np.mean([m[k] for m in ms])), "std": float(np.std([m[k] for m in ms]))}
+            for k in RMS_METRICS
+        }
+        entry["per_plant"] = [{k: m[k] for k in RMS_METRICS} for m in ms]
+        if name not in ("passive", "skyhook"):
+            wins = [m[acc] < s[acc] for m, s in zip(ms, per["skyhook"], strict=True)]
+            entry["beats_skyhook_fraction"] = float(np.mean(wins))
+        result["controllers"][name] = entry
+    ev.robustness = result
+    return result
+
+
+def tables_text(table: dict[str, Any]) -> str:
+    """Table 4 (RMS values, mean ± std over seeds) and Table 5 (% change against passive)."""
+    scale = {"rms_body_acc_mps2": 1.0, "rms_suspension_deflection_m": 1e3, "rms_dynamic_tire_load_n": 1.0}
+    head = "| road | controller | RMS body acc. [m/s²] | RMS deflection [mm] | RMS dyn. tire load [N] |"
+    lines = [
+        "Table 4: RMS over the recorded time (mean ± std over road seeds)",
+        "",
+        head,
+        "| --- | --- | ---: | ---: | ---: |",
+    ]
+    for road, per in table["roads"].items():
+        for c, e in per.items():
+            label = f"{c} ({e['law']})" if "law" in e else c
+            cells = [f"{e[k] * s:.4g} ± {e['std'][k] * s:.2g}" for k, s in scale.items()]
+            lines.append(f"| {road} | {label} | " + " | ".join(cells) + " |")
+    lines += ["", "Table 5: change against passive, % (mean over seeds ± std of the per-seed change)", ""]
+    lines += [
+        head.replace(" [m/s²]", "").replace(" [mm]", "").replace(" [N]", ""),
+        "| --- | --- | ---: | ---: | ---: |",
+    ]
+    for road, per in table["roads"].items():
+        for c, e in per.items():
+            if c == "passive":
+                continue
+            label = f"{c} ({e['law']})" if "law" in e else c
+            cells = [f"{e['change_vs_passive_pct'][k]:+.1f} ± {e['change_vs_passive_pct_std'][k]:.1f}" for k in scale]
+            lines.append(f"| {road} | {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def save_json(path: str | Path, obj: dict[str, Any]) -> None:
+    """Write ``obj`` as indented JSON atomically."""
+    with atomic_open(Path(path)) as f:
+        f.write(json.dumps(obj, indent=2) + "\n")
+
+
+def read_log_actions(path: str | Path) -> npt.NDArray[np.int64]:
+    """The ``action`` column of a closed-loop log (tests and reports)."""
+    with Path(path).open(encoding="utf-8") as f:
+        rows = (line for line in f if not line.startswith("#"))
+        return np.array([int(r["action"]) for r in csv.DictReader(rows)], dtype=np.int64)

@@ -3,8 +3,152 @@
 from __future__ import annotations
 
 import argparse
+import json
 from typing import Any
+
+_DESCRIPTION = """\
+Convert a trained PPO policy (the model.zip of `mrd train`) into the deployment files, in DIR:
+
+  actor.onnx         the actor as ONNX (opset {opset}): input obs_raw float32 (N, 4) in raw units
+                     [body acc. m/s^2, body vel. m/s, wheel vel. m/s, deflection m], scaled inside
+                     the graph exactly as the env does; outputs logits (N, levels) and level (N,)
+                     int64. Its metadata carry the observation scale (mrd.obs_scale) and the
+                     current of each level (mrd.levels_a, from config.toml beside model.zip).
+  weights.bin        f32 weights file (docs/weights-format.md v1), converted from actor.onnx; the
+                     file `policy-runner` reads
+  weights-int8.bin   the same with int8 weights per output channel (about 30 % of the size)
+  weights-int16.bin  with --precision int16
+  export_check.json  the checks: onnxruntime vs torch on {states} states (closed-loop states of
+                     the policy, states under random currents, uniform draws): max |logit
+                     difference| <= 1e-5 and identical decisions (ties within 1e-6 counted);
+                     each weights file against onnxruntime, and int8 decision agreement and size
+                     ratio against f32
+
+The weights files command --fallback-level (default 0 = the lowest current: 0 A, the soft state an
+MR damper takes when its driver loses power) for a reading outside the sensor range --obs-limit
+(default 100 m/s^2, 10 m/s, 20 m/s, 0.5 m) or not finite.
+"""
+
+
+def _levels(text: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
+def _obs_limit(text: str) -> list[float]:
+    values = _levels(text)
+    if len(values) != 4 or not all(v > 0 and v != float("inf") for v in values):
+        raise argparse.ArgumentTypeError(f"expected 4 positive numbers (m/s^2, m/s, m/s, m), got {text!r}")
+    return values
+
+
+def _precisions(text: str) -> list[str]:
+    from mrd.export import WEIGHTS_FILES
+
+    values = [x.strip() for x in text.split(",") if x.strip()]
+    bad = [v for v in values if v not in WEIGHTS_FILES]
+    if not values or bad:
+        raise argparse.ArgumentTypeError(f"expected some of {','.join(WEIGHTS_FILES)}, got {text!r}")
+    return values
+
+
+def _level(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be a level index >= 0, got {v}")
+    return v
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from mrd.export import export_all
+
+    result = export_all(
+        args.model,
+        args.out,
+        precisions=args.precision,
+        fallback_level=args.fallback_level,
+        input_layer=args.input_layer,
+        obs_limit=args.obs_limit,
+        levels_a=args.levels_a,
+    )
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    o = result["onnx"]
+    c = o["ort_vs_torch"]
+    print(
+        f"{args.out}/{o['file']}: {o['bytes']} bytes, opset {o['opset']}; "
+        f"onnxruntime vs torch on {c['states']} states: "
+        f"max |dlogit| {c['max_abs_logit_diff']:.3g}, decisions {100 * c['argmax_agreement']:.3f} % "
+        f"({c['ties']} ties)"
+    )
+    for precision, w in result["weights"].items():
+        line = f"{args.out}/{w['file']}: {w['bytes']} bytes ({'/'.join(dict.fromkeys(w['layer_types']))})"
+        if precision == "f32":
+            v = w["vs_onnxruntime"]
+            line += f", vs onnxruntime max |dlogit| {v['max_abs_logit_diff']:.3g}, decisions "
+            line += f"{100 * v['argmax_agreement']:.3f} %"
+        else:
+            v = w["vs_f32"]
+            line += (
+                f" = {100 * w['size_ratio_vs_f32']:.1f} % of f32, decisions vs f32 {100 * v['argmax_agreement']:.3f} %"
+            )
+        print(line)
+    print(f"wrote {args.out}/export_check.json")
+    return 0
 
 
 def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
     """Register the deployment subcommands on the ``mrd`` sub-parser set."""
+    from mrd.export import CHECK_STATES, DEFAULT_FALLBACK_LEVEL, OPSET
+
+    ex = sub.add_parser(
+        "export",
+        help="convert a trained policy into actor.onnx and the weights files policy-runner reads",
+        formatter_class=formatter,
+        description=_DESCRIPTION.format(opset=OPSET, states=CHECK_STATES),
+    )
+    ex.add_argument("--model", required=True, metavar="RUN/model.zip", help="the PPO model (or its run directory)")
+    ex.add_argument("--out", required=True, metavar="DIR", help="output directory (created if needed)")
+    ex.add_argument(
+        "--precision",
+        type=_precisions,
+        default=["f32", "int8"],
+        metavar="LIST",
+        help="weights files to write, comma-separated from f32,int8,int16 (default f32,int8)",
+    )
+    ex.add_argument(
+        "--fallback-level",
+        type=_level,
+        default=DEFAULT_FALLBACK_LEVEL,
+        metavar="K",
+        help="level commanded on an invalid reading (default 0: the lowest current, 0 A)",
+    )
+    ex.add_argument(
+        "--input-layer",
+        choices=["int8", "int16"],
+        default="int8",
+        help="weight type of the first (4 -> 64) layer of weights-int8.bin (default int8)",
+    )
+    ex.add_argument(
+        "--obs-limit",
+        type=_obs_limit,
+        default=None,
+        metavar="A,V,W,D",
+        help="sensor range in raw units: body acc. m/s^2, body vel. m/s, wheel vel. m/s, deflection m "
+        "(default 100,10,20,0.5)",
+    )
+    ex.add_argument(
+        "--levels-a",
+        type=_levels,
+        default=None,
+        metavar="I0,I1,...",
+        help="current of each level, A (default: [env] current_levels_a of config.toml beside the model)",
+    )
+    ex.add_argument("--json", action="store_true", help="print export_check.json's figures as JSON")
+    ex.set_defaults(func=cmd_export)

@@ -206,3 +206,87 @@ def plot_skyhook_tuning(tuning: object, path: str | Path) -> None:
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     _save(fig, path)
+
+
+def _history_panel(
+    results: Sequence[SimulationResult],
+    keys: Sequence[tuple[str, str, float]],
+    path: str | Path,
+    title: str,
+    window_s: float,
+) -> None:
+    fig, axes = plt.subplots(len(keys), 1, figsize=(10, 2.6 * len(keys) + 0.6), sharex=True, squeeze=False)
+    for r in results:
+        h = r.history
+        t = h["t_s"] - h["t_s"][0]
+        keep = t <= window_s
+        for ax, (key, label, scale) in zip(axes[:, 0], keys, strict=True):
+            ax.plot(t[keep], h[key][keep] * scale, lw=0.8, label=r.controller)
+            ax.set_ylabel(label)
+    axes[0, 0].set_title(title)
+    axes[0, 0].legend(ncol=min(5, len(results)), fontsize=8)
+    axes[-1, 0].set_xlabel("time after the warm-up [s]")
+    for ax in axes[:, 0]:
+        ax.grid(alpha=0.3)
+    _save(fig, path)
+
+
+def plot_evaluation_figures(
+    histories: dict[str, dict[str, SimulationResult]], road: str, out_dir: str | Path, window_s: float = 5.0
+) -> list[Path]:
+    """Paper Figures 8 to 11 from the recorded runs on ``road``: responses (8), damper forces
+    (9), currents (10) and Agent A against Agent B (11). Returns the files written."""
+    out = Path(out_dir)
+    runs = {c: per[road] for c, per in histories.items() if road in per}
+    agents = [c for c in runs if c.startswith("agent")]
+    shown = [runs[c] for c in ("passive", "skyhook-continuous", "skyhook-ideal") if c in runs] + [
+        runs[a] for a in agents
+    ]
+    if not shown:
+        return []
+    any_run = shown[0]
+    where = f"class {road} road at {any_run.speed_mps:g} m/s, seed {any_run.seed}"
+    files = [
+        out / f"fig8_responses_{road}.png",
+        out / f"fig9_damper_force_{road}.png",
+        out / f"fig10_current_{road}.png",
+    ]
+    _history_panel(shown, _HISTORY_PANELS[:3], files[0], f"Figure 8: responses, {where}", window_s)
+    _history_panel(shown, _HISTORY_PANELS[3:4], files[1], f"Figure 9: damper force, {where}", window_s)
+    _history_panel(
+        [r for r in shown if r.controller != "passive"],
+        _HISTORY_PANELS[4:5],
+        files[2],
+        f"Figure 10: current, {where}",
+        1.0,
+    )
+    if len(agents) >= 2:
+        files.append(out / f"fig11_agents_{road}.png")
+        _history_panel(
+            [runs[a] for a in agents],
+            _HISTORY_PANELS,
+            files[-1],
+            f"Figure 11: {' vs '.join(agents)}, {where}",
+            window_s,
+        )
+    return files
+
+
+def plot_robustness(result: dict[str, object], path: str | Path) -> None:
+    """Box plots of the three RMS metrics over the perturbed plants, per controller."""
+    from mrd.simulate import RMS_METRICS
+
+    controllers: dict[str, dict[str, object]] = result["controllers"]  # type: ignore[assignment]
+    names = list(controllers)
+    fig, axes = plt.subplots(1, len(RMS_METRICS), figsize=(14, 4.5))
+    for ax, metric in zip(axes, RMS_METRICS, strict=True):
+        data = [[p[metric] for p in controllers[n]["per_plant"]] for n in names]  # type: ignore[attr-defined]
+        ax.boxplot(data, tick_labels=names)
+        ax.set_title(metric.removeprefix("rms_"))
+        ax.tick_params(axis="x", rotation=30)
+        ax.grid(alpha=0.3, axis="y")
+    fig.suptitle(
+        f"{result['n_plants']} plants, m_s, m_u, k_s, k_t within ±20 %, class {result['road']} road "
+        f"(Skyhook = {result['skyhook_law']})"
+    )
+    _save(fig, path)

@@ -1,10 +1,19 @@
-"""``mrd reproduce``: the pipeline's main job. At this stage it compares the passive, MR
-damper and Skyhook-family baselines on B, C and D roads and writes ``report.md``,
-``results.json`` and the figures. Later stages (identification, PPO, export) extend it."""
+"""``mrd reproduce``: the pipeline's main job, end to end.
+
+identification (MRFO on the shipped rig data) -> Skyhook tuning -> baseline comparison ->
+PPO Agent A (nominal plant) and Agent B (±20 % randomisation) -> evaluation (Tables 4-5,
+Figures 7-11, robustness) -> export of Agent B (ONNX, f32 and int8 weights) -> replay of its
+evaluation log through ``policy-runner`` -> ``report.md`` and ``results.json``.
+
+The budget sets the training length and the evaluation size (:data:`BUDGETS`)."""
 
 from __future__ import annotations
 
 import json
+import shutil
+import subprocess
+import time
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -86,12 +95,92 @@ def _identification(out: Path, cfg: Config, progress: bool) -> dict[str, Any]:
     return {**result.to_json(), "data": str(RIG_DATA.name), "equals_default_damper": same}
 
 
+@dataclass(frozen=True)
+class Budget:
+    """How much work ``mrd reproduce`` does."""
+
+    name: str
+    #: Env steps per agent (one step = one 1 ms control period).
+    timesteps: int
+    eval_seeds: int
+    eval_duration_s: float
+    robustness_plants: int
+    robustness_duration_s: float
+    baseline_duration_s: float
+    #: ``[train]`` overrides (tests use tiny networks and rollouts).
+    train_overrides: dict[str, Any] = field(default_factory=dict)
+
+
+#: ``quick`` fits 30 minutes on the 2-core target; ``paper`` trains 5 000 episodes per agent.
+BUDGETS = {
+    "quick": Budget("quick", 4_000_000, 5, 100.0, 20, 30.0, 120.0),
+    "paper": Budget("paper", 25_000_000, 5, 100.0, 100, 60.0, 120.0),
+    "smoke": Budget(
+        "smoke",
+        2048,
+        1,
+        1.0,
+        2,
+        0.5,
+        2.0,
+        {"num_envs": 4, "n_steps": 128, "batch_size": 128, "n_epochs": 1, "checkpoint_every": 1024},
+    ),
+}
+
+#: Where ``make reproduce`` builds the runner.
+RUNNER = Path(__file__).resolve().parents[2] / "target" / "release" / "policy-runner"
+
+
+def _train_agent(out: Path, agent: str, budget: Budget, seed: int, progress: bool) -> dict[str, Any]:
+    """Train one agent into ``out`` (reusing a finished run of the same settings)."""
+    from mrd.train import load_train_config, run_toml, train
+
+    tc, env_cfg = load_train_config(None, agent=agent, timesteps=budget.timesteps, seed=seed, **budget.train_overrides)
+    model = out / "model.zip"
+    if model.exists() and (out / "config.toml").exists() and (out / "config.toml").read_text() == run_toml(tc, env_cfg):
+        return {"dir": out.name, "timesteps": tc.timesteps, "reused": True, "wall_s": None, "steps_per_s": None}
+    if out.exists():
+        shutil.rmtree(out)
+    t0 = time.perf_counter()
+    train(out, tc, env_cfg, progress=progress)
+    wall = time.perf_counter() - t0
+    return {
+        "dir": out.name,
+        "timesteps": tc.timesteps,
+        "reused": False,
+        "wall_s": wall,
+        "steps_per_s": tc.timesteps / wall,
+    }
+
+
+def _replay(weights: Path, log: Path, out_csv: Path) -> dict[str, Any]:
+    """Replay ``log`` through the runner binary; its JSON summary, or why it did not run."""
+    if not RUNNER.is_file():
+        return {"skipped": f"{RUNNER} is not built (cargo build --release -p policy-runner)"}
+    proc = subprocess.run(
+        [str(RUNNER), "--weights", str(weights), "--log", str(log), "--out", str(out_csv), "--json"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(f"policy-runner failed ({proc.returncode}): {proc.stderr.strip()}")
+    summary: dict[str, Any] = json.loads(proc.stdout)
+    return summary
+
+
 def reproduce(
-    out_dir: str | Path = "report", duration_s: float = 120.0, seed: int = 1, progress: bool = True
+    out_dir: str | Path = "report", budget: str | Budget = "quick", seed: int = 1, progress: bool = True
 ) -> dict[str, Any]:
-    """Identify the damper, run the baseline comparison and write the report; returns the
-    ``results.json`` object."""
+    """Run the whole pipeline at ``budget`` and write ``report.md``, ``results.json`` and the
+    figures into ``out_dir``; returns the ``results.json`` object."""
+    from mrd.evaluate import evaluate, robustness, tables_text
+    from mrd.plotting import plot_evaluation_figures, plot_robustness
+
+    b = BUDGETS[budget] if isinstance(budget, str) else budget
     out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
     cfg = default_config()
     ident = _identification(out, cfg, progress)
     # Tune on other road realisations than the comparison's (seeds offset by 100).
@@ -99,7 +188,7 @@ def reproduce(
     plot_skyhook_tuning(tuning, out / "skyhook_tuning.png")
     runs = compare(
         "BCD",
-        duration_s=duration_s,
+        duration_s=b.baseline_duration_s,
         seed=seed,
         config=cfg,
         progress=progress,
@@ -110,21 +199,134 @@ def reproduce(
     for road in runs:
         shown = [runs[road][c] for c in ("passive", "mrd-max", "skyhook", "skyhook-onoff")]
         plot_histories(shown, out / f"histories_{road}.png", window_s=3.0)
+
+    training = {a: _train_agent(out / f"agent_{a.lower()}", a, b, seed, progress) for a in ("A", "B")}
+    for a in ("A", "B"):
+        shutil.copyfile(out / f"agent_{a.lower()}" / "training_curve.png", out / f"fig7_training_agent_{a.lower()}.png")
+    models = [out / "agent_a" / "model.zip", out / "agent_b" / "model.zip"]
+    log = out / "agent_b_eval_log.csv"
+    ev = evaluate(
+        models,
+        roads="BCD",
+        seeds=list(range(1, b.eval_seeds + 1)),
+        duration_s=b.eval_duration_s,
+        config=cfg,
+        skyhook_gains_nspm=tuning.best_gain_nspm,
+        progress=progress,
+        log_out=log,
+    )
+    robustness(ev, models, b.robustness_plants, "C", b.robustness_duration_s, progress=progress)
+    figures = plot_evaluation_figures(ev.histories, "C", out)
+    assert ev.robustness is not None
+    plot_robustness(ev.robustness, out / "robustness_boxplots.png")
+    evaluation = ev.table()
+    plot_comparison(evaluation["roads"], out / "table5_change_vs_passive.png")
+
+    deployment: dict[str, Any] = {}
+    try:
+        from mrd.export import export_all
+    except ImportError as e:  # onnx missing from a hand-made environment
+        deployment["skipped"] = f"export unavailable: {e}"
+    else:
+        exp_dir = out / "export_agent_b"
+        deployment["export"] = export_all(models[1], exp_dir)
+        deployment["replay_f32"] = _replay(exp_dir / "weights.bin", log, out / "agent_b_runner_actions.csv")
+        deployment["replay_int8"] = _replay(exp_dir / "weights-int8.bin", log, out / "agent_b_runner_actions_int8.csv")
+
     results = {
+        "budget": asdict(b),
         "identification": ident,
         "skyhook_tuning": tuning.to_json(),
         "baselines": {
-            "duration_s": duration_s,
+            "duration_s": b.baseline_duration_s,
             "seed": seed,
             "speed_mps": cfg["road"]["speed_mps"],
             "roads": table,
         },
+        "training": training,
+        "evaluation": evaluation,
+        "deployment": deployment,
         "config": cfg,
+        "wall_s": time.perf_counter() - t_start,
     }
     atomic_write_text(out / "results.json", json.dumps(results, indent=2) + "\n")
-    report = "\n".join(
+    atomic_write_text(out / "report.md", _report(results, cfg, tables_text(evaluation), [f.name for f in figures]))
+    return results
+
+
+def _targets(ev: dict[str, Any]) -> list[str]:
+    """The issue's targets, measured."""
+    lines = ["| target | measured | met |", "| --- | --- | --- |"]
+    roads = ev["roads"]
+    acc = "rms_body_acc_mps2"
+
+    def row(name: str, value: str, ok: bool) -> None:
+        lines.append(f"| {name} | {value} | {'yes' if ok else '**no**'} |")
+
+    if "D" in roads:
+        d = roads["D"]
+        for agent in ("agent_a", "agent_b"):
+            if agent in d:
+                rp = d[agent][acc] / d["passive"][acc]
+                rs = d[agent][acc] / d["skyhook"][acc]
+                row(f"D: {agent} body acc ≤ 0.502 x passive", f"{rp:.3f} x", rp <= 0.502)
+                row(f"D: {agent} body acc ≤ 0.776 x best Skyhook ({d['skyhook']['law']})", f"{rs:.3f} x", rs <= 0.776)
+    for road in ("B", "C"):
+        if road in roads and "agent_a" in roads[road]:
+            r = roads[road]
+            better = r["agent_a"][acc] < min(r["passive"][acc], r["skyhook"][acc])
+            row(f"{road}: agent_a body acc below passive and Skyhook", f"{r['agent_a'][acc]:.3f} m/s²", better)
+    for road, r in roads.items():
+        if "agent_a" in r:
+            for k in ("rms_suspension_deflection_m", "rms_dynamic_tire_load_n"):
+                ratio = r["agent_a"][k] / r["passive"][k]
+                row(f"{road}: agent_a {k} ≤ passive", f"{ratio:.3f} x", ratio <= 1.0)
+    if "C" in roads and "agent_b" in roads["C"]:
+        for road, r in roads.items():
+            if "agent_b" in r:
+                diff = r["agent_b"][acc] / r["agent_a"][acc] - 1
+                row(f"{road}: agent_b within 5 % of agent_a (body acc)", f"{100 * diff:+.1f} %", abs(diff) <= 0.05)
+    rob = ev.get("robustness")
+    if rob:
+        c = rob["controllers"]
+        if "agent_a" in c and "agent_b" in c:
+            a, b = c["agent_a"][acc]["mean"], c["agent_b"][acc]["mean"]
+            row("±20 % plants: agent_b mean body acc below agent_a", f"{b:.3f} vs {a:.3f} m/s²", b < a)
+            w = c["agent_b"]["beats_skyhook_fraction"]
+            row("±20 % plants: agent_b beats Skyhook on ≥ 95 %", f"{100 * w:.0f} %", w >= 0.95)
+    return lines
+
+
+def _report(results: dict[str, Any], cfg: Config, tables: str, figures: list[str]) -> str:
+    ident = results["identification"]
+    tuning = results["skyhook_tuning"]
+    ev = results["evaluation"]
+    b = results["budget"]
+    train_lines = []
+    for a, t in results["training"].items():
+        speed = "reused" if t["reused"] else f"{t['wall_s']:.0f} s, {t['steps_per_s']:.0f} env-steps/s"
+        train_lines.append(f"- Agent {a}: {t['timesteps']} steps ({speed}).")
+    dep = results["deployment"]
+    dep_lines: list[str] = []
+    if "export" in dep:
+        w = dep["export"]["weights"]
+        dep_lines.append(
+            "Agent B exported to `export_agent_b/` (ONNX, f32 and int8 weights): "
+            + ", ".join(f"{k} {v['bytes']} bytes" for k, v in w.items() if isinstance(v, dict) and "bytes" in v)
+            + "."
+        )
+        for k in ("replay_f32", "replay_int8"):
+            dep_lines.append(f"- `policy-runner` {k}: `{json.dumps(dep[k])}`")
+    else:
+        dep_lines.append(f"Skipped: {dep.get('skipped')}")
+    rob = ev.get("robustness", {})
+    return "\n".join(
         [
-            "# MR-damper suspension: identification and baseline comparison",
+            "# MR-damper suspension: identification, PPO control and deployment",
+            "",
+            f"Budget `{b['name']}`: {b['timesteps']} env steps per agent; evaluation on {b['eval_seeds']} road seeds "
+            f"x {b['eval_duration_s']:g} s per class; {b['robustness_plants']} perturbed plants. "
+            f"Wall time {results['wall_s'] / 60:.1f} min.",
             "",
             "## Damper identification",
             "",
@@ -137,26 +339,62 @@ def reproduce(
             "",
             "![identified model vs rig data](identification.png)",
             "",
-            "## Baselines",
+            "## Skyhook tuning and baselines",
             "",
-            "Skyhook gains were tuned first by a c_sky sweep on other road realisations (classes C and D):",
-            ", ".join(f"`{law}` c_sky = {g:g} N·s/m" for law, g in tuning.best_gain_nspm.items()) + ".",
+            "c_sky sweep on other road realisations (classes C and D): "
+            + ", ".join(f"`{law}` c_sky = {g:g} N·s/m" for law, g in tuning["best_gain_nspm"].items())
+            + ".",
             "",
             "![Skyhook gain sweep](skyhook_tuning.png)",
             "",
-            f"Each controller runs {duration_s:g} s (after {cfg['sim']['warmup_s']:g} s of warm-up) on the same",
-            f"seeded ISO 8608 road realisation per class (seed {seed}) at {cfg['road']['speed_mps']:g} m/s,",
-            f"control period {cfg['sim']['control_period_s'] * 1e3:g} ms. Δ is the change against passive.",
+            markdown_table(results["baselines"]["roads"]),
             "",
-            markdown_table(table),
+            "![baselines against passive](baselines_vs_passive.png)",
             "",
-            "![change against passive](baselines_vs_passive.png)",
+            *[f"![time histories, class {r}](histories_{r}.png)" for r in results["baselines"]["roads"]],
             "",
-            *[f"![time histories, class {r}](histories_{r}.png)" for r in runs],
+            "## PPO training (Figure 7)",
+            "",
+            *train_lines,
+            "",
+            "![training agent A](fig7_training_agent_a.png)",
+            "![training agent B](fig7_training_agent_b.png)",
+            "",
+            "## Evaluation on the nominal plant (Tables 4 and 5)",
+            "",
+            f"Common roads: seeds 1..{b['eval_seeds']} per class, {cfg['road']['speed_mps']:g} m/s, "
+            f"control period {cfg['sim']['control_period_s'] * 1e3:g} ms. `skyhook` is the best tuned Skyhook law "
+            "per road.",
+            "",
+            tables,
+            "",
+            "![change against passive](table5_change_vs_passive.png)",
+            "",
+            *[f"![{f}]({f})" for f in figures],
+            "",
+            "## Robustness (±20 % on m_s, m_u, k_s, k_t)",
+            "",
+            *[
+                f"- {n}: body acc. {e['rms_body_acc_mps2']['mean']:.3f} ± {e['rms_body_acc_mps2']['std']:.3f} m/s²"
+                + (
+                    f", beats Skyhook on {100 * e['beats_skyhook_fraction']:.0f} % of plants"
+                    if "beats_skyhook_fraction" in e
+                    else ""
+                )
+                for n, e in rob.get("controllers", {}).items()
+            ],
+            "",
+            "![robustness](robustness_boxplots.png)",
+            "",
+            "## Targets",
+            "",
+            *_targets(ev),
+            "",
+            "## Deployment",
+            "",
+            *dep_lines,
             "",
             "Every number here is in `results.json`.",
             "",
         ]
     )
-    atomic_write_text(out / "report.md", report)
-    return results

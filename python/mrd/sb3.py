@@ -26,7 +26,8 @@ class RustVecEnv(VecEnv):
     observation, ``infos[i]["TimeLimit.truncated"]`` says the episode was cut by its length,
     and ``infos[i]["episode"]`` (``r``, ``l``, ``t``) plus ``infos[i]["episode_summary"]`` (RMS
     metrics, reward term sums, the episode's draws) describe it. ``seed(s)`` reseeds the whole
-    batch at the next reset: env ``i`` uses stream ``i`` of ``s``.
+    batch at the next reset: env ``i`` uses stream ``i`` of ``s``. ``reward_scale`` multiplies
+    the rewards PPO sees (not the episode returns reported in ``infos``).
     """
 
     def __init__(
@@ -35,9 +36,13 @@ class RustVecEnv(VecEnv):
         config: Config | None = None,
         num_threads: int | None = None,
         seed: int | None = None,
+        reward_scale: float = 1.0,
         **env_overrides: Any,
     ) -> None:
         _check_batch_args(num_envs, num_threads)
+        if not (isinstance(reward_scale, int | float) and np.isfinite(reward_scale) and reward_scale > 0):
+            raise ConfigError(f"reward_scale: expected a positive number, got {reward_scale!r}")
+        self.reward_scale = float(reward_scale)
         self.config = _config(config, env_overrides)
         try:
             self.batch = _core.EnvBatch(self.config, num_envs, _seed_value(seed) or 0, num_threads)
@@ -82,7 +87,8 @@ class RustVecEnv(VecEnv):
                 }
                 info["episode_summary"] = summary
         dones = b.terminated | b.truncated
-        return b.observations.copy(), b.rewards.astype(np.float32), dones, infos
+        rewards = b.rewards if self.reward_scale == 1.0 else b.rewards * self.reward_scale
+        return b.observations.copy(), rewards.astype(np.float32), dones, infos
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         if seed is None:
@@ -92,6 +98,22 @@ class RustVecEnv(VecEnv):
 
     def close(self) -> None:
         pass
+
+    # -- checkpoints ---------------------------------------------------------------------
+    def get_state(self) -> bytes:
+        """Everything that decides the batch's future (the Rust envs' full state), for
+        checkpoints that continue bit-identically."""
+        if self._actions is not None:
+            raise RuntimeError("get_state() between step_async() and step_wait()")
+        return self.batch.get_state()
+
+    def set_state(self, state: bytes) -> None:
+        """Restore :meth:`get_state`; the batch must have the same config and size."""
+        try:
+            self.batch.set_state(state)
+        except ValueError as e:
+            raise ConfigError(str(e)) from e
+        self._batch_seed = None
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         idx = list(self._get_indices(indices))

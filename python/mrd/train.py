@@ -5,15 +5,15 @@ episode. stable-baselines3 PPO runs on the Rust vector env with the paper's sett
 separate actor and critic 4 → 64 → 64 → 64 (ReLU), softmax over the current levels, Adam
 5e-4, gradient clipping 1, clip 0.2, gamma 0.99, GAE lambda 0.95, minibatch 256.
 
-Status: training, checkpoints, ``--resume`` and the outputs work; a resumed run continues from
-the last checkpoint but is not yet bit-identical to an uninterrupted one (the Rust env state is
-not checkpointed), and evaluation against the baselines is still to come.
+A run stopped at any point (Ctrl-C, a crash) resumes from its last checkpoint and ends with
+exactly the model an uninterrupted run with the same seed ends with.
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import random
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +23,30 @@ import numpy as np
 
 from mrd.config import Config, ConfigError, default_config, merge, to_toml, validate
 from mrd.io import atomic_open, atomic_save, atomic_write_text
+
+#: Attribute of the PPO model that carries the resume state inside ``checkpoint.zip``.
+RESUME_ATTR = "_mrd_resume"
+#: Version of that state's layout.
+RESUME_FORMAT = 1
+#: Episode columns of ``episodes.csv`` taken from the env's episode summary.
+EPISODE_KEYS = (
+    "return",
+    "length",
+    "rms_body_acc_mps2",
+    "rms_suspension_deflection_m",
+    "rms_dynamic_tire_load_n",
+    "mean_current_a",
+)
+
+
+class TrainingInterrupted(Exception):
+    """Ctrl-C during training; ``checkpoint`` holds the last state a ``--resume`` continues
+    from bit-identically."""
+
+    def __init__(self, checkpoint: Path) -> None:
+        super().__init__(f"interrupted; resume from {checkpoint}")
+        self.checkpoint = checkpoint
+
 
 #: Parameter randomisation of each agent (MODEL.md §4).
 AGENT_RANDOMIZATION = {"A": 0.0, "B": 0.2}
@@ -56,6 +80,8 @@ class TrainConfig:
     """PPO clip (paper)."""
     ent_coef: float = 0.01
     """Entropy weight (chosen: the MATLAB toolbox default the paper's layer names suggest)."""
+    reward_scale: float = 1.0
+    """Factor on the rewards PPO sees (chosen). The episode returns reported stay the paper's."""
     vf_coef: float = 0.5
     """Value-loss weight (chosen, SB3 default)."""
     max_grad_norm: float = 1.0
@@ -74,7 +100,7 @@ class TrainConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"[train] {name}: expected a positive integer, got {v!r}")
-        for name in ("learning_rate", "gamma", "gae_lambda", "clip_range", "max_grad_norm"):
+        for name in ("learning_rate", "gamma", "gae_lambda", "clip_range", "max_grad_norm", "reward_scale"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and 0 < v and np.isfinite(v)):
                 raise ConfigError(f"[train] {name}: expected a positive number, got {v!r}")
@@ -160,7 +186,10 @@ def plot_training_curve(rows: list[dict[str, Any]], path: Path, agent: str) -> N
 def train(out_dir: str | Path, tc: TrainConfig, env_cfg: Config, resume: bool = False, progress: bool = True) -> Path:
     """Train and write ``model.zip``, ``checkpoint.zip``, ``config.toml``, ``tb/``,
     ``episodes.csv`` and ``training_curve.png`` into ``out_dir``; returns the model path.
-    A ``KeyboardInterrupt`` writes a checkpoint before it propagates."""
+    Checkpoints are written between an update and the next rollout, every
+    ``checkpoint_every`` steps and at the end; they carry the Rust env state and the torch,
+    NumPy and Python random states, so ``resume=True`` continues bit-identically to an
+    uninterrupted run. Ctrl-C raises :class:`TrainingInterrupted` naming the checkpoint."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -171,16 +200,14 @@ def train(out_dir: str | Path, tc: TrainConfig, env_cfg: Config, resume: bool = 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(tc.torch_threads)
-    env = RustVecEnv(tc.num_envs, config=env_cfg, seed=tc.seed)
+    env = RustVecEnv(tc.num_envs, config=env_cfg, seed=tc.seed, reward_scale=tc.reward_scale)
     checkpoint = out / "checkpoint.zip"
     rows: list[dict[str, Any]] = []
     if resume:
         if not checkpoint.exists():
             raise ConfigError(f"{checkpoint}: no checkpoint to resume from")
-        model = PPO.load(checkpoint, env=env, device="cpu")
-        if (out / "episodes.csv").exists():
-            with (out / "episodes.csv").open() as f:
-                rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+        # force_reset=False keeps the saved last observation, so no env reset intervenes.
+        model = PPO.load(checkpoint, env=env, device="cpu", force_reset=False)
     else:
         atomic_write_text(out / "config.toml", run_toml(tc, env_cfg))
         model = PPO(
@@ -206,39 +233,62 @@ def train(out_dir: str | Path, tc: TrainConfig, env_cfg: Config, resume: bool = 
             verbose=0,
         )
 
+    def resume_state() -> dict[str, Any]:
+        return {
+            "format": RESUME_FORMAT,
+            "num_timesteps": model.num_timesteps,
+            "env_state": env.get_state(),
+            "torch_rng": torch.get_rng_state().numpy().tobytes(),
+            "numpy_rng": np.random.get_state(),
+            "python_rng": random.getstate(),
+            "episodes": [dict(r) for r in rows],
+        }
+
     def save_checkpoint() -> None:
+        # Only called between a PPO update and the next rollout, where the model, the
+        # optimiser, the env batch and the random generators decide all that follows.
+        setattr(model, RESUME_ATTR, resume_state())
         atomic_save(checkpoint, lambda tmp: model.save(tmp))
+        setattr(model, RESUME_ATTR, None)
         _episode_rows_to_csv(out / "episodes.csv", rows)
+
+    if resume:
+        state = getattr(model, RESUME_ATTR, None)
+        if not isinstance(state, dict) or state.get("format") != RESUME_FORMAT:
+            raise ConfigError(f"{checkpoint}: holds no resume state of format {RESUME_FORMAT}")
+        if state["num_timesteps"] != model.num_timesteps:
+            raise ConfigError(
+                f"{checkpoint}: resume state is for step {state['num_timesteps']}, not {model.num_timesteps}"
+            )
+        env.set_state(state["env_state"])
+        torch.set_rng_state(torch.from_numpy(np.frombuffer(state["torch_rng"], dtype=np.uint8).copy()))
+        np.random.set_state(state["numpy_rng"])
+        random.setstate(state["python_rng"])
+        rows = [dict(r) for r in state["episodes"]]
+        setattr(model, RESUME_ATTR, None)
 
     class Progress(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
-            self.bar = tqdm(total=tc.timesteps, initial=model.num_timesteps, unit="step", disable=not progress)
-            self.last_saved = model.num_timesteps
+            self.bar = tqdm(
+                total=tc.timesteps, initial=model.num_timesteps, unit="step", disable=not progress, mininterval=0.5
+            )
+            self.last_saved: int | None = model.num_timesteps if resume else None
+
+        def _on_rollout_start(self) -> None:
+            if self.last_saved is None or self.num_timesteps - self.last_saved >= tc.checkpoint_every:
+                save_checkpoint()
+                self.last_saved = self.num_timesteps
 
         def _on_step(self) -> bool:
             for info in self.locals.get("infos", []):
                 summary = info.get("episode_summary")
                 if summary is not None:
-                    row = {
-                        k: summary[k]
-                        for k in (
-                            "return",
-                            "length",
-                            "rms_body_acc_mps2",
-                            "rms_suspension_deflection_m",
-                            "rms_dynamic_tire_load_n",
-                            "mean_current_a",
-                        )
-                    }
+                    row = {k: summary[k] for k in EPISODE_KEYS}
                     rows.append({"episode": len(rows) + 1, "timesteps": self.num_timesteps, **row})
-            self.bar.n = self.num_timesteps
-            if rows:
+            self.bar.update(self.num_timesteps - self.bar.n)
+            if rows and self.n_calls % 64 == 0:
                 self.bar.set_postfix(reward=f"{np.mean([r['return'] for r in rows[-10:]]):.0f}", refresh=False)
-            self.bar.refresh()
-            if self.num_timesteps - self.last_saved >= tc.checkpoint_every:
-                save_checkpoint()
-                self.last_saved = self.num_timesteps
             return True
 
     callback = Progress()
@@ -250,9 +300,10 @@ def train(out_dir: str | Path, tc: TrainConfig, env_cfg: Config, resume: bool = 
             tb_log_name=f"agent_{tc.agent}",
         )
     except KeyboardInterrupt:
-        save_checkpoint()
         callback.bar.close()
-        raise
+        if not checkpoint.exists():
+            raise
+        raise TrainingInterrupted(checkpoint) from None
     callback.bar.close()
     save_checkpoint()
     atomic_save(out / "model.zip", lambda tmp: model.save(tmp))

@@ -10,6 +10,7 @@ use crate::error::{in_range, non_negative, ParamError};
 
 /// What a controller sees at one control instant.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Measurement {
     /// Body acceleration z̈_s, m/s².
     pub body_acc_mps2: f64,
@@ -74,6 +75,7 @@ impl DampingMap for VariableLinearDamper {
 
 /// A fixed current (also the passive baseline, with any current, on a linear damper).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ConstantCurrent {
     /// Current, A.
     pub current_a: f64,

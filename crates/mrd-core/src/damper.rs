@@ -176,6 +176,7 @@ impl Damper for VariableLinearDamper {
 /// as MODEL.md §2 asks: `F_y(0 A)` ≈ 80 N, `c_eq(0 A)` ≈ 300 N·s/m, `F_y(3 A)` ≈ 830 N,
 /// `c_eq(3 A)` ≈ 1 840 N·s/m ≈ 1.23 c_s.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct MrDamperParams {
     /// α at 0 A, N/m.
     pub alpha_a_npm: f64,
@@ -221,6 +222,7 @@ impl Default for MrDamperParams {
 
 /// Coefficients of the model at one current.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct MrCoefficients {
     /// α, N/m.
     pub alpha_npm: f64,
@@ -311,6 +313,7 @@ impl MrDamperParams {
 
 /// The MR damper model with its state: hysteresis variable `z` and effective current.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct MrDamper {
     params: MrDamperParams,
     coeff: MrCoefficients,

@@ -44,6 +44,7 @@ pub fn observe(m: &Measurement) -> [f32; OBSERVATION_SIZE] {
 
 /// The discrete action table: action `k` commands `levels()[k]` amperes.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct CurrentLevels {
     levels_a: [f64; MAX_CURRENT_LEVELS],
     len: usize,
@@ -95,6 +96,7 @@ impl CurrentLevels {
 
 /// Reward `r = C − (K1 |a_s|/ā + K2 |x_d|/x̄ + K3 |F_t|/F̄)` (MODEL.md §4).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RewardParams {
     /// C.
     pub constant: f64,
@@ -162,6 +164,7 @@ pub fn reward_from_terms(terms: &[f64; REWARD_TERMS]) -> f64 {
 
 /// A set of road classes, one drawn uniformly per episode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RoadClassSet {
     mask: u8,
 }
@@ -199,6 +202,7 @@ impl RoadClassSet {
 
 /// Everything that defines the environment.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct EnvParams {
     /// Nominal car.
     pub car: QuarterCarParams,
@@ -230,8 +234,8 @@ impl EnvParams {
             car: QuarterCarParams::default(),
             damper,
             integrator: IntegratorParams::default(),
-            speed_mps: 20.0,
-            road_classes: RoadClassSet::new(&[RoadClass::C])?,
+            speed_mps: crate::road::DEFAULT_SPEED_MPS,
+            road_classes: RoadClassSet::new(&[crate::road::DEFAULT_ROAD_CLASS])?,
             episode_steps: 5_000,
             warmup_steps: 500,
             randomization: 0.0,
@@ -312,6 +316,7 @@ impl From<ParamError> for EnvBuildError {
 
 /// The draws that define one episode.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct EpisodeSetup {
     /// Road class of this episode.
     pub road_class: RoadClass,
@@ -360,6 +365,7 @@ type EnvSim = Simulation<MrDamper, ConstantCurrent, IsoRoad>;
 /// One environment. Its random stream is `(seed, index)`, so env `i` of a batch behaves the
 /// same whatever the batch size.
 #[derive(Debug, Clone)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct QuarterCarEnv {
     params: EnvParams,
     index: u64,
@@ -402,14 +408,20 @@ impl QuarterCarEnv {
         Ok(env)
     }
 
-    fn diverged_if_unbounded(&self) -> Result<(), EnvError> {
+    /// True while the plant is bounded, the hysteresis state finite and the observation within
+    /// [`OBSERVATION_LIMIT`] (what every step checks; also used to vet restored states).
+    pub fn is_healthy(&self) -> bool {
         let z = crate::damper::Damper::internal_state(self.sim.damper());
-        if self.sim.state().is_bounded(DIVERGENCE_LIMIT)
+        self.sim.state().is_bounded(DIVERGENCE_LIMIT)
             && z.is_finite()
             && self.observation.iter().all(|o| !o.is_nan() && libm::fabsf(*o) <= OBSERVATION_LIMIT)
-        {
+    }
+
+    fn diverged_if_unbounded(&self) -> Result<(), EnvError> {
+        if self.is_healthy() {
             return Ok(());
         }
+        let z = crate::damper::Damper::internal_state(self.sim.damper());
         Err(EnvError {
             env_index: self.index as usize,
             time_s: self.step_in_episode as f64 * self.params.integrator.control_period_s,

@@ -19,6 +19,7 @@ use crate::quarter_car::{CarState, QuarterCarParams};
 
 /// Integration scheme.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Scheme {
     /// Strang splitting with an implicit damper step (default; stable for any step).
     Split,
@@ -26,8 +27,19 @@ pub enum Scheme {
     Rk4,
 }
 
+impl Scheme {
+    /// Name in config files (`[sim] integrator`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Scheme::Split => "split",
+            Scheme::Rk4 => "rk4",
+        }
+    }
+}
+
 /// Validated integrator settings: one control period is divided into `substeps` equal steps.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct IntegratorParams {
     /// Scheme.
     pub scheme: Scheme,

@@ -3,6 +3,7 @@
 #![forbid(unsafe_code)]
 #![doc = include_str!("../README.md")]
 
+pub mod closed_loop;
 pub mod control;
 pub mod damper;
 pub mod env;

@@ -4,6 +4,7 @@ use crate::quarter_car::Outputs;
 
 /// RMS and peak of one signal, accumulated sample by sample.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RunningStat {
     count: u64,
     sum_sq: f64,
@@ -51,6 +52,7 @@ impl RunningStat {
 
 /// Statistics of the three ride outputs, the damper force and the current.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RideMetrics {
     /// Body acceleration, m/s².
     pub body_acc_mps2: RunningStat,
@@ -64,7 +66,42 @@ pub struct RideMetrics {
     pub current_a: RunningStat,
 }
 
+/// Names of the values of [`RideMetrics::summary`], in its order: the keys of every metrics
+/// report (Python `simulate`/`ClosedLoop`, `policy-runner --simulate`).
+pub const SUMMARY_NAMES: [&str; 8] = [
+    "rms_body_acc_mps2",
+    "rms_suspension_deflection_m",
+    "rms_dynamic_tire_load_n",
+    "peak_body_acc_mps2",
+    "peak_suspension_deflection_m",
+    "peak_dynamic_tire_load_n",
+    "rms_damper_force_n",
+    "mean_current_a",
+];
+
+/// Key of the sample count that follows the [`SUMMARY_NAMES`] values in a metrics report.
+pub const SAMPLES_NAME: &str = "samples";
+
 impl RideMetrics {
+    /// The reported values, named by [`SUMMARY_NAMES`].
+    pub fn summary(&self) -> [f64; SUMMARY_NAMES.len()] {
+        [
+            self.body_acc_mps2.rms(),
+            self.suspension_deflection_m.rms(),
+            self.dynamic_tire_load_n.rms(),
+            self.body_acc_mps2.peak_abs(),
+            self.suspension_deflection_m.peak_abs(),
+            self.dynamic_tire_load_n.peak_abs(),
+            self.damper_force_n.rms(),
+            self.current_a.mean(),
+        ]
+    }
+
+    /// Number of recorded samples (reported as [`SAMPLES_NAME`]).
+    pub fn samples(&self) -> u64 {
+        self.body_acc_mps2.count()
+    }
+
     /// Adds one sample of every signal.
     #[inline]
     pub fn push(&mut self, outputs: &Outputs, damper_force_n: f64, current_a: f64) {

@@ -12,6 +12,7 @@ use crate::error::{positive, ParamError};
 
 /// Validated quarter-car parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct QuarterCarParams {
     /// Sprung (body) mass of the corner, kg.
     pub sprung_mass_kg: f64,
@@ -84,6 +85,7 @@ impl QuarterCarParams {
 /// Positions (m, from static equilibrium) and velocities (m/s) of body and wheel. Also used for
 /// time derivatives, where each field holds the rate of the named quantity.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct CarState {
     /// Body displacement z_s, m.
     pub body_pos_m: f64,

@@ -16,6 +16,7 @@ pub fn splitmix64(state: &mut u64) -> u64 {
 
 /// xoshiro256++ with a Box–Muller normal cache.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Xoshiro256PlusPlus {
     s: [u64; 4],
     cached_normal: Option<f64>,

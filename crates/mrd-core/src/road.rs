@@ -18,9 +18,14 @@ pub const ISO_REFERENCE_FREQUENCY_CPM: f64 = 0.1;
 pub const LOW_CUTOFF_FREQUENCY_CPM: f64 = 0.011;
 /// Highest speed the models are validated for, m/s.
 pub const MAX_SPEED_MPS: f64 = 40.0;
+/// Default vehicle speed (`[road] speed_mps`, and the training env's), m/s: the only definition.
+pub const DEFAULT_SPEED_MPS: f64 = 20.0;
+/// Default road class (`[road] class`, and the training env's): the only definition.
+pub const DEFAULT_ROAD_CLASS: RoadClass = RoadClass::C;
 
 /// ISO 8608 road class, A (very good) to H (very poor).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum RoadClass {
     /// G_q(n0) = 16e-6 m³.
     A,
@@ -91,6 +96,7 @@ impl<T: RoadProfile + ?Sized> RoadProfile for &mut T {
 
 /// Validated parameters of a random ISO 8608 road.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct IsoRoadParams {
     /// Road class.
     pub class: RoadClass,
@@ -123,6 +129,7 @@ impl IsoRoadParams {
 
 /// Random ISO 8608 road: exact OU discretisation driven by a seeded xoshiro256++ stream.
 #[derive(Debug, Clone)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct IsoRoad {
     phi: f64,
     innovation_std_m: f64,

@@ -31,6 +31,7 @@ pub struct StepRecord {
 
 /// A quarter car with damper `D`, controller `C` and road `R`.
 #[derive(Debug, Clone)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Simulation<D, C, R> {
     car: QuarterCarParams,
     integrator: IntegratorParams,

@@ -4,61 +4,72 @@
 
 use crate::config::{parse, parse_env, road_class};
 use crate::errors::{param_error, value_error};
-use mrd_core::control::ConstantCurrent;
-use mrd_core::damper::{Damper, MrDamper};
-use mrd_core::env::{observe, CurrentLevels, OBSERVATION_SIZE};
-use mrd_core::metrics::RideMetrics;
-use mrd_core::road::{IsoRoad, IsoRoadParams};
-use mrd_core::simulation::Simulation;
+use mrd_core::closed_loop::{periods_in, ClosedLoopError, ClosedLoopRun};
+use mrd_core::damper::MrDamper;
+use mrd_core::env::{CurrentLevels, OBSERVATION_SIZE};
+use mrd_core::road::IsoRoadParams;
 use numpy::{PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-type Run = Simulation<MrDamper, ConstantCurrent, IsoRoad>;
-
-/// K runs stepped together with one action (an index into `[env] current_levels_a`) each.
+/// K runs (`mrd_core::closed_loop::ClosedLoopRun`, shared with `policy-runner --simulate`)
+/// stepped together with one action (an index into `[env] current_levels_a`) each.
 /// The first `[sim] warmup_s` of steps are not recorded, as in `simulate`.
 #[pyclass(module = "mrd._core")]
 pub struct ClosedLoop {
-    runs: Vec<Run>,
-    metrics: Vec<RideMetrics>,
+    runs: Vec<ClosedLoopRun>,
     levels: CurrentLevels,
     warmup_steps: u64,
-    steps_taken: u64,
+    /// Per run, the step just taken: `STEP_SIGNALS` (body acc., deflection, dynamic tire
+    /// load, damper force, commanded current).
+    last: Vec<[f64; STEP_SIGNALS]>,
 }
+
+/// Signals per run of `last_step()`.
+const STEP_SIGNALS: usize = 5;
 
 #[pymethods]
 impl ClosedLoop {
-    /// One run per `(road_classes[k], seeds[k])` pair.
+    /// One run per `(road_classes[k], seeds[k])` pair; `car_scales[k]`, when given, multiplies
+    /// `[m_s, m_u, k_s, k_t]` of run `k` (robustness studies).
     #[new]
-    fn new(config: &Bound<'_, PyDict>, road_classes: Vec<String>, seeds: Vec<u64>) -> PyResult<Self> {
+    #[pyo3(signature = (config, road_classes, seeds, car_scales = None))]
+    fn new(
+        config: &Bound<'_, PyDict>,
+        road_classes: Vec<String>,
+        seeds: Vec<u64>,
+        car_scales: Option<Vec<[f64; 4]>>,
+    ) -> PyResult<Self> {
         let cfg = parse(config)?;
         let env = parse_env(config)?;
         if road_classes.len() != seeds.len() || seeds.is_empty() {
             return Err(value_error("road_classes and seeds need the same, non-zero length"));
         }
         let period = cfg.integrator.control_period_s;
+        let warmup_steps = periods_in(cfg.warmup_s, period);
+        if let Some(c) = &car_scales {
+            if c.len() != seeds.len() {
+                return Err(value_error(format!("car_scales: expected {} rows, got {}", seeds.len(), c.len())));
+            }
+        }
         let mut runs = Vec::with_capacity(seeds.len());
-        for (letter, &seed) in road_classes.iter().zip(&seeds) {
+        for (k, (letter, &seed)) in road_classes.iter().zip(&seeds).enumerate() {
             let class = road_class(letter, "road class")?;
             let road = IsoRoadParams::new(class, cfg.road.speed_mps, period).map_err(|e| param_error("road", e))?;
             let damper = MrDamper::new(cfg.damper).map_err(|e| param_error("damper", e))?;
-            runs.push(Simulation::new(
-                cfg.car,
-                cfg.integrator,
-                damper,
-                ConstantCurrent { current_a: 0.0 },
-                IsoRoad::seeded(road, seed),
-            ));
+            let mut car = cfg.car;
+            if let Some(c) = &car_scales {
+                let f = c[k];
+                car.sprung_mass_kg *= f[0];
+                car.unsprung_mass_kg *= f[1];
+                car.suspension_stiffness_npm *= f[2];
+                car.tire_stiffness_npm *= f[3];
+                car = car.validate().map_err(|e| param_error(&format!("car_scales[{k}]"), e))?;
+            }
+            runs.push(ClosedLoopRun::new(car, cfg.integrator, damper, road, seed, warmup_steps));
         }
-        Ok(Self {
-            metrics: vec![RideMetrics::default(); runs.len()],
-            runs,
-            levels: env.levels,
-            warmup_steps: (cfg.warmup_s / period).round() as u64,
-            steps_taken: 0,
-        })
+        Ok(Self { last: vec![[0.0; STEP_SIGNALS]; runs.len()], runs, levels: env.levels, warmup_steps })
     }
 
     /// `(K, 4)` float32 scaled observations of every run now.
@@ -67,7 +78,35 @@ impl ClosedLoop {
         {
             let mut w = out.readwrite();
             for (row, run) in w.as_slice_mut()?.chunks_exact_mut(OBSERVATION_SIZE).zip(&self.runs) {
-                row.copy_from_slice(&observe(&run.measurement()));
+                row.copy_from_slice(&run.observation());
+            }
+        }
+        Ok(out)
+    }
+
+    /// `(K, 4)` float64 raw measurements of every run now: `[z̈_s m/s², ż_s m/s, ż_u m/s,
+    /// z_s − z_u m]` (what `observations()` scales).
+    fn measurements<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let out = PyArray2::<f64>::zeros(py, [self.runs.len(), OBSERVATION_SIZE], false);
+        {
+            let mut w = out.readwrite();
+            for (row, run) in w.as_slice_mut()?.chunks_exact_mut(OBSERVATION_SIZE).zip(&self.runs) {
+                let m = run.measurement();
+                row.copy_from_slice(&[m.body_acc_mps2, m.body_vel_mps, m.wheel_vel_mps, m.deflection_m]);
+            }
+        }
+        Ok(out)
+    }
+
+    /// `(K, 5)` float64 of the step just taken, per run: body acceleration (m/s²), suspension
+    /// deflection (m), dynamic tire load (N), damper force (N) at the end of the period, and
+    /// the commanded current (A). Zeros before the first step.
+    fn last_step<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let out = PyArray2::<f64>::zeros(py, [self.runs.len(), STEP_SIGNALS], false);
+        {
+            let mut w = out.readwrite();
+            for (row, v) in w.as_slice_mut()?.chunks_exact_mut(STEP_SIGNALS).zip(&self.last) {
+                row.copy_from_slice(v);
             }
         }
         Ok(out)
@@ -83,6 +122,7 @@ impl ClosedLoop {
                 actions.len()
             )));
         }
+        // Every action is checked before any run moves.
         let currents = actions
             .as_array()
             .iter()
@@ -95,37 +135,42 @@ impl ClosedLoop {
                 }
             })
             .collect::<PyResult<Vec<f64>>>()?;
-        let record = self.steps_taken >= self.warmup_steps;
-        let (runs, metrics) = (&mut self.runs, &mut self.metrics);
+        let (runs, last) = (&mut self.runs, &mut self.last);
         let diverged = py.detach(|| {
-            for (k, ((run, m), current)) in runs.iter_mut().zip(metrics.iter_mut()).zip(currents).enumerate() {
-                let meas = run.measurement();
-                let r = run.step_with_current(meas, current);
-                if !run.is_finite() {
-                    return Some((k, run.time_s()));
-                }
-                if record {
-                    m.push(&r.outputs, r.damper_force_n, r.effective_current_a);
+            for (k, ((run, current), out)) in runs.iter_mut().zip(currents).zip(last.iter_mut()).enumerate() {
+                match run.step_with_current(current) {
+                    Ok(r) => {
+                        *out = [
+                            r.outputs.body_acc_mps2,
+                            r.outputs.suspension_deflection_m,
+                            r.outputs.dynamic_tire_load_n,
+                            r.damper_force_n,
+                            r.commanded_current_a,
+                        ]
+                    }
+                    Err(e) => return Some((k, e)),
                 }
             }
             None
         });
-        if let Some((k, t)) = diverged {
-            return Err(PyRuntimeError::new_err(format!("closed-loop run {k} diverged at t = {t:.4} s")));
+        match diverged {
+            Some((k, ClosedLoopError::Diverged { time_s })) => {
+                Err(PyRuntimeError::new_err(format!("closed-loop run {k} diverged at t = {time_s:.4} s")))
+            }
+            Some((k, e)) => Err(PyRuntimeError::new_err(format!("closed-loop run {k}: {e}"))),
+            None => Ok(()),
         }
-        self.steps_taken += 1;
-        Ok(())
     }
 
     /// Metrics of every run so far (same keys as `simulate`).
     fn metrics<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
-        self.metrics.iter().map(|m| crate::simulate::metrics_dict(py, m)).collect()
+        self.runs.iter().map(|r| crate::simulate::metrics_dict(py, r.metrics())).collect()
     }
 
     /// Recorded steps per run so far.
     #[getter]
     fn recorded_steps(&self) -> u64 {
-        self.steps_taken.saturating_sub(self.warmup_steps)
+        self.runs.first().map_or(0, ClosedLoopRun::recorded_steps)
     }
 
     /// Unrecorded warm-up steps at the start.
@@ -136,6 +181,6 @@ impl ClosedLoop {
 
     /// Effective current of every run now, A.
     fn currents_a(&self) -> Vec<f64> {
-        self.runs.iter().map(|r| r.damper().effective_current_a()).collect()
+        self.runs.iter().map(ClosedLoopRun::effective_current_a).collect()
     }
 }

@@ -2,12 +2,13 @@
 //! `python/mrd/config.py`) to validated core parameters, and the defaults back to Python.
 
 use crate::errors::{param_error, value_error};
+use mrd_core::closed_loop::DEFAULT_WARMUP_S;
 use mrd_core::control::HookGains;
 use mrd_core::damper::MrDamperParams;
 use mrd_core::env::{CurrentLevels, EnvParams, RewardParams, RoadClassSet};
 use mrd_core::integrate::{IntegratorParams, Scheme};
 use mrd_core::quarter_car::QuarterCarParams;
-use mrd_core::road::{IsoRoadParams, RoadClass};
+use mrd_core::road::{IsoRoadParams, RoadClass, DEFAULT_ROAD_CLASS, DEFAULT_SPEED_MPS};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
 
@@ -259,16 +260,16 @@ pub fn default_config(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     out.set_item("damper", s)?;
 
     let s = PyDict::new(py);
-    s.set_item("class", "C")?;
-    s.set_item("speed_mps", 20.0)?;
+    s.set_item("class", DEFAULT_ROAD_CLASS.letter().to_string())?;
+    s.set_item("speed_mps", DEFAULT_SPEED_MPS)?;
     out.set_item("road", s)?;
 
     let i = IntegratorParams::default();
     let s = PyDict::new(py);
     s.set_item("control_period_s", i.control_period_s)?;
     s.set_item("substeps", i.substeps)?;
-    s.set_item("integrator", "split")?;
-    s.set_item("warmup_s", 1.0)?;
+    s.set_item("integrator", i.scheme.name())?;
+    s.set_item("warmup_s", DEFAULT_WARMUP_S)?;
     out.set_item("sim", s)?;
 
     let g = HookGains::default();

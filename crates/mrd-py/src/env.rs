@@ -10,12 +10,22 @@ use mrd_core::env::{
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBytes, PyDict};
 
 /// Batches at least this large are split over threads; smaller ones step on the caller's
 /// thread, where waking a worker costs more than it saves (measured on the 2-core target:
 /// at 64 envs one thread was 25–35 % faster than two; see docs/benchmarks.md).
 const MIN_ENVS_FOR_THREADS: usize = 128;
+
+/// Version of the byte layout `EnvBatch.get_state` writes; bumped whenever a state type changes.
+const STATE_FORMAT_VERSION: u32 = 1;
+/// Largest state blob `set_state` accepts (a 4 096-env batch needs about 3 MB).
+const STATE_LIMIT_BYTES: u64 = 64 << 20;
+
+fn state_codec() -> impl bincode::Options {
+    use bincode::Options;
+    bincode::DefaultOptions::new().with_fixint_encoding().with_limit(STATE_LIMIT_BYTES).reject_trailing_bytes()
+}
 
 /// Names of the reward terms, in the order of the `terms` arrays.
 pub const REWARD_TERM_NAMES: [&str; REWARD_TERMS] =
@@ -273,6 +283,51 @@ impl EnvBatch {
             Ok(())
         })
         .map_err(diverged)?;
+        self.summaries.iter_mut().for_each(|x| *x = None);
+        Ok(())
+    }
+
+    /// Everything that decides the batch's future, as bytes: the parameters and each env's plant,
+    /// damper, road, random stream and episode progress. `set_state` of these bytes on a batch
+    /// built from the same config continues bit-identically (training checkpoints use it).
+    fn get_state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        use bincode::Options;
+        let blob = state_codec()
+            .serialize(&(STATE_FORMAT_VERSION, &self.params, &self.envs))
+            .map_err(|e| PyRuntimeError::new_err(format!("env state: cannot encode: {e}")))?;
+        Ok(PyBytes::new(py, &blob))
+    }
+
+    /// Restores a state from `get_state`; refused when it was written by another format
+    /// version, for another config or for another number of envs.
+    fn set_state(&mut self, py: Python<'_>, state: &[u8]) -> PyResult<()> {
+        use bincode::Options;
+        let (version, params, envs): (u32, EnvParams, Vec<QuarterCarEnv>) =
+            state_codec().deserialize(state).map_err(|e| value_error(format!("env state: not a valid state ({e})")))?;
+        if version != STATE_FORMAT_VERSION {
+            return Err(value_error(format!(
+                "env state: format version {version}, this build reads {STATE_FORMAT_VERSION}"
+            )));
+        }
+        if params != self.params {
+            return Err(value_error("env state: written for a different env config"));
+        }
+        if envs.len() != self.envs.len() {
+            return Err(value_error(format!(
+                "env state: holds {} envs, this batch has {}",
+                envs.len(),
+                self.envs.len()
+            )));
+        }
+        if let Some(k) = envs.iter().position(|e| *e.params() != self.params || !e.is_healthy()) {
+            return Err(value_error(format!("env state: env {k} is inconsistent (corrupt state)")));
+        }
+        self.envs = envs;
+        let obs = self.observations.bind(py);
+        let mut w = obs.readwrite();
+        for (row, env) in w.as_slice_mut()?.chunks_exact_mut(OBSERVATION_SIZE).zip(&self.envs) {
+            row.copy_from_slice(&env.observation());
+        }
         self.summaries.iter_mut().for_each(|x| *x = None);
         Ok(())
     }

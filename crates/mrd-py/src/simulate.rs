@@ -2,9 +2,10 @@
 
 use crate::config::{parse, Config};
 use crate::errors::{diverged, param_error, value_error};
+use mrd_core::closed_loop::periods_in;
 use mrd_core::control::{ConstantCurrent, Controller, HookController, HookLaw, SkyhookOnOff};
 use mrd_core::damper::{Damper, LinearDamper, MrDamper, VariableLinearDamper};
-use mrd_core::metrics::RideMetrics;
+use mrd_core::metrics::{RideMetrics, SAMPLES_NAME, SUMMARY_NAMES};
 use mrd_core::road::{IsoRoad, RoadProfile, SampledRoad};
 use mrd_core::simulation::{Simulation, StepRecord};
 use numpy::{PyArray1, PyReadonlyArray1};
@@ -185,25 +186,20 @@ fn steps_for(duration_s: f64, period_s: f64, what: &str, min_steps: u64) -> PyRe
     if !(0.0..=1e7).contains(&duration_s) {
         return Err(value_error(format!("{what}: must be a finite number of seconds in 0..=1e7, got {duration_s}")));
     }
-    let steps = (duration_s / period_s).round() as u64;
+    let steps = periods_in(duration_s, period_s);
     if steps < min_steps {
         return Err(value_error(format!("{what}: {duration_s} s is shorter than one control period ({period_s} s)")));
     }
     Ok(steps)
 }
 
-/// Metrics of a run as a dict.
+/// Metrics of a run as a dict (keys from `mrd_core::metrics::SUMMARY_NAMES`, then `samples`).
 pub fn metrics_dict<'py>(py: Python<'py>, m: &RideMetrics) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("rms_body_acc_mps2", m.body_acc_mps2.rms())?;
-    d.set_item("rms_suspension_deflection_m", m.suspension_deflection_m.rms())?;
-    d.set_item("rms_dynamic_tire_load_n", m.dynamic_tire_load_n.rms())?;
-    d.set_item("peak_body_acc_mps2", m.body_acc_mps2.peak_abs())?;
-    d.set_item("peak_suspension_deflection_m", m.suspension_deflection_m.peak_abs())?;
-    d.set_item("peak_dynamic_tire_load_n", m.dynamic_tire_load_n.peak_abs())?;
-    d.set_item("rms_damper_force_n", m.damper_force_n.rms())?;
-    d.set_item("mean_current_a", m.current_a.mean())?;
-    d.set_item("samples", m.body_acc_mps2.count())?;
+    for (name, value) in SUMMARY_NAMES.iter().zip(m.summary()) {
+        d.set_item(*name, value)?;
+    }
+    d.set_item(SAMPLES_NAME, m.samples())?;
     Ok(d)
 }
 

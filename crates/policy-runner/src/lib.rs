@@ -1,9 +1,72 @@
-//! Deterministic, allocation-free controller loop for exported policies.
+//! Deterministic, allocation-free controller loop for exported MR-damper policies.
 //!
-//! Placeholder: the weights format, inference and log replay arrive with the deployment issue.
-//! The crate exists now so that the workspace layout is final.
-#![cfg_attr(not(test), no_std)]
+//! The library is `#![no_std]` and never touches the heap. It reads the weights file of
+//! `docs/weights-format.md` (format v1) from a byte slice into fixed-capacity storage, runs the
+//! fail-safe decision once per control period, parses closed-loop log lines, and drives the
+//! mrd-core closed loop shared with the Python evaluation. The `std` feature (default) adds the
+//! `policy-runner` binary and test support ([`encode`], [`fuzz`]).
+//!
+//! | module | what it holds |
+//! | --- | --- |
+//! | [`crc32`] | the CRC-32 (IEEE) of the file trailer |
+//! | [`weights`] | the format constants and limits, [`Policy`] (parse + validation), [`WeightsError`] |
+//! | [`inference`] | the f32 forward pass (f32, int8 and int16 layers), [`Scratch`] |
+//! | [`controller`] | the fail-safe decision, [`PolicyController`], [`Decision`] |
+//! | [`log`] | the closed-loop log CSV: header → columns, data line → observation |
+//! | [`simulate`] | the policy in mrd-core's closed loop (`ClosedLoopRun`) |
+//! | `encode`, `fuzz` | test support behind `std`: the encoder and the mutation fuzzer |
+//!
+//! # Memory
+//!
+//! [`Policy`] holds the largest model the limits allow (16 inputs, 8 layers, width 128,
+//! 16 levels): about 427 KB, whatever file is loaded. Do not put it on a small stack: box it on
+//! a host, or place it in a `static` on an embedded target (`Policy::new` is `const`), then
+//! [`Policy::load`] it in place. A [`PolicyController`] borrows the policy and owns 1 KB of
+//! scratch memory.
+//!
+//! # Determinism
+//!
+//! The forward pass sums every output in increasing input order from 0.0 with one f32 multiply
+//! and one f32 add per term (never fused), scales the finished sum (quantised layers), adds the
+//! bias, applies the activation, and the decision is the first largest logit. The result is the
+//! same bits on every build and target; the weight layout lets the compiler vectorise across
+//! outputs without changing any output's sum.
+//!
+//! ```
+//! use policy_runner::{Policy, PolicyController};
+//! # let bytes = policy_runner::encode::encode_weights(&policy_runner::encode::constant_policy(&[4, 8, 7], 3));
+//! let mut policy = Box::new(Policy::new());
+//! policy.load(&bytes)?;
+//! let mut controller = PolicyController::new(&policy);
+//! let d = controller.decide(&[0.1, 0.02, -0.3, 0.004]);
+//! assert_eq!((d.level, d.current_a, d.fallback), (3, 1.5, None));
+//! let d = controller.decide(&[f64::NAN, 0.0, 0.0, 0.0]);
+//! assert_eq!(d.level, policy.fallback_level());
+//! assert!(d.is_fallback());
+//! # Ok::<(), policy_runner::WeightsError>(())
+//! ```
+#![no_std]
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
-/// Version of the weights format this runner will read.
-pub const WEIGHTS_FORMAT_VERSION: u32 = 0;
+#[cfg(any(test, feature = "std"))]
+extern crate std;
+
+pub mod controller;
+pub mod crc32;
+pub mod inference;
+pub mod log;
+pub mod simulate;
+pub mod weights;
+
+#[cfg(feature = "std")]
+pub mod encode;
+#[cfg(feature = "std")]
+pub mod fuzz;
+
+pub use controller::{Decision, FallbackReason, PolicyController};
+pub use inference::Scratch;
+pub use weights::{Policy, WeightsError, WeightsErrorKind};
+
+/// Version of the weights format this runner reads.
+pub const WEIGHTS_FORMAT_VERSION: u16 = weights::FORMAT_VERSION;

@@ -1,0 +1,368 @@
+//! The three modes: log replay, closed-loop simulation, latency benchmark.
+
+use crate::output::{short, sig17, AtomicFile, JsonObject};
+use crate::CliError;
+use mrd_core::closed_loop::{periods_in, ClosedLoopError, ClosedLoopRun};
+use mrd_core::damper::MrDamperParams;
+use mrd_core::env::{OBSERVATION_SCALE, OBSERVATION_SIZE};
+use mrd_core::integrate::IntegratorParams;
+use mrd_core::metrics::{SAMPLES_NAME, SUMMARY_NAMES};
+use mrd_core::road::RoadClass;
+use policy_runner::log::{line_kind, LineKind, LogColumns, OBSERVATION_COLUMNS};
+use policy_runner::simulate::{run_policy, PolicyRunError};
+use policy_runner::{Policy, PolicyController};
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Instant;
+
+/// The weights file at `path`, loaded into boxed storage (exit 4 if unreadable, 3 if refused).
+fn load_policy(path: &Path) -> Result<(Box<Policy>, usize), CliError> {
+    let bytes = std::fs::read(path).map_err(|e| CliError::Io(format!("{}: cannot read: {e}", path.display())))?;
+    let mut policy = Box::new(Policy::new());
+    policy.load(&bytes).map_err(|e| CliError::BadWeights(format!("{}: weights file refused: {e}", path.display())))?;
+    Ok((policy, bytes.len()))
+}
+
+fn require_observation_inputs(policy: &Policy, path: &Path, mode: &str) -> Result<(), CliError> {
+    if policy.n_inputs() != OBSERVATION_SIZE {
+        return Err(CliError::BadWeights(format!(
+            "{}: the policy has {} inputs; {mode} provides the {OBSERVATION_SIZE} of the closed-loop observation ({})",
+            path.display(),
+            policy.n_inputs(),
+            OBSERVATION_COLUMNS.join(", ")
+        )));
+    }
+    Ok(())
+}
+
+fn layer_shape(policy: &Policy) -> String {
+    let mut dims = vec![policy.n_inputs().to_string()];
+    dims.extend(policy.layers().iter().map(|l| l.n_out.to_string()));
+    dims.join("-")
+}
+
+fn weight_types(policy: &Policy) -> String {
+    let mut names: Vec<&str> = policy.layers().iter().map(|l| l.weight_type.name()).collect();
+    names.dedup();
+    names.join("+")
+}
+
+/// `--log`: one decision per data row.
+pub fn replay(weights: &Path, log: &Path, out: Option<&Path>, json: bool) -> Result<(), CliError> {
+    let mut report = String::new();
+    let (policy, _) = load_policy(weights)?;
+    require_observation_inputs(&policy, weights, "log replay")?;
+    let bytes = std::fs::read(log).map_err(|e| CliError::Io(format!("{}: cannot read: {e}", log.display())))?;
+    let text = std::str::from_utf8(&bytes).map_err(|e| {
+        let line = bytes[..e.valid_up_to()].iter().filter(|&&b| b == b'\n').count() + 1;
+        CliError::BadInput(format!("{}:{line}: not UTF-8 text", log.display()))
+    })?;
+    let mut file = match out {
+        Some(p) => {
+            let mut f = AtomicFile::create(p)?;
+            f.write("row,time_s,action,current_a,fallback\n")?;
+            Some(f)
+        }
+        None => None,
+    };
+    let mut controller = PolicyController::new(&policy);
+    let mut columns: Option<LogColumns> = None;
+    let (mut rows, mut compared, mut agreed) = (0u64, 0u64, 0u64);
+    let mut first_disagreement: Option<u64> = None;
+    let mut line_buf = String::new();
+    for (k, line) in text.split('\n').enumerate() {
+        let line_no = k + 1;
+        if line_kind(line) != LineKind::Content {
+            continue;
+        }
+        let at = |e: policy_runner::log::LogError| CliError::BadInput(format!("{}:{line_no}: {e}", log.display()));
+        let Some(cols) = columns else {
+            columns = Some(LogColumns::parse_header(line).map_err(at)?);
+            continue;
+        };
+        let row = cols.parse_row(line).map_err(at)?;
+        let d = controller.decide(&row.raw);
+        if let Some(a) = row.action {
+            compared += 1;
+            if a as usize == d.level {
+                agreed += 1;
+            } else if first_disagreement.is_none() {
+                first_disagreement = Some(rows);
+            }
+        }
+        if let Some(f) = file.as_mut() {
+            line_buf.clear();
+            let time = row.time_s.map(short).unwrap_or_default();
+            line_buf.push_str(&format!(
+                "{rows},{time},{},{},{}\n",
+                d.level,
+                short(d.current_a),
+                u8::from(d.is_fallback())
+            ));
+            f.write(&line_buf)?;
+        }
+        rows += 1;
+    }
+    if columns.is_none() {
+        return Err(CliError::BadInput(format!(
+            "{}: no header line (need the columns {})",
+            log.display(),
+            OBSERVATION_COLUMNS.join(", ")
+        )));
+    }
+    if let Some(f) = file {
+        f.commit()?;
+    }
+    let fraction = (compared > 0).then(|| agreed as f64 / compared as f64);
+    if json {
+        let mut o = JsonObject::new();
+        o.str("weights", &weights.display().to_string()).str("log", &log.display().to_string());
+        match out {
+            Some(p) => o.str("out", &p.display().to_string()),
+            None => o.raw("out", "null".to_owned()),
+        };
+        o.int("rows", rows).int("fallbacks", controller.fallbacks());
+        if compared > 0 {
+            o.int("compared", compared).int("agreements", agreed).num("agreement_fraction", fraction.unwrap_or(0.0));
+            match first_disagreement {
+                Some(r) => o.int("first_disagreement_row", r),
+                None => o.raw("first_disagreement_row", "null".to_owned()),
+            };
+        } else {
+            o.raw("compared", "0".to_owned()).raw("agreements", "null".to_owned());
+            o.raw("agreement_fraction", "null".to_owned());
+        }
+        say!(report, "{}", o.render(0));
+    } else {
+        say!(report, "rows: {rows}");
+        say!(report, "fallbacks: {}", controller.fallbacks());
+        match fraction {
+            Some(f) => {
+                say!(report, "agreement with the log's action column: {agreed} / {compared} ({:.4} %)", 100.0 * f);
+                if let Some(r) = first_disagreement {
+                    say!(report, "first disagreement: row {r}");
+                }
+            }
+            None => say!(report, "agreement: the log has no action column"),
+        }
+        if let Some(p) = out {
+            say!(report, "wrote {}", p.display());
+        }
+    }
+    crate::emit(&report)
+}
+
+/// Arguments of `--simulate`.
+pub struct SimulateArgs<'a> {
+    /// Weights file.
+    pub weights: &'a Path,
+    /// Road class.
+    pub road: RoadClass,
+    /// Speed, m/s.
+    pub speed_mps: f64,
+    /// Recorded duration, s.
+    pub duration_s: f64,
+    /// Road seed.
+    pub seed: u64,
+    /// Where to write the closed-loop log.
+    pub log_out: Option<&'a Path>,
+    /// Print JSON.
+    pub json: bool,
+}
+
+/// `--simulate`: the policy in mrd-core's closed loop with every default.
+pub fn simulate(a: &SimulateArgs<'_>) -> Result<(), CliError> {
+    let mut report = String::new();
+    let (policy, _) = load_policy(a.weights)?;
+    require_observation_inputs(&policy, a.weights, "--simulate")?;
+    let mut run = ClosedLoopRun::with_defaults(a.road, a.speed_mps, a.seed)
+        .map_err(|e| CliError::Usage(format!("--speed: {e}")))?;
+    let period = IntegratorParams::default().control_period_s;
+    let steps = periods_in(a.duration_s, period);
+    if steps == 0 {
+        return Err(CliError::Usage(format!(
+            "--duration: {} s is shorter than one control period ({period} s)",
+            a.duration_s
+        )));
+    }
+    if policy.obs_scale() != OBSERVATION_SCALE {
+        warn!(
+            "warning: {}: obs_scale {:?} differs from the env's {:?}; the policy sees other inputs than in training",
+            a.weights.display(),
+            policy.obs_scale(),
+            OBSERVATION_SCALE
+        );
+    }
+    let max_current = MrDamperParams::default().max_current_a;
+    if policy.levels_a().iter().any(|&l| l > max_current) {
+        warn!("warning: {}: levels above the damper's {max_current} A are clipped by the damper", a.weights.display());
+    }
+    let mut log = match a.log_out {
+        Some(p) => {
+            let mut f = AtomicFile::create(p)?;
+            f.write("# policy-runner --simulate: one row per decision (warm-up included); floats with 17 significant digits\n")?;
+            f.write("time_s,run,body_acc_mps2,body_vel_mps,wheel_vel_mps,suspension_deflection_m,action,current_a,force_n\n")?;
+            Some(f)
+        }
+        None => None,
+    };
+    let label = format!("{}/{}/policy", a.road.letter(), a.seed);
+    let mut controller = PolicyController::new(&policy);
+    let mut line = String::new();
+    let result = run_policy(&mut controller, &mut run, steps, |s| {
+        if let Some(f) = log.as_mut() {
+            let m = &s.measurement;
+            line.clear();
+            line.push_str(&format!(
+                "{},{label},{},{},{},{},{},{},{}\n",
+                sig17(s.time_s),
+                sig17(m.body_acc_mps2),
+                sig17(m.body_vel_mps),
+                sig17(m.wheel_vel_mps),
+                sig17(m.deflection_m),
+                s.decision.level,
+                sig17(s.decision.current_a),
+                sig17(s.record.damper_force_n),
+            ));
+            f.write(&line)?;
+        }
+        Ok::<(), CliError>(())
+    });
+    let summary = match result {
+        Ok(s) => s,
+        Err(PolicyRunError::Callback(e)) => return Err(e),
+        Err(PolicyRunError::ClosedLoop(ClosedLoopError::Diverged { time_s })) => {
+            return Err(CliError::Diverged(format!("the closed loop diverged at t = {time_s:.6} s")))
+        }
+        Err(PolicyRunError::ClosedLoop(e)) => return Err(CliError::Diverged(e.to_string())),
+    };
+    if let Some(f) = log {
+        f.commit()?;
+    }
+    let values = summary.metrics.summary();
+    if a.json {
+        let mut m = JsonObject::new();
+        for (k, v) in SUMMARY_NAMES.iter().zip(values) {
+            m.num(k, v);
+        }
+        m.int(SAMPLES_NAME, summary.metrics.samples());
+        let mut o = JsonObject::new();
+        o.str("controller", "policy")
+            .str("weights", &a.weights.display().to_string())
+            .str("road_class", &a.road.letter().to_string())
+            .num("speed_mps", a.speed_mps)
+            .num("duration_s", a.duration_s)
+            .int("seed", a.seed)
+            .int("warmup_steps", summary.warmup_steps)
+            .raw("metrics", m.render(1))
+            .int("decisions", summary.decisions)
+            .int("fallbacks", summary.fallbacks);
+        if let Some(p) = a.log_out {
+            o.str("log_out", &p.display().to_string());
+        }
+        say!(report, "{}", o.render(0));
+    } else {
+        say!(
+            report,
+            "policy {} on ISO 8608 class {}, {} m/s, {} s after {} warm-up periods, seed {}",
+            a.weights.display(),
+            a.road.letter(),
+            a.speed_mps,
+            a.duration_s,
+            summary.warmup_steps,
+            a.seed
+        );
+        for (k, v) in SUMMARY_NAMES.iter().zip(values) {
+            say!(report, "{k}: {}", short(v));
+        }
+        say!(report, "{SAMPLES_NAME}: {}", summary.metrics.samples());
+        say!(report, "decisions: {}", summary.decisions);
+        say!(report, "fallbacks: {}", summary.fallbacks);
+        if let Some(p) = a.log_out {
+            say!(report, "wrote {}", p.display());
+        }
+    }
+    crate::emit(&report)
+}
+
+/// `bench`: per-decision latency, one observation per call.
+pub fn bench(weights: &Path, iterations: u64, json: bool) -> Result<(), CliError> {
+    let mut report = String::new();
+    let (policy, file_bytes) = load_policy(weights)?;
+    // 1024 fixed pseudo-random observations within ±2 scales (and the limits).
+    let mut state = 0x2545_F491_4F6C_DD1Du64;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let observations: Vec<Vec<f64>> = (0..1024)
+        .map(|_| {
+            policy
+                .obs_scale()
+                .iter()
+                .zip(policy.obs_limit())
+                .map(|(&s, &lim)| ((next() * 4.0 - 2.0) * s).clamp(-lim, lim))
+                .collect()
+        })
+        .collect();
+    let mut controller = PolicyController::new(&policy);
+    let mut checksum = 0usize;
+    for obs in observations.iter().cycle().take(10_000) {
+        checksum = checksum.wrapping_add(controller.decide(black_box(obs)).level);
+    }
+    const BATCH: u64 = 10_000;
+    let mut batch_ns: Vec<f64> = Vec::new();
+    let mut done = 0u64;
+    let mut obs_iter = observations.iter().cycle();
+    let start = Instant::now();
+    while done < iterations {
+        let count = BATCH.min(iterations - done);
+        let t0 = Instant::now();
+        for _ in 0..count {
+            let obs = obs_iter.next().map(Vec::as_slice).unwrap_or(&[]);
+            checksum = checksum.wrapping_add(black_box(controller.decide(black_box(obs))).level);
+        }
+        batch_ns.push(t0.elapsed().as_nanos() as f64 / count as f64);
+        done += count;
+    }
+    let total_ns = start.elapsed().as_nanos() as f64;
+    black_box(checksum);
+    let mean = total_ns / iterations as f64;
+    batch_ns.sort_by(f64::total_cmp);
+    let best = batch_ns.first().copied().unwrap_or(mean);
+    let median = batch_ns.get(batch_ns.len() / 2).copied().unwrap_or(mean);
+    let macs: usize = policy.layers().iter().map(|l| l.n_in * l.n_out).sum();
+    if json {
+        let mut o = JsonObject::new();
+        o.str("weights", &weights.display().to_string())
+            .int("file_bytes", file_bytes as u64)
+            .str("layers", &layer_shape(&policy))
+            .str("weight_type", &weight_types(&policy))
+            .int("multiply_adds", macs as u64)
+            .int("iterations", iterations)
+            .num("ns_per_decision", mean)
+            .num("ns_per_decision_median_batch", median)
+            .num("ns_per_decision_best_batch", best)
+            .num("decisions_per_s", 1e9 / mean)
+            .int("fallbacks", controller.fallbacks())
+            .int("policy_storage_bytes", std::mem::size_of::<Policy>() as u64);
+        say!(report, "{}", o.render(0));
+    } else {
+        say!(
+            report,
+            "{} ({} bytes, {} {}, {macs} multiply-adds)",
+            weights.display(),
+            file_bytes,
+            layer_shape(&policy),
+            weight_types(&policy)
+        );
+        say!(
+            report,
+            "{iterations} decisions: {mean:.1} ns per decision (median batch {median:.1} ns, best {best:.1} ns), {:.0} decisions/s",
+            1e9 / mean
+        );
+    }
+    crate::emit(&report)
+}

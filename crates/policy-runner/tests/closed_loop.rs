@@ -1,0 +1,105 @@
+//! The policy in mrd-core's closed loop: a constant policy gives exactly the metrics of the
+//! constant-current baseline, and a logged run replays to the same decisions.
+
+use mrd_core::closed_loop::{periods_in, ClosedLoopRun, DEFAULT_WARMUP_S};
+use mrd_core::control::ConstantCurrent;
+use mrd_core::damper::{MrDamper, MrDamperParams};
+use mrd_core::integrate::IntegratorParams;
+use mrd_core::metrics::RideMetrics;
+use mrd_core::quarter_car::QuarterCarParams;
+use mrd_core::road::{IsoRoad, IsoRoadParams, RoadClass};
+use mrd_core::simulation::Simulation;
+use policy_runner::encode::{constant_policy, encode_weights, random_policy};
+use policy_runner::log::LogColumns;
+use policy_runner::simulate::run_policy;
+use policy_runner::weights::WeightType;
+use policy_runner::{Policy, PolicyController};
+
+fn load(bytes: &[u8]) -> Box<Policy> {
+    let mut p = Box::new(Policy::new());
+    p.load(bytes).unwrap();
+    p
+}
+
+/// mrd-core's constant-current simulation (what `mrd simulate constant` runs).
+fn baseline(class: RoadClass, speed: f64, seed: u64, current_a: f64, steps: u64) -> RideMetrics {
+    let period = IntegratorParams::default().control_period_s;
+    let road = IsoRoadParams::new(class, speed, period).unwrap();
+    let mut sim = Simulation::new(
+        QuarterCarParams::default(),
+        IntegratorParams::default(),
+        MrDamper::new(MrDamperParams::default()).unwrap(),
+        ConstantCurrent { current_a },
+        IsoRoad::seeded(road, seed),
+    );
+    let mut m = RideMetrics::default();
+    assert!(sim.run(periods_in(DEFAULT_WARMUP_S, period), steps, &mut m));
+    m
+}
+
+#[test]
+fn constant_policy_equals_the_constant_current_baseline_to_the_bit() {
+    for (level, class, speed, seed) in
+        [(0, RoadClass::C, 20.0, 3), (2, RoadClass::D, 20.0, 4), (6, RoadClass::B, 30.0, 1)]
+    {
+        let policy = load(&encode_weights(&constant_policy(&[4, 64, 64, 64, 7], level)));
+        let mut run = ClosedLoopRun::with_defaults(class, speed, seed).unwrap();
+        let mut c = PolicyController::new(&policy);
+        let steps = 3_000;
+        let s = run_policy(&mut c, &mut run, steps, |_| Ok::<(), ()>(())).unwrap();
+        let want = baseline(class, speed, seed, policy.levels_a()[level], steps);
+        assert_eq!(s.metrics, want, "level {level} on {class:?}");
+        assert_eq!(s.metrics.summary().map(f64::to_bits), want.summary().map(f64::to_bits));
+        assert_eq!((s.decisions, s.fallbacks, s.recorded_steps), (1_000 + steps, 0, steps));
+        assert_eq!(s.warmup_steps, 1_000);
+    }
+}
+
+#[test]
+fn falling_back_commands_the_fallback_current() {
+    let mut spec = constant_policy(&[4, 8, 7], 6);
+    spec.fallback_level = 1;
+    spec.obs_limit = vec![1e-9; 4];
+    let policy = load(&encode_weights(&spec));
+    let mut run = ClosedLoopRun::with_defaults(RoadClass::C, 20.0, 2).unwrap();
+    let mut c = PolicyController::new(&policy);
+    let s = run_policy(&mut c, &mut run, 2_000, |_| Ok::<(), ()>(())).unwrap();
+    // At rest on the road every sensor reads exactly 0, within any limit: only the first
+    // decision is valid (level 6, 3 A); every later one is out of range (level 1, 0.5 A).
+    assert_eq!(s.fallbacks, s.decisions - 1);
+    let mut manual = ClosedLoopRun::with_defaults(RoadClass::C, 20.0, 2).unwrap();
+    manual.step_with_current(3.0).unwrap();
+    while manual.recorded_steps() < 2_000 {
+        manual.step_with_current(0.5).unwrap();
+    }
+    assert_eq!(s.metrics, *manual.metrics());
+}
+
+#[test]
+fn a_logged_run_replays_to_the_same_decisions() {
+    let policy = load(&encode_weights(&random_policy(&[4, 64, 64, 64, 7], WeightType::Int8, 21)));
+    let mut run = ClosedLoopRun::with_defaults(RoadClass::D, 20.0, 5).unwrap();
+    let mut c = PolicyController::new(&policy);
+    let mut lines = vec!["time_s,body_acc_mps2,body_vel_mps,wheel_vel_mps,suspension_deflection_m,action".to_owned()];
+    let mut levels = Vec::new();
+    let s = run_policy(&mut c, &mut run, 1_000, |st| {
+        let m = &st.measurement;
+        lines.push(format!(
+            "{:.16e},{:.16e},{:.16e},{:.16e},{:.16e},{}",
+            st.time_s, m.body_acc_mps2, m.body_vel_mps, m.wheel_vel_mps, m.deflection_m, st.decision.level
+        ));
+        levels.push(st.decision.level);
+        Ok::<(), ()>(())
+    })
+    .unwrap();
+    assert_eq!(levels.len() as u64, s.decisions);
+    // The policy does not pick one level throughout (the test would prove little otherwise).
+    assert!(levels.iter().any(|&l| l != levels[0]));
+    let cols = LogColumns::parse_header(&lines[0]).unwrap();
+    let mut replay = PolicyController::new(&policy);
+    for (line, &level) in lines[1..].iter().zip(&levels) {
+        let row = cols.parse_row(line).unwrap();
+        assert_eq!(row.action, Some(level as u32));
+        assert_eq!(replay.decide(&row.raw).level, level);
+    }
+}

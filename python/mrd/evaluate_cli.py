@@ -1,0 +1,145 @@
+"""``mrd evaluate``: the command-line front end of :mod:`mrd.evaluate`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from mrd.config import ConfigError, load_config
+
+_EPILOG = """\
+Every controller runs on the same seeded ISO 8608 road realisations (seeds 1..N per class).
+Skyhook is tuned first (a c_sky sweep on other seeds, classes C and D) unless --no-tune; the
+row "skyhook" of each road is the best of skyhook-onoff, skyhook-continuous and
+skyhook-ideal there, named in its "law" field.
+
+outputs:
+  stdout       Table 4 (RMS, mean ± std over seeds) and Table 5 (% change against passive),
+               or with --json the object {"roads": {"D": {"passive": {...}, "skyhook": {...},
+               "agent_a": {...}, ...}, ...}, "seeds": ..., "skyhook_gains_nspm": ..., ...}
+  --plot DIR   fig8_responses_C.png, fig9_damper_force_C.png, fig10_current_C.png,
+               fig11_agents_C.png (two models), table5_change_vs_passive.png,
+               robustness_boxplots.png (with --robustness)
+  --log-out F  closed-loop log of the last model on seed 1 of every road (time, raw
+               observation, action, current, force; docs/weights-format.md) for policy-runner
+
+exit codes: 0 done, 2 bad input (file, option, config), 3 a run diverged.
+"""
+
+
+def _roads(text: str) -> str:
+    letters = "".join(c for c in text.upper() if c not in ", ")
+    if not letters or any(c not in "ABCDEFGH" for c in letters) or len(set(letters)) != len(letters):
+        raise argparse.ArgumentTypeError(f"expected distinct ISO 8608 classes A-H such as B,C,D, got {text!r}")
+    return letters
+
+
+def _count(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return n
+
+
+def _duration(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not 0 < v <= 3600:
+        raise argparse.ArgumentTypeError(f"expected 0 < seconds <= 3600, got {text!r}")
+    return v
+
+
+def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
+    """Register ``mrd evaluate``."""
+    ev = sub.add_parser(
+        "evaluate",
+        help="agents vs passive and tuned Skyhook on common roads (paper Tables 4-5, Figures 8-11)",
+        formatter_class=formatter,
+        description="Evaluate trained PPO agents (model.zip from `mrd train`) on the nominal plant.",
+        epilog=_EPILOG,
+    )
+    ev.add_argument("--model", action="append", default=[], metavar="DIR/model.zip", help="a trained agent (repeat)")
+    ev.add_argument("--roads", type=_roads, default="BCD", help="road classes, e.g. B,C,D (default)")
+    ev.add_argument("--seeds", type=_count, default=5, help="road seeds 1..N per class (default 5)")
+    ev.add_argument("--duration", type=_duration, default=100.0, help="recorded seconds per run (default 100)")
+    ev.add_argument("--config", default=None, help="TOML of physics overrides (default: the project defaults)")
+    ev.add_argument("--no-tune", action="store_true", help="use [control] skyhook_nspm instead of a c_sky sweep")
+    ev.add_argument("--robustness", type=_count, default=None, metavar="N", help="also N plants within +-20 %%")
+    ev.add_argument("--robustness-road", type=_roads, default="C", help="road class of the robustness study")
+    ev.add_argument("--robustness-duration", type=_duration, default=30.0, help="seconds per plant (default 30)")
+    ev.add_argument("--plot", default=None, metavar="DIR", help="write Figures 8-11 (and box plots) into DIR")
+    ev.add_argument("--log-out", default=None, metavar="FILE.csv", help="closed-loop log of the last model")
+    ev.add_argument("--json", action="store_true", help="print the result as JSON")
+    ev.add_argument("--quiet", action="store_true", help="no progress bars")
+    ev.set_defaults(func=cmd_evaluate)
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from mrd.evaluate import evaluate, robustness, tables_text
+    from mrd.tuning import tune_skyhook
+
+    if not args.model:
+        raise ConfigError("evaluate: give at least one --model DIR/model.zip")
+    for m in args.model:
+        if not Path(m).is_file():
+            raise ConfigError(f"--model {m}: no such file")
+    if len(args.robustness_road) != 1:
+        raise ConfigError("--robustness-road: give one road class")
+    cfg = load_config(args.config)
+    progress = not args.quiet and not args.json
+    gains = {}
+    tuning = None
+    if not args.no_tune:
+        tuning = tune_skyhook("CD", seeds=(101, 102), config=cfg, progress=progress)
+        gains = tuning.best_gain_nspm
+    ev = evaluate(
+        args.model,
+        roads=args.roads,
+        seeds=list(range(1, args.seeds + 1)),
+        duration_s=args.duration,
+        config=cfg,
+        skyhook_gains_nspm=gains,
+        progress=progress,
+        history_road="C" if "C" in args.roads else args.roads[0],
+        log_out=args.log_out,
+    )
+    if args.robustness:
+        robustness(ev, args.model, args.robustness, args.robustness_road, args.robustness_duration, progress=progress)
+    table = ev.table()
+    if tuning is not None:
+        table["skyhook_tuning"] = tuning.to_json()
+    if args.plot:
+        from mrd.plotting import plot_comparison, plot_evaluation_figures, plot_robustness
+
+        Path(args.plot).mkdir(parents=True, exist_ok=True)
+        plot_evaluation_figures(ev.histories, "C" if "C" in args.roads else args.roads[0], args.plot)
+        means = {r: {c: e for c, e in per.items()} for r, per in table["roads"].items()}
+        plot_comparison(means, Path(args.plot) / "table5_change_vs_passive.png")
+        if ev.robustness is not None:
+            plot_robustness(ev.robustness, Path(args.plot) / "robustness_boxplots.png")
+    if args.json:
+        json.dump(table, sys.stdout, indent=2)
+        print()
+    else:
+        print(tables_text(table))
+        if ev.robustness is not None:
+            rob = ev.robustness
+            head = f"{rob['n_plants']} plants within ±20 %, class {rob['road']}, Skyhook = {rob['skyhook_law']}"
+            print(f"\nrobustness: {head}")
+            for name, e in rob["controllers"].items():
+                extra = (
+                    f", beats Skyhook on {100 * e['beats_skyhook_fraction']:.0f} %"
+                    if "beats_skyhook_fraction" in e
+                    else ""
+                )
+                acc = e["rms_body_acc_mps2"]
+                print(f"  {name}: body acc. {acc['mean']:.3f} ± {acc['std']:.3f} m/s²{extra}")
+    return 0

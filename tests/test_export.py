@@ -1,0 +1,394 @@
+"""`mrd export`: ONNX export checked against torch, weights files checked against onnxruntime
+by an independent reader (tests/weights_reader.py), quantisation, errors, CLI, determinism."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import struct
+import zlib
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+onnx = pytest.importorskip("onnx")
+ort = pytest.importorskip("onnxruntime")
+
+import weights_reader  # noqa: E402
+from mrd import _core  # noqa: E402
+from mrd.config import ConfigError, validate  # noqa: E402
+from mrd.export import (  # noqa: E402
+    DEFAULT_OBS_LIMIT,
+    META_LEVELS,
+    META_OBS_SCALE,
+    OPSET,
+    export_all,
+    onnx_to_weights,
+    quantize,
+    read_onnx_actor,
+)
+from mrd.train import load_train_config, run_toml  # noqa: E402
+
+#: A level table that is not the default one, so the tests see it come from config.toml.
+LEVELS = [0.0, 0.75, 1.5, 2.25, 3.0]
+
+
+def _ppo(env, seed, activation="ReLU"):
+    import torch
+    from stable_baselines3 import PPO
+
+    return PPO(
+        "MlpPolicy",
+        env,
+        n_steps=64,
+        batch_size=64,
+        n_epochs=2,
+        policy_kwargs={
+            "net_arch": {"pi": [64, 64, 64], "vf": [64, 64, 64]},
+            "activation_fn": getattr(torch.nn, activation),
+        },
+        seed=seed,
+        device="cpu",
+    )
+
+
+@pytest.fixture(scope="session")
+def run_dir(tmp_path_factory):
+    """A tiny PPO run (the paper's actor 4 → 64 → 64 → 64 → 5 levels) with its config.toml."""
+    import torch
+    from mrd.sb3 import RustVecEnv
+
+    out = tmp_path_factory.mktemp("run")
+    tc, cfg = load_train_config(None, num_envs=4, n_steps=64, batch_size=64, timesteps=1024)
+    cfg["env"].update(episode_duration_s=0.2, warmup_s=0.05, current_levels_a=LEVELS)
+    validate(cfg)
+    (out / "config.toml").write_text(run_toml(tc, cfg))
+    torch.set_num_threads(1)
+    model = _ppo(RustVecEnv(4, config=cfg, seed=5), seed=5)
+    model.learn(1024)
+    model.save(out / "model.zip")
+    return out
+
+
+@pytest.fixture(scope="session")
+def exported(run_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("export")
+    result = export_all(run_dir / "model.zip", out)
+    return out, result
+
+
+@pytest.fixture(scope="session")
+def states(run_dir):
+    """≥ 10 000 raw observations: random-current rollouts of the Rust env batch (scaled
+    observations multiplied back by the scale) plus uniform draws within ±3 scale units."""
+    from mrd.sb3 import RustVecEnv
+
+    cfg = load_train_config(run_dir / "config.toml")[1]
+    env = RustVecEnv(16, config=cfg, seed=11)
+    rng = np.random.default_rng(3)
+    scale = np.asarray(_core.observation_scale())
+    rows = [env.reset()]
+    for _ in range(700):
+        obs, *_ = env.step(rng.integers(0, len(LEVELS), size=16))
+        rows.append(obs)
+    scaled = np.concatenate(rows).astype(np.float64)
+    uniform = rng.uniform(-3, 3, size=(2000, 4))
+    return (np.concatenate([scaled, uniform]) * scale).astype(np.float32)
+
+
+def _ort_logits(path, raw):
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    sess = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
+    logits, level = sess.run(["logits", "level"], {"obs_raw": raw})
+    assert level.dtype == np.int64 and np.array_equal(level, np.argmax(logits, axis=1))
+    return logits
+
+
+def _agreement(ref, other, tie=1e-6):
+    """(fraction of equal decisions, ties of ref, disagreements outside ties)."""
+    top2 = np.sort(ref, axis=1)[:, -2:]
+    ties = (top2[:, 1] - top2[:, 0]) < tie
+    differ = np.argmax(ref, axis=1) != np.argmax(other, axis=1)
+    return 1 - differ.mean(), int(ties.sum()), int((differ & ~ties).sum())
+
+
+def test_export_writes_every_file_and_the_onnx_check_passes(exported) -> None:
+    out, result = exported
+    for name in ("actor.onnx", "weights.bin", "weights-int8.bin", "export_check.json"):
+        assert (out / name).stat().st_size > 0, name
+    assert json.loads((out / "export_check.json").read_text()) == json.loads(json.dumps(result))
+    check = result["onnx"]["ort_vs_torch"]
+    assert check["states"] >= 10_000 and check["passed"]
+    assert check["max_abs_logit_diff"] <= 1e-5
+    assert check["disagreements_outside_ties"] == 0
+    assert result["onnx"]["sb3_predict_agreement"] == 1.0
+    assert result["weights"]["f32"]["vs_onnxruntime"]["passed"]
+    model = onnx.load(str(out / "actor.onnx"))
+    onnx.checker.check_model(model, full_check=True)
+    assert model.opset_import[0].version == OPSET
+    meta = {p.key: p.value for p in model.metadata_props}
+    assert json.loads(meta[META_OBS_SCALE]) == _core.observation_scale()  # the Rust constant, f64
+    assert json.loads(meta[META_LEVELS]) == LEVELS  # from config.toml beside model.zip
+    assert [i.name for i in model.graph.input] == ["obs_raw"]
+    assert [o.name for o in model.graph.output] == ["logits", "level"]
+
+
+def test_onnx_scaling_reproduces_the_env_observation(exported, run_dir) -> None:
+    """The graph's scaling (f64 divide, then f32) maps raw readings back onto the env's own
+    scaled observations: the scale is the Rust one, not a second copy."""
+    import torch
+    from mrd.export import actor_layers, actor_module
+    from mrd.sb3 import RustVecEnv
+
+    env = RustVecEnv(4, config=load_train_config(run_dir / "config.toml")[1], seed=2)
+    obs = env.reset()
+    for _ in range(200):
+        obs, *_ = env.step(np.zeros(4, dtype=np.int64))
+    graph = read_onnx_actor(exported[0] / "actor.onnx")
+    raw = obs.astype(np.float64) * np.asarray(graph.obs_scale)
+    rescaled = (raw / np.asarray(graph.obs_scale)).astype(np.float32)
+    assert np.array_equal(rescaled, obs)
+    from stable_baselines3 import PPO
+
+    actor = actor_module(actor_layers(PPO.load(run_dir / "model.zip", device="cpu"), "model"), graph.obs_scale)
+    with torch.no_grad():
+        logits, _ = actor(torch.from_numpy(raw.astype(np.float32)))
+    assert np.abs(_ort_logits(exported[0] / "actor.onnx", raw.astype(np.float32)) - logits.numpy()).max() <= 1e-5
+
+
+def test_f32_weights_parse_and_match_onnxruntime(exported, states) -> None:
+    out, _ = exported
+    policy = weights_reader.read(str(out / "weights.bin"))
+    assert policy.n_inputs == 4 and policy.n_levels == len(LEVELS) and policy.fallback_level == 0
+    assert policy.obs_scale.tolist() == _core.observation_scale()
+    assert policy.obs_limit.tolist() == list(DEFAULT_OBS_LIMIT)
+    assert policy.levels_a.tolist() == LEVELS
+    assert [(layer.n_in, layer.n_out, layer.relu, layer.weight_type) for layer in policy.layers] == [
+        (4, 64, True, 0),
+        (64, 64, True, 0),
+        (64, 64, True, 0),
+        (64, len(LEVELS), False, 0),
+    ]
+    ref = _ort_logits(out / "actor.onnx", states)
+    mine = weights_reader.logits(policy, states)
+    assert states.shape[0] >= 10_000
+    assert np.abs(mine - ref).max() <= 1e-5
+    agree, ties, outside = _agreement(ref, mine)
+    assert outside == 0, (agree, ties)
+    # The stored f32 weights are the ONNX initializers, bit for bit.
+    graph = read_onnx_actor(out / "actor.onnx")
+    for layer, stored in zip(graph.layers, policy.layers, strict=True):
+        assert np.array_equal(layer.weight, stored.weights) and np.array_equal(layer.bias, stored.bias)
+
+
+def test_int8_weights_agree_with_f32_and_are_small(exported, states) -> None:
+    out, result = exported
+    f32 = weights_reader.read(str(out / "weights.bin"))
+    q8 = weights_reader.read(str(out / "weights-int8.bin"))
+    assert [layer.weight_type for layer in q8.layers] == [1, 1, 1, 1]
+    size8, size32 = (out / "weights-int8.bin").stat().st_size, (out / "weights.bin").stat().st_size
+    assert size8 < 0.30 * size32
+    assert result["weights"]["int8"]["size_ratio_vs_f32"] == size8 / size32
+    agree, _, _ = _agreement(weights_reader.logits(f32, states), weights_reader.logits(q8, states))
+    assert agree >= 0.99
+    assert result["weights"]["int8"]["vs_f32"]["argmax_agreement"] >= 0.99
+    # The reader's int8 logits equal the figures export computed with the format's arithmetic.
+    graph = read_onnx_actor(out / "actor.onnx")
+    for layer, stored in zip(graph.layers, q8.layers, strict=True):
+        q, s = quantize(layer.weight, "int8")
+        assert np.array_equal(q, stored.weights) and np.array_equal(s, stored.scales)
+
+
+def test_int16_input_layer_and_options(exported, states, tmp_path) -> None:
+    out, _ = exported
+    info = onnx_to_weights(
+        out / "actor.onnx",
+        tmp_path / "w.bin",
+        "int8",
+        input_layer="int16",
+        fallback_level=2,
+        obs_limit=[50.0, 5.0, 10.0, 0.2],
+    )
+    assert info["layer_types"] == ["int16", "int8", "int8", "int8"]
+    policy = weights_reader.read(str(tmp_path / "w.bin"))
+    assert [layer.weight_type for layer in policy.layers] == [2, 1, 1, 1]
+    assert policy.fallback_level == 2 and policy.obs_limit.tolist() == [50.0, 5.0, 10.0, 0.2]
+    f32 = weights_reader.read(str(out / "weights.bin"))
+    agree, _, _ = _agreement(weights_reader.logits(f32, states), weights_reader.logits(policy, states))
+    assert agree >= 0.99
+    bad = np.array([[np.nan, 0, 0, 0], [0, 6.0, 0, 0], [0, 0, 0, 0.1]], dtype=np.float32)
+    assert weights_reader.decide(policy, bad)[:2].tolist() == [2, 2]
+
+
+def test_quantisation_rule() -> None:
+    w = np.array([[0.0, 0.0, 0.0], [1.27, -0.005, 0.015], [-2.0, 1.0, 0.5]], dtype=np.float32)
+    q, s = quantize(w, "int8")
+    assert s.dtype == np.float32 and q.dtype == np.int8
+    assert s[0] == 1.0 and q[0].tolist() == [0, 0, 0]  # a zero row gets s = 1
+    assert s[1] == np.float32(np.float64(np.float32(1.27)) / 127) and q[1, 0] == 127
+    assert np.abs(q).max() <= 127 and q[2, 0] == -127
+    assert np.array_equal(q[1:], np.rint(w[1:].astype(np.float64) / s[1:, None].astype(np.float64)))
+    # Round half to even: values exactly between two steps.
+    half = np.array([[127.0, 0.5, 1.5, 2.5, -0.5]], dtype=np.float32)
+    qh, sh = quantize(half, "int8")
+    assert sh[0] == 1.0 and qh[0].tolist() == [127, 0, 2, 2, 0]
+    q16, s16 = quantize(w, "int16")
+    assert q16.dtype == np.int16 and q16[2, 0] == -32767 and s16[2] == np.float32(2.0 / 32767)
+
+
+def test_written_layout_matches_the_spec_byte_for_byte(exported) -> None:
+    data = (exported[0] / "weights-int8.bin").read_bytes()
+    magic, version, bom, n_in, n_layers, n_levels, fallback = struct.unpack_from("<8sHHHHHH", data)
+    assert (magic, version, n_in, n_layers, n_levels, fallback) == (b"MRDPOLCY", 1, 4, 4, len(LEVELS), 0)
+    assert data[10:12] == b"\xff\xfe" and bom == 0xFEFF
+    assert struct.unpack("<I", data[-4:])[0] == zlib.crc32(data[:-4])
+    n_levels = len(LEVELS)
+    header = 20 + 8 * (4 + 4 + n_levels)
+    layers = [(4, 64), (64, 64), (64, 64), (64, n_levels)]
+    assert len(data) == header + sum(6 + 4 * o + o * i + 4 * o for i, o in layers) + 4
+    flipped = bytearray(data)
+    flipped[100] ^= 1
+    with pytest.raises(ValueError, match="crc32"):
+        weights_reader.parse(bytes(flipped))
+    with pytest.raises(ValueError, match="follow the checksum"):
+        weights_reader.parse(data + b"\0")
+
+
+def test_export_is_deterministic(exported, run_dir, tmp_path) -> None:
+    out, result = exported
+    onnx_to_weights(out / "actor.onnx", tmp_path / "a.bin", "int8")
+    onnx_to_weights(out / "actor.onnx", tmp_path / "b.bin", "int8")
+    assert (
+        (tmp_path / "a.bin").read_bytes()
+        == (tmp_path / "b.bin").read_bytes()
+        == (out / "weights-int8.bin").read_bytes()
+    )
+    again = export_all(run_dir / "model.zip", tmp_path / "again")
+    for name in ("actor.onnx", "weights.bin", "weights-int8.bin", "export_check.json"):
+        assert (tmp_path / "again" / name).read_bytes() == (out / name).read_bytes(), name
+    assert again == result
+
+
+def test_writes_are_atomic(exported, tmp_path, monkeypatch) -> None:
+    import mrd.io
+
+    target = tmp_path / "weights.bin"
+    target.write_bytes(b"old")
+
+    def fail(src, dst):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(mrd.io.os, "replace", fail)
+    with pytest.raises(OSError):
+        onnx_to_weights(exported[0] / "actor.onnx", target)
+    assert target.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["weights.bin"]  # no temporary file left
+
+
+def _edited(src, dst, edit):
+    model = onnx.load(str(src))
+    edit(model)
+    onnx.save(model, str(dst))
+    return dst
+
+
+def test_unreadable_or_unexpected_onnx_is_refused(exported, tmp_path) -> None:
+    src = exported[0] / "actor.onnx"
+    (tmp_path / "junk.onnx").write_bytes(b"\x08\x07garbage" * 10)
+    with pytest.raises(ConfigError, match=r"junk\.onnx: not a readable ONNX model"):
+        read_onnx_actor(tmp_path / "junk.onnx")
+    with pytest.raises(ConfigError, match="no such ONNX file"):
+        read_onnx_actor(tmp_path / "missing.onnx")
+
+    def tanh(model):
+        next(n for n in model.graph.node if n.op_type == "Relu").op_type = "Tanh"
+
+    with pytest.raises(ConfigError, match=r"tanh\.onnx: node .*expected Relu, found Tanh"):
+        read_onnx_actor(_edited(src, tmp_path / "tanh.onnx", tanh))
+
+    def drop_levels(model):
+        keep = [p for p in model.metadata_props if p.key != META_LEVELS]
+        del model.metadata_props[:]
+        model.metadata_props.extend(keep)
+
+    no_levels = _edited(src, tmp_path / "nolevels.onnx", drop_levels)
+    with pytest.raises(ConfigError, match=f"no {META_LEVELS} metadata"):
+        onnx_to_weights(no_levels, tmp_path / "w.bin")
+    onnx_to_weights(no_levels, tmp_path / "w.bin", levels_a=LEVELS)  # explicit levels are enough
+
+    def wrong_scale(model):
+        next(p for p in model.metadata_props if p.key == META_OBS_SCALE).value = "[5.0, 0.25, 1.0, 0.02]"
+
+    with pytest.raises(ConfigError, match="disagrees with the graph's divisor"):
+        read_onnx_actor(_edited(src, tmp_path / "scale.onnx", wrong_scale))
+    with pytest.raises(ConfigError, match="fallback_level"):
+        onnx_to_weights(src, tmp_path / "w.bin", fallback_level=len(LEVELS))
+    with pytest.raises(ConfigError, match="precision"):
+        onnx_to_weights(src, tmp_path / "w.bin", precision="f16")
+
+
+def test_bad_models_are_refused(run_dir, tmp_path) -> None:
+    import gymnasium as gym
+    from mrd.sb3 import RustVecEnv
+
+    with pytest.raises(ConfigError, match="no such model file"):
+        export_all(tmp_path / "none" / "model.zip", tmp_path / "out")
+    shutil.copy(run_dir / "config.toml", tmp_path / "config.toml")
+    (tmp_path / "model.zip").write_bytes(b"PK\x03\x04 not really a zip")
+    with pytest.raises(ConfigError, match=r"model\.zip: not a readable stable-baselines3 PPO model"):
+        export_all(tmp_path / "model.zip", tmp_path / "out")
+
+    cfg = load_train_config(run_dir / "config.toml")[1]
+    tanh = tmp_path / "tanh"
+    tanh.mkdir()
+    shutil.copy(run_dir / "config.toml", tanh / "config.toml")
+    _ppo(RustVecEnv(2, config=cfg, seed=1), seed=1, activation="Tanh").save(tanh / "model.zip")
+    with pytest.raises(ConfigError, match=r"Linear → Tanh .* not the supported \(Linear → ReLU\)\* chain"):
+        export_all(tanh / "model.zip", tmp_path / "out")
+
+    class ThreeObs(gym.Env):
+        observation_space = gym.spaces.Box(-1, 1, shape=(3,))
+        action_space = gym.spaces.Discrete(len(LEVELS))
+
+    small = tmp_path / "small"
+    small.mkdir()
+    shutil.copy(run_dir / "config.toml", small / "config.toml")
+    _ppo(ThreeObs(), seed=1).save(small / "model.zip")
+    with pytest.raises(ConfigError, match=r"observation space .* shape \(3,\)"):
+        export_all(small, tmp_path / "out")  # a run directory works as --model too
+
+    lonely = tmp_path / "lonely"
+    lonely.mkdir()
+    shutil.copy(run_dir / "model.zip", lonely / "model.zip")
+    with pytest.raises(ConfigError, match=r"config\.toml: missing"):
+        export_all(lonely / "model.zip", tmp_path / "out")
+    with pytest.raises(ConfigError, match="5 actions but"):
+        export_all(lonely / "model.zip", tmp_path / "out", levels_a=[0.0, 1.0, 2.0])
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli(run_dir, tmp_path, cli) -> None:
+    out = tmp_path / "exp"
+    proc = cli("export", "--model", str(run_dir / "model.zip"), "--out", str(out), "--precision", "f32,int16", "--json")
+    result = json.loads(proc.stdout)
+    assert set(result["weights"]) == {"f32", "int16"}
+    assert sorted(p.name for p in out.iterdir()) == [
+        "actor.onnx",
+        "export_check.json",
+        "weights-int16.bin",
+        "weights.bin",
+    ]
+    assert weights_reader.read(str(out / "weights-int16.bin")).layers[0].weight_type == 2
+    for args, message in [
+        (["--model", str(tmp_path / "nope.zip")], "nope.zip: no such model file"),
+        (["--model", str(run_dir), "--fallback-level", "5"], "fallback_level: 5 is not one of the 5 levels"),
+        (["--model", str(run_dir), "--precision", "f64"], "--precision"),
+        (["--model", str(run_dir), "--obs-limit", "1,2,3"], "--obs-limit"),
+    ]:
+        proc = cli("export", *args, "--out", str(tmp_path / "bad"), check=False)
+        assert proc.returncode == 2, proc.stderr
+        assert message in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "bad").exists()
+    assert "weights-int8.bin" in cli("export", "--help").stdout
