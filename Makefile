@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export PYO3_PYTHON := $(abspath $(PY))
 export MPLBACKEND := Agg
 
-.PHONY: help install build lint test test-rust test-nostd test-python reproduce bench clean
+.PHONY: help install build runner lint test test-rust test-nostd test-python reproduce bench clean
 
 help: ## List the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-12s %s\n", $$1, $$2}'
@@ -39,16 +39,21 @@ test-nostd: ## Build and test mrd-core as no_std
 	cargo build --locked -p mrd-core --no-default-features
 	cargo test --locked -p mrd-core --no-default-features
 
-test-python: build ## Python tests (cross-language, CLI, physics checks)
+test-python: build runner ## Python tests (cross-language, CLI, physics checks)
 	$(VENV)/bin/pytest -q tests
 
 test: lint test-rust test-nostd test-python ## Every test
 
-reproduce: build ## Main job at the small default budget: writes report/
-	$(VENV)/bin/mrd reproduce --out report
+runner: ## Build the policy-runner binary (release)
+	cargo build --locked --release -p policy-runner
 
-bench: build ## Benchmarks (JSON); see docs/benchmarks.md
+reproduce: build runner ## Main job at the quick budget (about 25 min on 2 cores): writes report/
+	$(VENV)/bin/mrd reproduce --budget quick --out report
+
+bench: build runner ## Benchmarks (JSON); see docs/benchmarks.md
 	$(VENV)/bin/mrd bench sim --json
+	$(VENV)/bin/mrd bench train --json
+	$(VENV)/bin/mrd bench runner --json
 
 clean: ## Remove build outputs (keeps .venv)
 	cargo clean

@@ -15,7 +15,7 @@ def test_constant_policy_equals_the_constant_current_baseline() -> None:
         cfg["control"]["constant_current_a"] = levels[action]
         got = run_policy(constant_predictor(action), "CD", (3, 4), 5.0, cfg)
         for road in "CD":
-            for seed, metrics in zip((3, 4), got[road], strict=True):
+            for seed, metrics in zip((3, 4), got.metrics[road], strict=True):
                 want = simulate("constant", road_class=road, duration_s=5.0, seed=seed, config=cfg).metrics
                 assert metrics == want  # bit-identical: same road, same physics
 
@@ -30,7 +30,85 @@ def test_trained_model_runs_in_the_loop(tmp_path) -> None:
     model = PPO("MlpPolicy", RustVecEnv(2, episode_duration_s=0.1, warmup_s=0.0), n_steps=64, batch_size=64, seed=0)
     model.save(tmp_path / "m.zip")
     out = run_policy(sb3_predictor(tmp_path / "m.zip"), "B", (1, 2), 1.0)
-    assert len(out["B"]) == 2 and all(np.isfinite(m["rms_body_acc_mps2"]) for m in out["B"])
+    assert len(out.metrics["B"]) == 2 and all(np.isfinite(m["rms_body_acc_mps2"]) for m in out.metrics["B"])
+
+
+def test_perturbed_plants_equal_the_baseline_on_the_scaled_car() -> None:
+    from mrd.evaluate import PERTURBED, draw_plants
+
+    cfg = default_config()
+    scales = draw_plants(2, 0.2, seed=4)
+    assert np.all(np.abs(scales - 1) <= 0.2) and scales.shape == (2, 4)
+    got = run_policy(constant_predictor(0), "C", (5, 6), 3.0, cfg, car_scales=scales.tolist())
+    for k, seed in enumerate((5, 6)):
+        c = {s: dict(v) for s, v in cfg.items()}
+        for (sec, key), f in zip(PERTURBED, scales[k], strict=True):
+            c[sec][key] = cfg[sec][key] * f
+        c["control"]["constant_current_a"] = 0.0
+        want = simulate("constant", road_class="C", duration_s=3.0, seed=seed, config=c).metrics
+        assert got.metrics["C"][k] == want
+
+
+def test_recorded_history_matches_the_metrics() -> None:
+    runs = run_policy(constant_predictor(3), "C", (2,), 2.0, record=[("C", 2)])
+    h = runs.histories[("C", 2)]
+    assert h["t_s"].size == 2000 and np.all(h["action"] == 3)
+    rms = float(np.sqrt(np.mean(h["body_acc_mps2"] ** 2)))
+    assert rms == pytest.approx(runs.metrics["C"][0]["rms_body_acc_mps2"], rel=1e-12)
+    assert np.all(h["current_a"] == default_config()["env"]["current_levels_a"][3])
+
+
+def test_torch_predictor_is_sb3_greedy_action() -> None:
+    pytest.importorskip("stable_baselines3")
+    from mrd.evaluate import torch_predictor
+    from stable_baselines3 import PPO
+
+    path = "tests/data/agent_regression/model.zip"
+    obs = np.random.default_rng(0).normal(size=(5000, 4)).astype(np.float32)
+    want, _ = PPO.load(path, device="cpu").predict(obs, deterministic=True)
+    assert np.array_equal(torch_predictor(path)(obs), want)
+
+
+def test_evaluate_json_schema_and_log(tmp_path, cli) -> None:
+    pytest.importorskip("stable_baselines3")
+    import json
+
+    log = tmp_path / "log.csv"
+    out = cli(
+        "evaluate",
+        "--model",
+        "tests/data/agent_regression/model.zip",
+        "--roads",
+        "C,D",
+        "--seeds",
+        "2",
+        "--duration",
+        "1",
+        "--no-tune",
+        "--robustness",
+        "2",
+        "--robustness-duration",
+        "0.5",
+        "--log-out",
+        str(log),
+        "--json",
+        "--quiet",
+    )
+    table = json.loads(out.stdout)
+    for road in "CD":
+        per = table["roads"][road]
+        assert list(per)[:2] == ["passive", "skyhook"]
+        assert {"skyhook-onoff", "skyhook-continuous", "skyhook-ideal", "agent_a"} <= set(per)
+        for entry in per.values():
+            for k in ("rms_body_acc_mps2", "rms_suspension_deflection_m", "rms_dynamic_tire_load_n"):
+                assert np.isfinite(entry[k]) and k in entry["std"]
+            assert len(entry["per_seed"]) == 2
+        assert per["agent_a"]["change_vs_passive_pct"].keys() == per["agent_a"]["std"].keys()
+    assert table["robustness"]["n_plants"] == 2
+    assert 0 <= table["robustness"]["controllers"]["agent_a"]["beats_skyhook_fraction"] <= 1
+    lines = [x for x in log.read_text().splitlines() if not x.startswith("#")]
+    assert lines[0].split(",")[:3] == ["run", "time_s", "body_acc_mps2"]
+    assert len(lines) == 1 + 2 * 1000  # first seed of C and D, 1 s each
 
 
 def test_bad_arguments() -> None:

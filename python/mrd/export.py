@@ -91,6 +91,10 @@ FORMAT_TAG = "mrd-actor/1"
 LOGIT_TOLERANCE = 1e-5
 #: ... and the same decision except where the reference's top two logits are closer than this.
 TIE_TOLERANCE = 1e-6
+#: The weights file sums in its own fixed order (not the GEMM order of onnxruntime), so its
+#: logits are held to this tolerance relative to the logit's magnitude (at least 1), and its
+#: decisions to 100 % outside ties.
+WEIGHTS_RELATIVE_TOLERANCE = 1e-5
 #: Check states (:func:`check_states`): closed-loop runs on these ISO 8608 road classes x seeds, ...
 CHECK_ROADS, CHECK_SEEDS = "BCD", (1, 2)
 #: ... steps recorded per run under the policy and under random levels, and uniform draws ...
@@ -333,9 +337,11 @@ def compare_decisions(reference: F32, other: F32, tie_tolerance: float = TIE_TOL
         tie = np.zeros(reference.shape[0], dtype=bool)
     differ = ref_level != other_level
     n = int(reference.shape[0])
+    diff = np.abs(reference.astype(np.float64) - other.astype(np.float64))
     return {
         "states": n,
-        "max_abs_logit_diff": float(np.max(np.abs(reference.astype(np.float64) - other.astype(np.float64)))),
+        "max_abs_logit_diff": float(np.max(diff)),
+        "max_rel_logit_diff": float(np.max(diff / np.maximum(1.0, np.abs(reference.astype(np.float64))))),
         "argmax_agree": int(n - differ.sum()),
         "argmax_agreement": float(1.0 - differ.mean()),
         "ties": int(tie.sum()),
@@ -481,7 +487,11 @@ def _export_onnx(
         "levels_a": list(levels),
         "source_sha256": meta[META_SOURCE_SHA256],
         "state_sources": {k: v[1] - v[0] for k, v in sources.items()},
-        "tolerance": {"max_abs_logit_diff": LOGIT_TOLERANCE, "tie_gap": TIE_TOLERANCE},
+        "tolerance": {
+            "max_abs_logit_diff": LOGIT_TOLERANCE,
+            "weights_max_rel_logit_diff": WEIGHTS_RELATIVE_TOLERANCE,
+            "tie_gap": TIE_TOLERANCE,
+        },
         "ort_vs_torch": check,
         "ort_level_output_matches_argmax": level_ok,
         "sb3_predict_agreement": sb3_agree,
@@ -1018,7 +1028,7 @@ def export_all(
             f32_bytes = info["bytes"]
             check = info["vs_onnxruntime"]
             check["passed"] = bool(
-                check["max_abs_logit_diff"] <= LOGIT_TOLERANCE and check["disagreements_outside_ties"] == 0
+                check["max_rel_logit_diff"] <= WEIGHTS_RELATIVE_TOLERANCE and check["disagreements_outside_ties"] == 0
             )
             if not check["passed"]:
                 failures.append("f32 weights (format arithmetic vs onnxruntime)")
