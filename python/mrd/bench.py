@@ -245,3 +245,99 @@ def bench_identify(
             "params": r2.params,
         }
     return out
+
+
+#: Issue 5's target for the whole PPO loop on 2 cores, env-steps per second.
+TARGET_TRAIN_STEPS_PER_S = 10_000.0
+
+
+def bench_train(timesteps: int = 400_000, seed: int = 1) -> dict[str, Any]:
+    """Env-steps per wall second of the whole training loop (Rust env + SB3 PPO updates) with
+    the default :class:`mrd.train.TrainConfig`, and the env alone for the same batch size."""
+    import tempfile
+
+    import numpy as np
+
+    from mrd.sb3 import RustVecEnv
+    from mrd.train import load_train_config, train
+
+    tc, env_cfg = load_train_config(None, timesteps=timesteps, seed=seed)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        train(tmp, tc, env_cfg, progress=False)
+        wall = time.perf_counter() - t0
+    env = RustVecEnv(tc.num_envs, config=env_cfg, seed=seed)
+    env.reset()
+    actions = np.zeros(tc.num_envs, dtype=np.int64)
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < 2.0:
+        env.step(actions)
+        n += tc.num_envs
+    env_rate = n / (time.perf_counter() - t0)
+    return {
+        "benchmark": "train",
+        "date": date.today().isoformat(),
+        "machine": platform.processor() or platform.machine(),
+        "timesteps": timesteps,
+        "num_envs": tc.num_envs,
+        "n_steps": tc.n_steps,
+        "n_epochs": tc.n_epochs,
+        "torch_threads": tc.torch_threads,
+        "wall_s": wall,
+        "train_steps_per_s": timesteps / wall,
+        "env_only_steps_per_s": env_rate,
+        "target_train_steps_per_s": TARGET_TRAIN_STEPS_PER_S,
+        "meets_target": timesteps / wall >= TARGET_TRAIN_STEPS_PER_S,
+    }
+
+
+def bench_runner(model_zip: str, iterations: int = 200_000, batch: int = 256) -> dict[str, Any]:
+    """Per-decision latency of ``policy-runner`` (f32 and int8, one observation per call)
+    against onnxruntime from Python (one observation per call, and ``batch`` per call), and
+    the file sizes, for the model ``model_zip`` (exported into a temporary directory)."""
+    import json as _json
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    import numpy as np
+    import onnxruntime as ort
+
+    from mrd.export import export_all
+    from mrd.reproduce import RUNNER
+
+    if not RUNNER.is_file():
+        raise RuntimeError(f"{RUNNER} is not built (make runner)")
+    with tempfile.TemporaryDirectory() as tmp:
+        export_all(model_zip, tmp)
+        out: dict[str, Any] = {"benchmark": "runner", "date": date.today().isoformat(), "model": str(model_zip)}
+        for name in ("weights.bin", "weights-int8.bin"):
+            proc = subprocess.run(
+                [str(RUNNER), "bench", "--weights", str(Path(tmp) / name), "--iterations", str(iterations), "--json"],
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            out[name] = _json.loads(proc.stdout)
+        sess = ort.InferenceSession(str(Path(tmp) / "actor.onnx"), providers=["CPUExecutionProvider"])
+        feed = sess.get_inputs()[0].name
+        rng = np.random.default_rng(0)
+        x1 = rng.normal(size=(1, 4)).astype(np.float32)
+        xb = rng.normal(size=(batch, 4)).astype(np.float32)
+        for _ in range(200):
+            sess.run(None, {feed: x1})
+        n = 20_000
+        t0 = time.perf_counter()
+        for _ in range(n):
+            sess.run(None, {feed: x1})
+        single = (time.perf_counter() - t0) / n
+        nb = 2_000
+        t0 = time.perf_counter()
+        for _ in range(nb):
+            sess.run(None, {feed: xb})
+        batched = (time.perf_counter() - t0) / (nb * batch)
+        out["onnxruntime_single_ns"] = single * 1e9
+        out["onnxruntime_batched_ns_per_decision"] = batched * 1e9
+        out["onnxruntime_batch"] = batch
+        out["actor_onnx_bytes"] = (Path(tmp) / "actor.onnx").stat().st_size
+    return out

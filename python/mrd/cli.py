@@ -256,6 +256,12 @@ def cmd_train(args: argparse.Namespace) -> int:
     from mrd.train import TrainingInterrupted, load_train_config, train
 
     if args.resume is not None:
+        given = [f"--{k.replace('_', '-')}" for k in ("agent", "seed", "num_envs", "out", "config") if getattr(args, k)]
+        if given:
+            raise ConfigError(
+                f"train --resume: {', '.join(given)} cannot change a run; it continues with DIR/config.toml "
+                "(only --timesteps may extend it)"
+            )
         out = args.resume
         tc, env_cfg = load_train_config(f"{out}/config.toml", timesteps=args.timesteps)
     else:
@@ -299,6 +305,11 @@ def _int_list(text: str) -> list[int]:
     if not values or min(values) < 1:
         raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
     return values
+
+
+def _print_json(obj: object) -> int:
+    print(json.dumps(obj, indent=2))
+    return 0
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -402,6 +413,17 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--rust-only", action="store_true", help="skip the NumPy and SyncVectorEnv baselines")
     be.add_argument("--json", action="store_true")
     be.set_defaults(func=cmd_bench_env)
+    btr = bsub.add_parser("train", help="env-steps/s of the whole PPO training loop (target 10 000 on 2 cores)")
+    btr.add_argument("--timesteps", type=_positive_int, default=400_000)
+    btr.add_argument("--json", action="store_true", help="(always JSON)")
+    btr.set_defaults(func=lambda a: _print_json(__import__("mrd.bench", fromlist=["x"]).bench_train(a.timesteps)))
+    bru = bsub.add_parser("runner", help="policy-runner latency (f32, int8) vs onnxruntime, and file sizes")
+    bru.add_argument("--model", default="tests/data/agent_regression/model.zip", help="model.zip to export and time")
+    bru.add_argument("--iterations", type=_positive_int, default=200_000)
+    bru.add_argument("--json", action="store_true", help="(always JSON)")
+    bru.set_defaults(
+        func=lambda a: _print_json(__import__("mrd.bench", fromlist=["x"]).bench_runner(a.model, a.iterations))
+    )
     bi = bsub.add_parser("identify", help="MRFO vs differential evolution at equal budget, and timing")
     bi.add_argument("--data", default="data/mr_damper_rig.csv")
     bi.add_argument("--second", default="data/mr_damper_rig_second.csv", help="second data set (MRFO only)")

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import csv
 import json
+import math
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -92,7 +94,7 @@ def run_policy(
     except ValueError as e:
         raise ConfigError(str(e)) from e
     period = float(cfg["sim"]["control_period_s"])
-    steps = round(duration_s / period)
+    steps = math.floor(duration_s / period + 0.5)  # half away from zero, as the Rust side counts
     if steps < 1:
         raise ConfigError(f"duration_s: {duration_s} s is shorter than one control period")
     rec_idx = [pairs.index(p) for p in record if p in pairs]
@@ -107,7 +109,10 @@ def run_policy(
         if n_rec and j >= 0:
             meas[j] = loop.measurements()[rec_idx]  # type: ignore[index]
             acts[j] = actions[rec_idx]  # type: ignore[index]
-        loop.step(actions)
+        try:
+            loop.step(actions)
+        except ValueError as e:  # an action outside the level table
+            raise ConfigError(f"policy: {e} (the model's action count does not match [env] current_levels_a)") from e
         if n_rec and j >= 0:
             sig[j] = loop.last_step()[rec_idx]  # type: ignore[index]
     out = PolicyRuns({r: [] for r in roads})
@@ -126,10 +131,37 @@ def run_policy(
     return out
 
 
-def torch_predictor(model_path: str | Path) -> Predict:
+def model_levels(model_path: str | Path) -> list[float] | None:
+    """``[env] current_levels_a`` of the training run next to ``model_path`` (its
+    ``config.toml``), or None when there is none."""
+    import tomllib
+
+    cfg = Path(model_path).parent / "config.toml"
+    if not cfg.is_file():
+        return None
+    try:
+        levels = tomllib.loads(cfg.read_text(encoding="utf-8")).get("env", {}).get("current_levels_a")
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as e:
+        raise ConfigError(f"{cfg}: unreadable run config ({e})") from e
+    return [float(x) for x in levels] if isinstance(levels, list) else None
+
+
+def check_levels(model_path: str | Path, config: Config) -> None:
+    """Refuse to evaluate a model whose training run used another current-level table than
+    ``config`` (its actions would command the wrong currents)."""
+    trained = model_levels(model_path)
+    here = [float(x) for x in config["env"]["current_levels_a"]]
+    if trained is not None and trained != here:
+        raise ConfigError(
+            f"{model_path}: trained with [env] current_levels_a = {trained}, the evaluation config has {here}; "
+            "pass --config with the same levels"
+        )
+
+
+def torch_predictor(model_path: str | Path, n_levels: int | None = None) -> Predict:
     """The greedy policy of a stable-baselines3 PPO model: the first index of the largest
     logit of its actor (what ``model.predict(obs, deterministic=True)`` picks, and what the
-    exported controller computes)."""
+    exported controller computes). ``n_levels``, when given, must be its action count."""
     import torch
     from stable_baselines3 import PPO
 
@@ -143,6 +175,9 @@ def torch_predictor(model_path: str | Path) -> Predict:
     policy = model.policy
     if tuple(model.observation_space.shape or ()) != (4,):
         raise ConfigError(f"{path}: model observes {model.observation_space.shape}, the env gives (4,)")
+    n_actions = getattr(model.action_space, "n", None)
+    if n_levels is not None and n_actions != n_levels:
+        raise ConfigError(f"{path}: the model has {n_actions} actions, the config {n_levels} current levels")
     policy.set_training_mode(False)
 
     def predict(obs: npt.NDArray[np.float32]) -> npt.NDArray[np.int64]:
@@ -190,7 +225,7 @@ def agent_name(model_path: str | Path, index: int) -> str:
             agent = tomllib.loads(cfg.read_text(encoding="utf-8")).get("train", {}).get("agent")
         except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError):
             agent = None
-        if isinstance(agent, str) and agent:
+        if isinstance(agent, str) and re.fullmatch(r"[A-Za-z0-9_]{1,16}", agent):
             return f"agent_{agent.lower()}"
     return f"agent_{index + 1}"
 
@@ -302,7 +337,8 @@ def evaluate(
         if name in ev.agents:
             name = f"{name}_{i + 1}"
         ev.agents[name] = str(path)
-        predict = torch_predictor(path)
+        check_levels(path, cfg)
+        predict = torch_predictor(path, len(cfg["env"]["current_levels_a"]))
         record = [(history_road, seeds[0])]
         if log_out is not None and i == len(models) - 1:
             record += [(r, seeds[0]) for r in roads if r != history_road]
@@ -390,7 +426,14 @@ def robustness(
         )
     for name, path in zip(ev.agents, models, strict=True):
         runs = run_policy(
-            torch_predictor(path), [road], plant_seeds, duration_s, cfg, progress, car_scales=scales.tolist(), desc=name
+            torch_predictor(path, len(cfg["env"]["current_levels_a"])),
+            [road],
+            plant_seeds,
+            duration_s,
+            cfg,
+            progress,
+            car_scales=scales.tolist(),
+            desc=name,
         )
         per[name] = runs.metrics[road]
     acc = "rms_body_acc_mps2"

@@ -66,7 +66,9 @@ def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
         description="Evaluate trained PPO agents (model.zip from `mrd train`) on the nominal plant.",
         epilog=_EPILOG,
     )
-    ev.add_argument("--model", action="append", default=[], metavar="DIR/model.zip", help="a trained agent (repeat)")
+    ev.add_argument(
+        "--model", action="append", default=[], metavar="DIR/model.zip", help="a trained agent or its run dir (repeat)"
+    )
     ev.add_argument("--roads", type=_roads, default="BCD", help="road classes, e.g. B,C,D (default)")
     ev.add_argument("--seeds", type=_count, default=5, help="road seeds 1..N per class (default 5)")
     ev.add_argument("--duration", type=_duration, default=100.0, help="recorded seconds per run (default 100)")
@@ -88,9 +90,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     if not args.model:
         raise ConfigError("evaluate: give at least one --model DIR/model.zip")
+    args.model = [str(Path(m) / "model.zip") if Path(m).is_dir() else m for m in args.model]
     for m in args.model:
         if not Path(m).is_file():
             raise ConfigError(f"--model {m}: no such file")
+    for opt, path in (("--log-out", args.log_out), ("--plot", args.plot)):
+        if path is not None and opt == "--log-out" and Path(path).is_dir():
+            raise ConfigError(f"{opt} {path}: is a directory, not a file name")
+        if path is not None and opt == "--plot" and Path(path).exists() and not Path(path).is_dir():
+            raise ConfigError(f"{opt} {path}: exists and is not a directory")
     if len(args.robustness_road) != 1:
         raise ConfigError("--robustness-road: give one road class")
     cfg = load_config(args.config)

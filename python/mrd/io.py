@@ -19,6 +19,20 @@ def _umask_mode() -> int:
     return 0o666 & ~mask
 
 
+def _fsync_dir(directory: Path) -> None:
+    """Make a rename in ``directory`` durable (a no-op where directories cannot be opened)."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
 @contextlib.contextmanager
 def _replacing(path: Path) -> Iterator[str]:
     """A temporary file name beside ``path`` (same suffix, so writers that infer the format
@@ -33,6 +47,7 @@ def _replacing(path: Path) -> Iterator[str]:
         yield tmp
         os.chmod(tmp, _umask_mode())
         os.replace(tmp, path)
+        _fsync_dir(path.parent)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
@@ -59,6 +74,8 @@ def atomic_save(path: str | Path, save: Callable[[str], None]) -> None:
     the result to ``path`` atomically."""
     with _replacing(Path(path)) as tmp:
         save(tmp)
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
 
 
 def read_text(path: Path, what: str) -> str:

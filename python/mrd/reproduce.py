@@ -19,7 +19,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from mrd.config import Config, default_config
+from mrd.config import Config, ConfigError, default_config
 from mrd.io import atomic_write_text
 from mrd.plotting import plot_comparison, plot_histories, plot_skyhook_tuning
 from mrd.simulate import CONTROLLERS, RMS_METRICS, SimulationResult, simulate
@@ -137,12 +137,17 @@ def _train_agent(out: Path, agent: str, budget: Budget, seed: int, progress: boo
 
     tc, env_cfg = load_train_config(None, agent=agent, timesteps=budget.timesteps, seed=seed, **budget.train_overrides)
     model = out / "model.zip"
-    if model.exists() and (out / "config.toml").exists() and (out / "config.toml").read_text() == run_toml(tc, env_cfg):
+    same = (out / "config.toml").is_file() and (out / "config.toml").read_text() == run_toml(tc, env_cfg)
+    if model.exists() and same:
         return {"dir": out.name, "timesteps": tc.timesteps, "reused": True, "wall_s": None, "steps_per_s": None}
-    if out.exists():
-        shutil.rmtree(out)
+    # An interrupted run of the same settings continues from its checkpoint (bit-identically);
+    # anything else in the directory is another run and is moved aside, not deleted.
+    resume = same and (out / "checkpoint.zip").is_file()
+    if out.exists() and not resume:
+        aside = out.with_name(f"{out.name}.old-{time.strftime('%Y%m%d-%H%M%S')}")
+        out.rename(aside)
     t0 = time.perf_counter()
-    train(out, tc, env_cfg, progress=progress)
+    train(out, tc, env_cfg, resume=resume, progress=progress)
     wall = time.perf_counter() - t0
     return {
         "dir": out.name,
@@ -228,10 +233,16 @@ def reproduce(
     except ImportError as e:  # onnx missing from a hand-made environment
         deployment["skipped"] = f"export unavailable: {e}"
     else:
+        # A failure here is reported in results.json and report.md, not allowed to lose them.
         exp_dir = out / "export_agent_b"
-        deployment["export"] = export_all(models[1], exp_dir)
-        deployment["replay_f32"] = _replay(exp_dir / "weights.bin", log, out / "agent_b_runner_actions.csv")
-        deployment["replay_int8"] = _replay(exp_dir / "weights-int8.bin", log, out / "agent_b_runner_actions_int8.csv")
+        try:
+            deployment["export"] = export_all(models[1], exp_dir)
+            deployment["replay_f32"] = _replay(exp_dir / "weights.bin", log, out / "agent_b_runner_actions.csv")
+            deployment["replay_int8"] = _replay(
+                exp_dir / "weights-int8.bin", log, out / "agent_b_runner_actions_int8.csv"
+            )
+        except (RuntimeError, ConfigError, OSError) as e:
+            deployment["error"] = str(e)
 
     results = {
         "budget": asdict(b),
@@ -318,7 +329,16 @@ def _report(results: dict[str, Any], cfg: Config, tables: str, figures: list[str
         for k in ("replay_f32", "replay_int8"):
             dep_lines.append(f"- `policy-runner` {k}: `{json.dumps(dep[k])}`")
     else:
-        dep_lines.append(f"Skipped: {dep.get('skipped')}")
+        dep_lines.append(f"Not completed: {dep.get('skipped') or dep.get('error')}")
+    for k, label in (("replay_f32", "f32"), ("replay_int8", "int8")):
+        r = dep.get(k, {})
+        if "agreement_fraction" in r:
+            need = 1.0 if label == "f32" else 0.99
+            ok = r["agreement_fraction"] >= need
+            dep_lines.append(
+                f"- runner {label} replay of the evaluation log: {r['agreements']} of {r['compared']} decisions agree "
+                f"({100 * r['agreement_fraction']:.3f} %; target {100 * need:.0f} %{'' if ok else ', **missed**'})"
+            )
     rob = ev.get("robustness", {})
     return "\n".join(
         [

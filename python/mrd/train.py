@@ -260,6 +260,14 @@ def train(out_dir: str | Path, tc: TrainConfig, env_cfg: Config, resume: bool = 
             raise ConfigError(
                 f"{checkpoint}: resume state is for step {state['num_timesteps']}, not {model.num_timesteps}"
             )
+        saved = {k: getattr(model, k) for k in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "ent_coef")}
+        wanted = {k: getattr(tc, k) for k in saved}
+        if saved != wanted or model.n_envs != tc.num_envs:
+            raise ConfigError(
+                f"{checkpoint}: was trained with {saved} on {model.n_envs} envs, but {out / 'config.toml'} now says "
+                f"{wanted} on {tc.num_envs} envs; a resumed run keeps its settings (start a new run instead)"
+            )
+        atomic_write_text(out / "config.toml", run_toml(tc, env_cfg))  # records a longer --timesteps
         env.set_state(state["env_state"])
         torch.set_rng_state(torch.from_numpy(np.frombuffer(state["torch_rng"], dtype=np.uint8).copy()))
         np.random.set_state(state["numpy_rng"])

@@ -80,7 +80,12 @@ pub fn check_and_scale(raw: &[f64], scale: &[f64], limit: &[f64], x: &mut [f32])
         if !(-lim <= r && r <= lim) {
             return Err(FallbackReason::OutOfRange { input });
         }
-        *xi = (r / s) as f32;
+        let scaled = (r / s) as f32;
+        // A limit far beyond the scale could overflow f32; such an input is out of range too.
+        if !scaled.is_finite() {
+            return Err(FallbackReason::OutOfRange { input });
+        }
+        *xi = scaled;
     }
     Ok(())
 }

@@ -36,6 +36,8 @@ pub enum LineKind {
 
 /// What a line is.
 pub fn line_kind(line: &str) -> LineKind {
+    // A UTF-8 byte-order mark may open the file; it is not part of the first line.
+    let line = line.strip_prefix('\u{feff}').unwrap_or(line);
     let t = line.trim_matches([' ', '\t', '\r']);
     if t.is_empty() {
         LineKind::Blank
@@ -118,6 +120,8 @@ pub enum LogErrorKind {
     },
     /// A quoted field is not closed.
     UnterminatedQuote,
+    /// Something other than spaces between a closing quote and the next comma.
+    TextAfterQuote,
 }
 
 /// A refused log line; callers add the file name and line number.
@@ -151,6 +155,7 @@ impl core::fmt::Display for LogError {
             LogErrorKind::NotANumber { text } => write!(f, "{text} is not a number"),
             LogErrorKind::NotAnAction { text } => write!(f, "{text} is not a level index (a non-negative integer)"),
             LogErrorKind::UnterminatedQuote => write!(f, "unterminated quoted field"),
+            LogErrorKind::TextAfterQuote => write!(f, "text after the closing quote of a field"),
         }
     }
 }
@@ -193,6 +198,11 @@ impl<'a> Iterator for Fields<'a> {
             };
             let field = body.get(..close).unwrap_or("");
             let after = body.get(close + 1..).unwrap_or("");
+            let end = after.find(',').unwrap_or(after.len());
+            if !after.get(..end).unwrap_or("").trim_matches([' ', '\t', '\r']).is_empty() {
+                self.rest = None;
+                return Some(Err(LogErrorKind::TextAfterQuote));
+            }
             self.rest = after.find(',').and_then(|c| after.get(c + 1..));
             Some(Ok(field))
         } else {
@@ -383,6 +393,9 @@ mod tests {
         assert_eq!((e.column, e.kind), (Some(3), LogErrorKind::Empty));
         let e = cols.parse_row("0.001,\"r,1.5,1,0.5,1e-3,3,1.5,12").unwrap_err();
         assert_eq!(e.kind, LogErrorKind::UnterminatedQuote);
+        let e = cols.parse_row("0.001,r,\"1.5\"garbage,1,0.5,1e-3,3,1.5,12").unwrap_err();
+        assert_eq!(e.kind, LogErrorKind::TextAfterQuote);
+        assert!(cols.parse_row("0.001,r,\"1.5\" ,1,0.5,1e-3,3,1.5,12").is_ok());
         let e = LogColumns::parse_header("body_acc_mps2,body_vel_mps,wheel_vel_mps").unwrap_err();
         assert_eq!((e.name, e.kind), (Some("suspension_deflection_m"), LogErrorKind::MissingColumn));
         let e = LogColumns::parse_header("action,body_acc_mps2,body_vel_mps,wheel_vel_mps,action").unwrap_err();
@@ -392,6 +405,7 @@ mod tests {
 
     #[test]
     fn line_kinds() {
+        assert_eq!(line_kind("\u{feff}# comment after a byte-order mark"), LineKind::Comment);
         assert_eq!(line_kind("# comment"), LineKind::Comment);
         assert_eq!(line_kind("  \r"), LineKind::Blank);
         assert_eq!(line_kind("a,b"), LineKind::Content);

@@ -11,6 +11,8 @@ pub struct AtomicFile {
     tmp: PathBuf,
     dest: PathBuf,
     writer: Option<BufWriter<File>>,
+    /// The temporary file still exists (not yet renamed over the destination).
+    pending: bool,
 }
 
 fn io_error(what: &str, path: &Path, e: &std::io::Error) -> CliError {
@@ -29,9 +31,17 @@ impl AtomicFile {
             Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
             _ => PathBuf::from("."),
         };
+        if dest.is_dir() {
+            return Err(CliError::Io(format!("{}: is a directory, not a file name", dest.display())));
+        }
         let tmp = dir.join(format!(".{name}.tmp.{}", std::process::id()));
-        let file = File::create(&tmp).map_err(|e| io_error("cannot create a temporary file here", &tmp, &e))?;
-        Ok(Self { tmp, dest: dest.to_path_buf(), writer: Some(BufWriter::new(file)) })
+        // create_new: never follow or reuse something already at the temporary name.
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)
+            .map_err(|e| io_error("cannot create a temporary file here", &tmp, &e))?;
+        Ok(Self { tmp, dest: dest.to_path_buf(), writer: Some(BufWriter::new(file)), pending: true })
     }
 
     /// Appends `text`.
@@ -50,6 +60,7 @@ impl AtomicFile {
         file.sync_all().map_err(|e| io_error("fsync failed", &self.tmp, &e))?;
         drop(file);
         std::fs::rename(&self.tmp, &self.dest).map_err(|e| io_error("cannot rename into place", &self.dest, &e))?;
+        self.pending = false;
         if let Some(dir) = self.dest.parent() {
             let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
             // Best effort: directories cannot be opened for syncing everywhere.
@@ -63,7 +74,8 @@ impl AtomicFile {
 
 impl Drop for AtomicFile {
     fn drop(&mut self) {
-        if self.writer.take().is_some() {
+        drop(self.writer.take());
+        if self.pending {
             let _ = std::fs::remove_file(&self.tmp);
         }
     }
