@@ -116,3 +116,22 @@ def test_bad_arguments() -> None:
         run_policy(constant_predictor(0), "X", (1,), 1.0)
     with pytest.raises(ValueError, match=r"actions\[0\] = 9 is out of range"):
         run_policy(constant_predictor(9), "C", (1,), 1.0)
+
+
+def test_evaluate_refuses_a_level_table_the_model_was_not_trained_with(tmp_path, cli) -> None:
+    pytest.importorskip("stable_baselines3")
+    cfg = tmp_path / "levels.toml"
+    cfg.write_text("[env]\ncurrent_levels_a = [0.0, 3.0]\n")
+    proc = cli(
+        "evaluate",
+        "--model",
+        "tests/data/agent_regression",
+        "--config",
+        str(cfg),
+        "--no-tune",
+        "--quiet",
+        check=False,
+    )
+    assert proc.returncode == 2 and "current_levels_a" in proc.stderr and "Traceback" not in proc.stderr
+    proc = cli("evaluate", "--model", str(tmp_path / "missing.zip"), check=False)
+    assert proc.returncode == 2 and "missing.zip" in proc.stderr

@@ -121,3 +121,8 @@ def test_resume_refuses_a_checkpoint_without_resume_state(tmp_path) -> None:
     (out / "checkpoint.zip").write_bytes((out / "model.zip").read_bytes())
     with pytest.raises(ConfigError, match="no resume state"):
         train(out, tc, env_cfg, resume=True, progress=False)
+
+
+def test_resume_refuses_options_it_would_ignore(tmp_path, cli) -> None:
+    proc = cli("train", "--resume", str(tmp_path), "--seed", "3", check=False)
+    assert proc.returncode == 2 and "--seed" in proc.stderr
