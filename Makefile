@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export PYO3_PYTHON := $(abspath $(PY))
 export MPLBACKEND := Agg
 
-.PHONY: help install build runner lint test test-rust test-nostd test-python reproduce bench clean
+.PHONY: help install build runner fuzz lint test test-rust test-nostd test-python reproduce bench clean
 
 help: ## List the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-12s %s\n", $$1, $$2}'
@@ -35,9 +35,10 @@ lint: build ## rustfmt, clippy, ruff, mypy and the stub check
 test-rust: ## Rust unit and doc tests (std)
 	cargo test --locked
 
-test-nostd: ## Build and test mrd-core as no_std
+test-nostd: ## Build and test mrd-core as no_std, build the policy-runner library as no_std
 	cargo build --locked -p mrd-core --no-default-features
 	cargo test --locked -p mrd-core --no-default-features
+	cargo build --locked -p policy-runner --no-default-features
 
 test-python: build runner ## Python tests (cross-language, CLI, physics checks)
 	$(VENV)/bin/pytest -q tests
@@ -47,13 +48,16 @@ test: lint test-rust test-nostd test-python ## Every test
 runner: ## Build the policy-runner binary (release)
 	cargo build --locked --release -p policy-runner
 
-reproduce: build runner ## Main job at the quick budget (about 25 min on 2 cores): writes report/
+reproduce: build runner ## Main job at the quick budget (about 12 min on 2 cores): writes report/
 	$(VENV)/bin/mrd reproduce --budget quick --out report
 
 bench: build runner ## Benchmarks (JSON); see docs/benchmarks.md
 	$(VENV)/bin/mrd bench sim --json
 	$(VENV)/bin/mrd bench train --json
 	$(VENV)/bin/mrd bench runner --json
+
+fuzz: ## Long fuzz run of the runner's weights and log parsers (10^6 inputs; not part of make test)
+	cargo run --locked --release -p policy-runner --example fuzz -- --iterations 1000000
 
 clean: ## Remove build outputs (keeps .venv)
 	cargo clean

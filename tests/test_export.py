@@ -20,6 +20,7 @@ from mrd import _core  # noqa: E402
 from mrd.config import ConfigError, validate  # noqa: E402
 from mrd.export import (  # noqa: E402
     DEFAULT_OBS_LIMIT,
+    META_CONTROL_PERIOD,
     META_LEVELS,
     META_OBS_SCALE,
     OPSET,
@@ -32,6 +33,8 @@ from mrd.train import load_train_config, run_toml  # noqa: E402
 
 #: A level table that is not the default one, so the tests see it come from config.toml.
 LEVELS = [0.0, 0.75, 1.5, 2.25, 3.0]
+#: A control period that is not a default one, so the tests see it come from config.toml.
+PERIOD = 0.002
 
 
 def _ppo(env, seed, activation="ReLU"):
@@ -55,14 +58,16 @@ def _ppo(env, seed, activation="ReLU"):
 
 @pytest.fixture(scope="session")
 def run_dir(tmp_path_factory):
-    """A tiny PPO run (the paper's actor 4 → 64 → 64 → 64 → 5 levels) with its config.toml."""
+    """A tiny PPO run (the paper's actor 4 → 64 → 64 → 64 → 5 levels, 2 ms control period) with
+    its config.toml."""
     import torch
     from mrd.sb3 import RustVecEnv
 
     out = tmp_path_factory.mktemp("run")
-    tc, cfg = load_train_config(None, num_envs=4, n_steps=64, batch_size=64, timesteps=1024)
+    tc, cfg = load_train_config(None, num_envs=4, n_steps=64, batch_size=64, timesteps=1024, control_period_s=PERIOD)
     cfg["env"].update(episode_duration_s=0.2, warmup_s=0.05, current_levels_a=LEVELS)
     validate(cfg)
+    assert cfg["sim"]["control_period_s"] == PERIOD
     (out / "config.toml").write_text(run_toml(tc, cfg))
     torch.set_num_threads(1)
     model = _ppo(RustVecEnv(4, config=cfg, seed=5), seed=5)
@@ -131,6 +136,11 @@ def test_export_writes_every_file_and_the_onnx_check_passes(exported) -> None:
     meta = {p.key: p.value for p in model.metadata_props}
     assert json.loads(meta[META_OBS_SCALE]) == _core.observation_scale()  # the Rust constant, f64
     assert json.loads(meta[META_LEVELS]) == LEVELS  # from config.toml beside model.zip
+    assert meta[META_CONTROL_PERIOD] == repr(PERIOD)  # [sim] control_period_s of config.toml
+    assert result["onnx"]["control_period_s"] == PERIOD
+    assert read_onnx_actor(out / "actor.onnx").control_period_s == PERIOD
+    for info in result["weights"].values():
+        assert info["control_period_s"] == PERIOD
     assert [i.name for i in model.graph.input] == ["obs_raw"]
     assert [o.name for o in model.graph.output] == ["logits", "level"]
 
@@ -162,6 +172,7 @@ def test_f32_weights_parse_and_match_onnxruntime(exported, states) -> None:
     out, _ = exported
     policy = weights_reader.read(str(out / "weights.bin"))
     assert policy.n_inputs == 4 and policy.n_levels == len(LEVELS) and policy.fallback_level == 0
+    assert policy.control_period_s == PERIOD
     assert policy.obs_scale.tolist() == _core.observation_scale()
     assert policy.obs_limit.tolist() == list(DEFAULT_OBS_LIMIT)
     assert policy.levels_a.tolist() == LEVELS
@@ -188,6 +199,7 @@ def test_int8_weights_agree_with_f32_and_are_small(exported, states) -> None:
     f32 = weights_reader.read(str(out / "weights.bin"))
     q8 = weights_reader.read(str(out / "weights-int8.bin"))
     assert [layer.weight_type for layer in q8.layers] == [1, 1, 1, 1]
+    assert q8.control_period_s == PERIOD
     size8, size32 = (out / "weights-int8.bin").stat().st_size, (out / "weights.bin").stat().st_size
     assert size8 < 0.30 * size32
     assert result["weights"]["int8"]["size_ratio_vs_f32"] == size8 / size32
@@ -240,12 +252,14 @@ def test_quantisation_rule() -> None:
 
 def test_written_layout_matches_the_spec_byte_for_byte(exported) -> None:
     data = (exported[0] / "weights-int8.bin").read_bytes()
-    magic, version, bom, n_in, n_layers, n_levels, fallback = struct.unpack_from("<8sHHHHHH", data)
+    magic, version, bom, n_in, n_layers, n_levels, fallback, period = struct.unpack_from("<8sHHHHHHd", data)
     assert (magic, version, n_in, n_layers, n_levels, fallback) == (b"MRDPOLCY", 1, 4, 4, len(LEVELS), 0)
     assert data[10:12] == b"\xff\xfe" and bom == 0xFEFF
+    assert data[20:28] == struct.pack("<d", PERIOD) and period == PERIOD  # control_period_s at byte 20
     assert struct.unpack("<I", data[-4:])[0] == zlib.crc32(data[:-4])
     n_levels = len(LEVELS)
-    header = 20 + 8 * (4 + 4 + n_levels)
+    header = 28 + 8 * (4 + 4 + n_levels)
+    assert struct.unpack_from("<4d", data, 28) == tuple(_core.observation_scale())  # obs_scale follows
     layers = [(4, 64), (64, 64), (64, 64), (64, n_levels)]
     assert len(data) == header + sum(6 + 4 * o + o * i + 4 * o for i, o in layers) + 4
     flipped = bytearray(data)
@@ -254,6 +268,48 @@ def test_written_layout_matches_the_spec_byte_for_byte(exported) -> None:
         weights_reader.parse(bytes(flipped))
     with pytest.raises(ValueError, match="follow the checksum"):
         weights_reader.parse(data + b"\0")
+    flipped = bytearray(data)
+    flipped[22] ^= 1  # inside control_period_s: a value behind the checksum
+    with pytest.raises(ValueError, match="crc32"):
+        weights_reader.parse(bytes(flipped))
+    for bad in (0.0, -0.001, 1.5, float("nan"), float("inf")):
+        patched = data[:20] + struct.pack("<d", bad) + data[28:-4]
+        patched += struct.pack("<I", zlib.crc32(patched))
+        with pytest.raises(ValueError, match="control_period_s"):
+            weights_reader.parse(patched)
+
+
+def test_control_period_override_and_metadata(exported, tmp_path) -> None:
+    src = exported[0] / "actor.onnx"
+    info = onnx_to_weights(src, tmp_path / "w.bin", control_period_s=0.01)
+    assert info["control_period_s"] == 0.01
+    assert weights_reader.read(str(tmp_path / "w.bin")).control_period_s == 0.01
+    for bad in (0, -1.0, 1.5, float("nan"), float("inf"), True, "0.001"):
+        with pytest.raises(ConfigError, match="control_period_s"):
+            onnx_to_weights(src, tmp_path / "bad.bin", control_period_s=bad)  # type: ignore[arg-type]
+    assert not (tmp_path / "bad.bin").exists()
+    # 1 s, the limit, is accepted.
+    assert onnx_to_weights(src, tmp_path / "slow.bin", control_period_s=1.0)["control_period_s"] == 1.0
+
+    def drop_period(model):
+        keep = [p for p in model.metadata_props if p.key != META_CONTROL_PERIOD]
+        del model.metadata_props[:]
+        model.metadata_props.extend(keep)
+
+    no_period = _edited(src, tmp_path / "noperiod.onnx", drop_period)
+    assert read_onnx_actor(no_period).control_period_s is None
+    with pytest.raises(ConfigError, match=f"no {META_CONTROL_PERIOD} metadata"):
+        onnx_to_weights(no_period, tmp_path / "w2.bin")
+    onnx_to_weights(no_period, tmp_path / "w2.bin", control_period_s=PERIOD)  # an explicit period is enough
+    assert (tmp_path / "w2.bin").read_bytes() == (exported[0] / "weights.bin").read_bytes()
+
+    for text, message in (("abc", "expected a number of seconds"), ("2.0", "<= 1.0"), ("nan", "finite")):
+
+        def set_period(model, text=text):
+            next(p for p in model.metadata_props if p.key == META_CONTROL_PERIOD).value = text
+
+        with pytest.raises(ConfigError, match=f"metadata {META_CONTROL_PERIOD}.*{message}"):
+            read_onnx_actor(_edited(src, tmp_path / "period.onnx", set_period))
 
 
 def test_export_is_deterministic(exported, run_dir, tmp_path) -> None:
@@ -371,9 +427,26 @@ def test_bad_models_are_refused(run_dir, tmp_path) -> None:
 
 def test_cli(run_dir, tmp_path, cli) -> None:
     out = tmp_path / "exp"
-    proc = cli("export", "--model", str(run_dir / "model.zip"), "--out", str(out), "--precision", "f32,int16", "--json")
+    proc = cli(
+        "export",
+        "--model",
+        str(run_dir / "model.zip"),
+        "--out",
+        str(out),
+        "--precision",
+        "f32,int16",
+        "--control-period",
+        "0.005",
+        "--json",
+    )
     result = json.loads(proc.stdout)
     assert set(result["weights"]) == {"f32", "int16"}
+    # --control-period overrides config.toml's 2 ms in the ONNX metadata and every weights file.
+    assert result["onnx"]["control_period_s"] == 0.005
+    meta = {p.key: p.value for p in onnx.load(str(out / "actor.onnx")).metadata_props}
+    assert meta[META_CONTROL_PERIOD] == "0.005"
+    for name in ("weights.bin", "weights-int16.bin"):
+        assert weights_reader.read(str(out / name)).control_period_s == 0.005
     assert sorted(p.name for p in out.iterdir()) == [
         "actor.onnx",
         "export_check.json",
@@ -386,6 +459,9 @@ def test_cli(run_dir, tmp_path, cli) -> None:
         (["--model", str(run_dir), "--fallback-level", "5"], "fallback_level: 5 is not one of the 5 levels"),
         (["--model", str(run_dir), "--precision", "f64"], "--precision"),
         (["--model", str(run_dir), "--obs-limit", "1,2,3"], "--obs-limit"),
+        (["--model", str(run_dir), "--control-period", "0"], "--control-period"),
+        (["--model", str(run_dir), "--control-period", "1.5"], "--control-period"),
+        (["--model", str(run_dir), "--control-period", "fast"], "--control-period"),
     ]:
         proc = cli("export", *args, "--out", str(tmp_path / "bad"), check=False)
         assert proc.returncode == 2, proc.stderr

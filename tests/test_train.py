@@ -15,7 +15,7 @@ from mrd.train import TrainConfig, load_train_config, train
 def test_tiny_training_run_writes_everything_and_resumes(tmp_path, cli) -> None:
     cfg_file = tmp_path / "run.toml"
     cfg_file.write_text(
-        "[train]\nn_steps = 256\ncheckpoint_every = 1024\n[env]\nepisode_duration_s = 0.2\nwarmup_s = 0.05\n"
+        "[train]\nn_steps = 256\ncheckpoint_every = 1024\n[env]\nepisode_duration_s = 1.0\nwarmup_s = 0.05\n"
     )
     out = tmp_path / "agentB"
     cli(
@@ -38,7 +38,7 @@ def test_tiny_training_run_writes_everything_and_resumes(tmp_path, cli) -> None:
         assert (out / name).stat().st_size > 0, name
     assert any((out / "tb").rglob("events.out.tfevents.*"))
     rows = list(csv.DictReader((out / "episodes.csv").open()))
-    assert len(rows) == 8  # 2048 steps of 4 envs = 2 episodes of 200 steps per env
+    assert len(rows) == 8  # 2048 steps of 4 envs = 2 episodes of 200 steps (1 s at 5 ms) per env
     assert all(float(r["length"]) == 200 for r in rows)
     tc, env_cfg = load_train_config(out / "config.toml")
     assert tc.agent == "B" and tc.n_steps == 256 and env_cfg["env"]["randomization"] == 0.2

@@ -36,6 +36,7 @@ class Policy:
     n_inputs: int
     n_levels: int
     fallback_level: int
+    control_period_s: float  # s
     obs_scale: np.ndarray  # f64
     obs_limit: np.ndarray  # f64
     levels_a: np.ndarray  # f64
@@ -57,6 +58,9 @@ class _Cursor:
 
     def u16(self, what: str) -> int:
         return struct.unpack("<H", self.take(2, what))[0]
+
+    def f64(self, what: str) -> float:
+        return float(struct.unpack("<d", self.take(8, what))[0])
 
     def u8(self, what: str) -> int:
         return self.take(1, what)[0]
@@ -88,6 +92,7 @@ def parse(data: bytes) -> Policy:
     n_layers = c.u16("n_layers")
     n_levels = c.u16("n_levels")
     fallback = c.u16("fallback_level")
+    control_period_s = c.f64("control_period_s")
     if not 1 <= n_inputs <= 16:
         raise ValueError(f"n_inputs: {n_inputs}")
     if not 1 <= n_layers <= 8:
@@ -96,6 +101,8 @@ def parse(data: bytes) -> Policy:
         raise ValueError(f"n_levels: {n_levels}")
     if fallback >= n_levels:
         raise ValueError(f"fallback_level: {fallback} >= n_levels {n_levels}")
+    if not (np.isfinite(control_period_s) and 0 < control_period_s <= 1.0):
+        raise ValueError(f"control_period_s: {control_period_s!r}, must be finite, > 0 and <= 1")
     obs_scale = c.array("<f8", n_inputs, "obs_scale")
     obs_limit = c.array("<f8", n_inputs, "obs_limit")
     levels = c.array("<f8", n_levels, "levels_a")
@@ -147,7 +154,7 @@ def parse(data: bytes) -> Policy:
         raise ValueError(f"crc32: {len(data) - c.pos} bytes follow the checksum")
     if zlib.crc32(data[:body_end]) & 0xFFFFFFFF != crc:
         raise ValueError("crc32: checksum differs")
-    return Policy(version, n_inputs, n_levels, fallback, obs_scale, obs_limit, levels, layers, crc)
+    return Policy(version, n_inputs, n_levels, fallback, control_period_s, obs_scale, obs_limit, levels, layers, crc)
 
 
 def logits(policy: Policy, obs_raw: np.ndarray) -> np.ndarray:

@@ -26,6 +26,7 @@ __all__ = [
     "road_profile",
     "simulate",
     "spencer_sinusoid",
+    "substeps_for_period",
     "validate_config",
 ]
 
@@ -69,6 +70,9 @@ def damper_force(
 
 def damper_summary(config: dict[str, dict[str, Any]]) -> dict[str, float]:
     """``z_u``, ``c_eq`` and ``F_y`` at 0 A and at the maximum current."""
+
+def substeps_for_period(control_period_s: float) -> int:
+    """Integration substeps that keep the default 0.5 ms step at ``control_period_s``."""
 
 def observation_scale() -> list[float]:
     """Divisors of ``[z̈_s, ż_s, ż_u, z_s - z_u]``."""

@@ -492,7 +492,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="the whole pipeline: identification, Skyhook tuning, Agents A and B, evaluation, export, replay",
         formatter_class=_FORMATTER,
         description="Runs every stage and writes OUT/report.md (every table and figure) and OUT/results.json\n"
-        "(every number). Budgets: quick (4e6 env steps per agent, about 25 min on 2 cores), paper\n"
+        "(every number). Budgets: quick (4e6 env steps per agent, about 12 min on 2 cores), paper\n"
         "(5 000 episodes = 2.5e7 steps per agent), smoke (seconds; for tests). A finished agent with the\n"
         "same settings in OUT is reused.",
     )

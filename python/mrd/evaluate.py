@@ -146,6 +146,40 @@ def model_levels(model_path: str | Path) -> list[float] | None:
     return [float(x) for x in levels] if isinstance(levels, list) else None
 
 
+def run_physics(model_path: str | Path) -> Config | None:
+    """The physics a model was trained with: its run's ``config.toml`` (nominal plant, no
+    randomisation), or None when the model has no run directory."""
+    cfg_file = Path(model_path).parent / "config.toml"
+    if not cfg_file.is_file():
+        return None
+    from mrd.train import load_train_config
+
+    _, cfg = load_train_config(cfg_file)
+    cfg["env"]["randomization"] = 0.0
+    return cfg
+
+
+def evaluation_config(models: Sequence[str | Path], config: Config | None = None) -> Config:
+    """The config an evaluation runs agents and baselines with: ``config`` when given, else the
+    first model's training physics (so an agent trained at a 5 ms period is compared with
+    baselines at 5 ms), else the defaults. Every model must have been trained at its control
+    period and with its current levels."""
+    runs = [(m, run_physics(m)) for m in models]
+    base = config if config is not None else next((c for _, c in runs if c is not None), None)
+    base = default_config() if base is None else base
+    for m, c in runs:
+        if c is None:
+            continue
+        for key in ("control_period_s", "substeps"):
+            if c["sim"][key] != base["sim"][key]:
+                raise ConfigError(
+                    f"{m}: trained with [sim] {key} = {c['sim'][key]!r}, the evaluation uses {base['sim'][key]!r}; "
+                    "evaluate models of one control period together (or pass a matching --config)"
+                )
+        check_levels(m, base)
+    return base
+
+
 def check_levels(model_path: str | Path, config: Config) -> None:
     """Refuse to evaluate a model whose training run used another current-level table than
     ``config`` (its actions would command the wrong currents)."""
@@ -309,10 +343,11 @@ def evaluate(
     log_out: str | Path | None = None,
 ) -> Evaluation:
     """Table 4/5 data: passive, every Skyhook law (with ``skyhook_gains_nspm``, e.g. from
-    :func:`mrd.tuning.tune_skyhook`) and each model on ``roads`` x ``seeds``. The first seed
-    on ``history_road`` is recorded for the figures; ``log_out`` writes the closed-loop log of
-    the last model on the first seed of every road."""
-    cfg = default_config() if config is None else config
+    :func:`mrd.tuning.tune_skyhook`) and each model on ``roads`` x ``seeds``, with
+    :func:`evaluation_config` of ``models`` and ``config``. The first seed on ``history_road``
+    is recorded for the figures; ``log_out`` writes the closed-loop log of the last model on
+    the first seed of every road."""
+    cfg = evaluation_config(models, config)
     gains = dict(skyhook_gains_nspm or {})
     seeds = list(seeds)
     if not seeds:

@@ -72,7 +72,9 @@ def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
     ev.add_argument("--roads", type=_roads, default="BCD", help="road classes, e.g. B,C,D (default)")
     ev.add_argument("--seeds", type=_count, default=5, help="road seeds 1..N per class (default 5)")
     ev.add_argument("--duration", type=_duration, default=100.0, help="recorded seconds per run (default 100)")
-    ev.add_argument("--config", default=None, help="TOML of physics overrides (default: the project defaults)")
+    ev.add_argument(
+        "--config", default=None, help="TOML of the evaluation physics (default: the first model's training config)"
+    )
     ev.add_argument("--no-tune", action="store_true", help="use [control] skyhook_nspm instead of a c_sky sweep")
     ev.add_argument("--robustness", type=_count, default=None, metavar="N", help="also N plants within +-20 %%")
     ev.add_argument("--robustness-road", type=_roads, default="C", help="road class of the robustness study")
@@ -101,7 +103,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             raise ConfigError(f"{opt} {path}: exists and is not a directory")
     if len(args.robustness_road) != 1:
         raise ConfigError("--robustness-road: give one road class")
-    cfg = load_config(args.config)
+    from mrd.evaluate import evaluation_config
+
+    cfg = evaluation_config(args.model, load_config(args.config) if args.config else None)
     progress = not args.quiet and not args.json
     gains = {}
     tuning = None

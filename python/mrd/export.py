@@ -6,8 +6,9 @@
    of the largest logit), dynamic batch axis, opset :data:`OPSET`. The graph scales the input as
    ``mrd_core::env::observe`` does: ``Cast`` to double, ``Div`` by the f64 observation scale,
    ``Cast`` back to float. The model's ``metadata_props`` carry the scale
-   (:data:`META_OBS_SCALE`) and the current-level table of the training run's ``config.toml``
-   (:data:`META_LEVELS`), so the file alone is enough for step 2. The export is checked with
+   (:data:`META_OBS_SCALE`), the current-level table of the training run's ``config.toml``
+   (:data:`META_LEVELS`) and its control period (``[sim] control_period_s``,
+   :data:`META_CONTROL_PERIOD`), so the file alone is enough for step 2. The export is checked with
    ``onnx.checker`` and by comparing onnxruntime with torch on :func:`check_states` (closed-loop
    states of the policy itself, states under random currents, and uniform draws).
 2. :func:`onnx_to_weights` reads ``actor.onnx`` (initializers and graph, never the pickle), checks
@@ -57,6 +58,10 @@ OPSET = 17
 WEIGHTS_VERSION = 1
 WEIGHTS_MAGIC = b"MRDPOLCY"
 BYTE_ORDER_MARK = 0xFEFF
+#: Bytes of the fixed header (``magic`` to ``control_period_s``).
+WEIGHTS_HEADER_BYTES = 28
+#: Largest ``control_period_s`` the weights format holds, s.
+MAX_CONTROL_PERIOD_S = 1.0
 #: Limits of the weights format.
 MAX_INPUTS, MAX_LAYERS, MAX_WIDTH, MAX_LEVELS = 16, 8, 128, 16
 #: Weight types of a layer record.
@@ -83,6 +88,8 @@ DEFAULT_FALLBACK_LEVEL = 0
 META_FORMAT = "mrd.format"
 META_OBS_SCALE = "mrd.obs_scale"
 META_LEVELS = "mrd.levels_a"
+#: The control period, s: ``repr`` of the float (not a list).
+META_CONTROL_PERIOD = "mrd.control_period_s"
 META_OBS_NAMES = "mrd.obs_names"
 META_SOURCE_SHA256 = "mrd.source_sha256"
 FORMAT_TAG = "mrd-actor/1"
@@ -241,10 +248,15 @@ def actor_module(layers: Sequence[DenseLayer], obs_scale: Sequence[float]) -> to
 # -- the run's settings -------------------------------------------------------------------------
 
 
-def run_env_config(model_path: Path, levels_a: Sequence[float] | None = None) -> Config:
+def run_env_config(
+    model_path: Path, levels_a: Sequence[float] | None = None, control_period_s: float | None = None
+) -> Config:
     """The physics config of the run that trained ``model_path`` (its ``config.toml``), with the
-    level table replaced by ``levels_a`` when given. Without ``config.toml`` the defaults are used,
-    but then ``levels_a`` must be given: the table is part of the policy."""
+    level table replaced by ``levels_a`` and the control period (``[sim] control_period_s``, with
+    the substeps of the default integration step) by ``control_period_s`` when given. Without
+    ``config.toml`` the defaults are used, but then ``levels_a`` must be given: the table is part
+    of the policy."""
+    from mrd import _core
     from mrd.train import load_train_config
 
     cfg_path = model_path.parent / "config.toml"
@@ -260,7 +272,23 @@ def run_env_config(model_path: Path, levels_a: Sequence[float] | None = None) ->
     if levels_a is not None:
         cfg["env"]["current_levels_a"] = [float(v) for v in levels_a]
         validate(cfg, f"levels_a {list(levels_a)}")
+    if control_period_s is not None:
+        period = check_control_period(control_period_s, "control_period_s")
+        cfg["sim"]["control_period_s"] = period
+        cfg["sim"]["substeps"] = _core.substeps_for_period(period)
+        validate(cfg, f"control_period_s {period!r}")
     return cfg
+
+
+def check_control_period(value: object, where: str) -> float:
+    """``value`` as the ``control_period_s`` of a weights file: a finite number, ``> 0`` and
+    ``<= MAX_CONTROL_PERIOD_S`` (:class:`ConfigError` naming ``where`` otherwise)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{where}: expected a number of seconds, got {value!r}")
+    period = float(value)
+    if not (math.isfinite(period) and 0 < period <= MAX_CONTROL_PERIOD_S):
+        raise ConfigError(f"{where}: must be finite, > 0 and <= {MAX_CONTROL_PERIOD_S} s, got {value!r}")
+    return period
 
 
 def _check_levels(levels: Sequence[float], where: str) -> tuple[float, ...]:
@@ -411,13 +439,17 @@ def _export_onnx(
     levels_a: Sequence[float] | None,
     seed: int,
     fallback_level: int = DEFAULT_FALLBACK_LEVEL,
+    control_period_s: float | None = None,
 ) -> _Exported:
     import onnx
     import torch
 
     path = _model_path(model_zip)
-    cfg = run_env_config(path, levels_a)
+    cfg = run_env_config(path, levels_a, control_period_s)
     levels = _check_levels(cfg["env"]["current_levels_a"], f"{path.parent / 'config.toml'}: [env] current_levels_a")
+    period = check_control_period(
+        cfg["sim"]["control_period_s"], f"{path.parent / 'config.toml'}: [sim] control_period_s"
+    )
     if isinstance(fallback_level, bool) or not isinstance(fallback_level, int) or not 0 <= fallback_level < len(levels):
         raise ConfigError(
             f"fallback_level: {fallback_level!r} is not one of the {len(levels)} levels "
@@ -438,13 +470,15 @@ def _export_onnx(
             META_FORMAT: FORMAT_TAG,
             META_OBS_SCALE: json.dumps(scale),
             META_LEVELS: json.dumps(list(levels)),
+            META_CONTROL_PERIOD: repr(period),
             META_OBS_NAMES: json.dumps(list(OBSERVATION_NAMES)),
             META_SOURCE_SHA256: hashlib.sha256(path.read_bytes()).hexdigest(),
         }
         onnx.helper.set_model_props(proto, meta)
         proto.doc_string = (
             "Actor of an mrd PPO policy: obs_raw [z_s'' m/s^2, z_s' m/s, z_u' m/s, z_s - z_u m] -> logits over "
-            "the current levels (metadata mrd.levels_a, A) and level = argmax (first index of the largest)."
+            "the current levels (metadata mrd.levels_a, A) and level = argmax (first index of the largest), "
+            "one decision per control period (metadata mrd.control_period_s, s)."
         )
         try:
             onnx.checker.check_model(proto, full_check=True)
@@ -485,6 +519,7 @@ def _export_onnx(
         "outputs": "logits float32 (N, n_levels); level int64 (N,)",
         "obs_scale": scale,
         "levels_a": list(levels),
+        "control_period_s": period,
         "source_sha256": meta[META_SOURCE_SHA256],
         "state_sources": {k: v[1] - v[0] for k, v in sources.items()},
         "tolerance": {
@@ -533,14 +568,19 @@ def _raise_if_failed(check: dict[str, Any], what: str, out: Path) -> None:
 
 
 def export_onnx(
-    model_zip: str | Path, out_dir: str | Path, levels_a: Sequence[float] | None = None, seed: int = 0
+    model_zip: str | Path,
+    out_dir: str | Path,
+    levels_a: Sequence[float] | None = None,
+    seed: int = 0,
+    control_period_s: float | None = None,
 ) -> dict[str, Any]:
     """Write ``out_dir/actor.onnx`` and ``out_dir/export_check.json`` from a PPO ``model.zip``
     (or its directory); returns the check figures (``["onnx"]["ort_vs_torch"]``). The level table
-    comes from ``config.toml`` beside the model unless ``levels_a`` is given; ``seed`` seeds the
-    random part of the check states. Raises ``RuntimeError`` when onnxruntime and torch disagree."""
+    and the control period come from ``config.toml`` beside the model unless ``levels_a`` or
+    ``control_period_s`` is given; ``seed`` seeds the random part of the check states. Raises
+    ``RuntimeError`` when onnxruntime and torch disagree."""
     out = Path(out_dir)
-    exported = _export_onnx(model_zip, out, levels_a, seed)
+    exported = _export_onnx(model_zip, out, levels_a, seed, control_period_s=control_period_s)
     result = {"onnx": exported.check, "versions": _versions()}
     atomic_write_text(out / CHECK_FILE, json.dumps(result, indent=2) + "\n")
     _raise_if_failed(exported.check["ort_vs_torch"], "ONNX (onnxruntime vs torch)", out)
@@ -559,6 +599,8 @@ class ActorGraph:
     levels_a: tuple[float, ...] | None
     """Current of each level, A (``None`` when the file carries no :data:`META_LEVELS`)."""
     layers: list[DenseLayer]
+    control_period_s: float | None = None
+    """Control period, s (``None`` when the file carries no :data:`META_CONTROL_PERIOD`)."""
 
 
 def _load_onnx(path: Path) -> onnx.ModelProto:
@@ -775,7 +817,15 @@ def read_onnx_actor(onnx_path: str | Path) -> ActorGraph:
     levels = meta_list(META_LEVELS)
     if levels is not None and len(levels) != width:
         raise fail(f"metadata {META_LEVELS} has {len(levels)} levels but the logits {width}")
-    return ActorGraph(tuple(scale), None if levels is None else tuple(levels), layers)
+    period: float | None = None
+    if META_CONTROL_PERIOD in meta:
+        text = meta[META_CONTROL_PERIOD]
+        try:
+            value = float(text)
+        except ValueError:
+            raise fail(f"metadata {META_CONTROL_PERIOD}: expected a number of seconds, got {text!r}") from None
+        period = check_control_period(value, f"{where}: metadata {META_CONTROL_PERIOD}")
+    return ActorGraph(tuple(scale), None if levels is None else tuple(levels), layers, period)
 
 
 # -- weights format -----------------------------------------------------------------------------
@@ -836,11 +886,13 @@ def encode_weights(
     obs_limit: Sequence[float],
     levels_a: Sequence[float],
     fallback_level: int,
+    control_period_s: float,
 ) -> bytes:
     """The bytes of a weights file, version 1 (docs/weights-format.md); every limit of the format
     is checked first (:class:`ConfigError` naming the field)."""
     n_inputs = len(obs_scale)
     levels = _check_levels(levels_a, "levels_a")
+    period = check_control_period(control_period_s, "control_period_s")
     if not 1 <= n_inputs <= MAX_INPUTS:
         raise ConfigError(f"n_inputs: {n_inputs} observation components, the format holds 1..={MAX_INPUTS}")
     if not 1 <= len(records) <= MAX_LAYERS:
@@ -854,7 +906,7 @@ def encode_weights(
         raise ConfigError(f"fallback_level: {fallback_level!r} is not a level (0..{len(levels) - 1})")
     parts = [
         struct.pack(
-            "<8sHHHHHH",
+            "<8sHHHHHHd",
             WEIGHTS_MAGIC,
             WEIGHTS_VERSION,
             BYTE_ORDER_MARK,
@@ -862,6 +914,7 @@ def encode_weights(
             len(records),
             len(levels),
             fallback_level,
+            period,
         ),
         struct.pack(f"<{n_inputs}d", *obs_scale),
         struct.pack(f"<{n_inputs}d", *obs_limit),
@@ -935,24 +988,32 @@ def onnx_to_weights(
     fallback_level: int = DEFAULT_FALLBACK_LEVEL,
     obs_limit: Sequence[float] | None = None,
     input_layer: str | None = None,
+    control_period_s: float | None = None,
 ) -> dict[str, Any]:
     """Convert ``actor.onnx`` into a weights file at ``out_path`` (written atomically).
 
     ``precision`` is ``f32``, ``int8`` or ``int16``; ``input_layer`` overrides the first layer's
-    type (``int16`` keeps the 4 → 64 layer finer in an int8 file). The levels come from the ONNX
-    metadata unless ``levels_a`` is given, ``obs_limit`` defaults to :data:`DEFAULT_OBS_LIMIT`
-    (the sensor range, raw units) and ``fallback_level`` to 0 A. Returns the layout written."""
+    type (``int16`` keeps the 4 → 64 layer finer in an int8 file). The levels and the control
+    period come from the ONNX metadata unless ``levels_a`` or ``control_period_s`` is given,
+    ``obs_limit`` defaults to :data:`DEFAULT_OBS_LIMIT` (the sensor range, raw units) and
+    ``fallback_level`` to 0 A. Returns the layout written."""
     src = Path(onnx_path)
     graph = read_onnx_actor(src)
     levels = graph.levels_a if levels_a is None else tuple(float(v) for v in levels_a)
     if levels is None:
         raise ConfigError(f"{src}: no {META_LEVELS} metadata; give the current-level table (levels_a)")
+    if control_period_s is not None:
+        period = check_control_period(control_period_s, "control_period_s")
+    elif graph.control_period_s is not None:
+        period = graph.control_period_s
+    else:
+        raise ConfigError(f"{src}: no {META_CONTROL_PERIOD} metadata; give the control period (control_period_s)")
     n_levels = graph.layers[-1].weight.shape[0]
     if len(levels) != n_levels:
         raise ConfigError(f"{src}: levels_a has {len(levels)} levels but the actor {n_levels} logits")
     limit = _obs_limit(obs_limit, len(graph.obs_scale), str(src))
     records = layer_records(graph.layers, precision, input_layer)
-    data = encode_weights(records, graph.obs_scale, limit, levels, fallback_level)
+    data = encode_weights(records, graph.obs_scale, limit, levels, fallback_level, period)
     atomic_save(out_path, _writer(data))
     return {
         "file": Path(out_path).name,
@@ -965,6 +1026,7 @@ def onnx_to_weights(
         "obs_limit": list(limit),
         "levels_a": list(levels),
         "fallback_level": fallback_level,
+        "control_period_s": period,
     }
 
 
@@ -980,6 +1042,7 @@ def export_all(
     obs_limit: Sequence[float] | None = None,
     levels_a: Sequence[float] | None = None,
     seed: int = 0,
+    control_period_s: float | None = None,
 ) -> dict[str, Any]:
     """Export ``model_zip`` (or its directory) into ``out_dir``: ``actor.onnx``, one weights file
     per precision (``weights.bin``, ``weights-int8.bin``, ``weights-int16.bin``) converted from
@@ -991,7 +1054,9 @@ def export_all(
       and the size ratio to it.
 
     ``input_layer`` (``int8`` or ``int16``) is the type of the first layer of the int8 file.
-    Raises ``RuntimeError`` when the ONNX or the f32 check fails (the JSON is written first)."""
+    The control period (written into ``actor.onnx``'s metadata and every weights file) is the
+    ``[sim] control_period_s`` of ``config.toml`` beside the model unless ``control_period_s``
+    is given. Raises ``RuntimeError`` when the ONNX or the f32 check fails (the JSON is written first)."""
     if not precisions:
         raise ConfigError("precision: give at least one of " + ", ".join(WEIGHT_TYPES))
     for p in precisions:
@@ -1000,10 +1065,13 @@ def export_all(
     if input_layer not in ("int8", "int16"):
         raise ConfigError(f"input_layer: expected int8 or int16, got {input_layer!r}")
     out = Path(out_dir)
-    exported = _export_onnx(model_zip, out, levels_a, seed, fallback_level)
+    if control_period_s is not None:
+        control_period_s = check_control_period(control_period_s, "control_period_s")
+    exported = _export_onnx(model_zip, out, levels_a, seed, fallback_level, control_period_s)
     result: dict[str, Any] = {"onnx": exported.check, "weights": {}, "versions": _versions()}
     onnx_file = out / ONNX_FILE
     graph = read_onnx_actor(onnx_file)
+    period = exported.check["control_period_s"]
     limit = _obs_limit(obs_limit, len(graph.obs_scale), str(onnx_file))
     x = scale_observations(exported.states, graph.obs_scale)
     f32_logits = records_logits(layer_records(graph.layers, "f32"), x)
@@ -1043,7 +1111,9 @@ def export_all(
     if f32_bytes is None:  # the ratio is to the f32 file that would have been written
         levels = tuple(levels_a) if levels_a is not None else graph.levels_a
         f32_bytes = len(
-            encode_weights(layer_records(graph.layers, "f32"), graph.obs_scale, limit, levels or (), fallback_level)
+            encode_weights(
+                layer_records(graph.layers, "f32"), graph.obs_scale, limit, levels or (), fallback_level, period
+            )
         )
     for precision, info in result["weights"].items():
         if precision != "f32":

@@ -12,10 +12,13 @@ Convert a trained PPO policy (the model.zip of `mrd train`) into the deployment 
   actor.onnx         the actor as ONNX (opset {opset}): input obs_raw float32 (N, 4) in raw units
                      [body acc. m/s^2, body vel. m/s, wheel vel. m/s, deflection m], scaled inside
                      the graph exactly as the env does; outputs logits (N, levels) and level (N,)
-                     int64. Its metadata carry the observation scale (mrd.obs_scale) and the
-                     current of each level (mrd.levels_a, from config.toml beside model.zip).
+                     int64. Its metadata carry the observation scale (mrd.obs_scale), the
+                     current of each level (mrd.levels_a, from config.toml beside model.zip) and
+                     the control period (mrd.control_period_s, s: [sim] control_period_s of that
+                     config.toml, or --control-period).
   weights.bin        f32 weights file (docs/weights-format.md v1), converted from actor.onnx; the
-                     file `policy-runner` reads
+                     file `policy-runner` reads (its control_period_s is the period
+                     `policy-runner --simulate` runs the plant at)
   weights-int8.bin   the same with int8 weights per output channel (about 30 % of the size)
   weights-int16.bin  with --precision int16
   export_check.json  the checks: onnxruntime vs torch on {states} states (closed-loop states of
@@ -54,6 +57,18 @@ def _precisions(text: str) -> list[str]:
     return values
 
 
+def _period(text: str) -> float:
+    from mrd.export import MAX_CONTROL_PERIOD_S
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (0 < v <= MAX_CONTROL_PERIOD_S):  # NaN fails too; inf is above the limit
+        raise argparse.ArgumentTypeError(f"must be a period in s, > 0 and <= {MAX_CONTROL_PERIOD_S}, got {text!r}")
+    return v
+
+
 def _level(text: str) -> int:
     try:
         v = int(text)
@@ -75,6 +90,7 @@ def cmd_export(args: argparse.Namespace) -> int:
         input_layer=args.input_layer,
         obs_limit=args.obs_limit,
         levels_a=args.levels_a,
+        control_period_s=args.control_period,
     )
     if args.json:
         print(json.dumps(result, indent=2))
@@ -85,7 +101,7 @@ def cmd_export(args: argparse.Namespace) -> int:
         f"{args.out}/{o['file']}: {o['bytes']} bytes, opset {o['opset']}; "
         f"onnxruntime vs torch on {c['states']} states: "
         f"max |dlogit| {c['max_abs_logit_diff']:.3g}, decisions {100 * c['argmax_agreement']:.3f} % "
-        f"({c['ties']} ties)"
+        f"({c['ties']} ties); control period {o['control_period_s']!r} s"
     )
     for precision, w in result["weights"].items():
         line = f"{args.out}/{w['file']}: {w['bytes']} bytes ({'/'.join(dict.fromkeys(w['layer_types']))})"
@@ -149,6 +165,14 @@ def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
         default=None,
         metavar="I0,I1,...",
         help="current of each level, A (default: [env] current_levels_a of config.toml beside the model)",
+    )
+    ex.add_argument(
+        "--control-period",
+        type=_period,
+        default=None,
+        metavar="S",
+        help="the period the policy decides at, s, written into the ONNX metadata and the weights files "
+        "(default: [sim] control_period_s of config.toml beside the model)",
     )
     ex.add_argument("--json", action="store_true", help="print export_check.json's figures as JSON")
     ex.set_defaults(func=cmd_export)

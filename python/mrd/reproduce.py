@@ -179,7 +179,7 @@ def reproduce(
 ) -> dict[str, Any]:
     """Run the whole pipeline at ``budget`` and write ``report.md``, ``results.json`` and the
     figures into ``out_dir``; returns the ``results.json`` object."""
-    from mrd.evaluate import evaluate, robustness, tables_text
+    from mrd.evaluate import evaluate, evaluation_config, robustness, tables_text
     from mrd.plotting import plot_evaluation_figures, plot_robustness
 
     b = BUDGETS[budget] if isinstance(budget, str) else budget
@@ -210,13 +210,16 @@ def reproduce(
         shutil.copyfile(out / f"agent_{a.lower()}" / "training_curve.png", out / f"fig7_training_agent_{a.lower()}.png")
     models = [out / "agent_a" / "model.zip", out / "agent_b" / "model.zip"]
     log = out / "agent_b_eval_log.csv"
+    # Agents and baselines are compared at the agents' control period, with Skyhook re-tuned there.
+    ev_cfg = evaluation_config(models)
+    ev_tuning = tune_skyhook("CD", seeds=(seed + 100, seed + 101), config=ev_cfg, progress=progress)
     ev = evaluate(
         models,
         roads="BCD",
         seeds=list(range(1, b.eval_seeds + 1)),
         duration_s=b.eval_duration_s,
-        config=cfg,
-        skyhook_gains_nspm=tuning.best_gain_nspm,
+        config=ev_cfg,
+        skyhook_gains_nspm=ev_tuning.best_gain_nspm,
         progress=progress,
         log_out=log,
     )
@@ -225,6 +228,7 @@ def reproduce(
     assert ev.robustness is not None
     plot_robustness(ev.robustness, out / "robustness_boxplots.png")
     evaluation = ev.table()
+    evaluation["skyhook_tuning"] = ev_tuning.to_json()
     plot_comparison(evaluation["roads"], out / "table5_change_vs_passive.png")
 
     deployment: dict[str, Any] = {}
@@ -359,7 +363,7 @@ def _report(results: dict[str, Any], cfg: Config, tables: str, figures: list[str
             "",
             "![identified model vs rig data](identification.png)",
             "",
-            "## Skyhook tuning and baselines",
+            "## Skyhook tuning and baselines (default 1 ms control period)",
             "",
             "c_sky sweep on other road realisations (classes C and D): "
             + ", ".join(f"`{law}` c_sky = {g:g} N·s/m" for law, g in tuning["best_gain_nspm"].items())
@@ -383,8 +387,10 @@ def _report(results: dict[str, Any], cfg: Config, tables: str, figures: list[str
             "## Evaluation on the nominal plant (Tables 4 and 5)",
             "",
             f"Common roads: seeds 1..{b['eval_seeds']} per class, {cfg['road']['speed_mps']:g} m/s, "
-            f"control period {cfg['sim']['control_period_s'] * 1e3:g} ms. `skyhook` is the best tuned Skyhook law "
-            "per road.",
+            f"control period {ev['control_period_s'] * 1e3:g} ms (the agents' period) for every controller; "
+            "Skyhook re-tuned at that period: "
+            + ", ".join(f"`{law}` c_sky = {g:g} N·s/m" for law, g in ev["skyhook_gains_nspm"].items())
+            + ". `skyhook` is the best tuned Skyhook law per road.",
             "",
             tables,
             "",

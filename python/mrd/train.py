@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from mrd import _core
 from mrd.config import Config, ConfigError, default_config, merge, to_toml, validate
 from mrd.io import atomic_open, atomic_save, atomic_write_text
 
@@ -88,6 +89,12 @@ class TrainConfig:
     """Gradient clipping (paper)."""
     hidden_sizes: list[int] = field(default_factory=lambda: [64, 64, 64])
     """Hidden layers of both the actor and the (separate) critic (paper)."""
+    control_period_s: float = 0.005
+    """Decision (control) period of the agent, s (chosen): 200 Hz, within an MR damper's
+    ~10 ms response. The plant is integrated at the default 0.5 ms step
+    (``_core.substeps_for_period``); the run's config.toml records ``[sim]`` accordingly, and
+    ``mrd evaluate`` runs the agent and every baseline at this period. With gamma = 0.99 per
+    decision PPO looks 0.5 s ahead; at 1 ms (0.1 s) it did not learn to damp the body."""
     torch_threads: int = 1
     """Torch threads: one, so the Rust env keeps the second core of the 2-core machine."""
     checkpoint_every: int = 50_000
@@ -100,10 +107,20 @@ class TrainConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"[train] {name}: expected a positive integer, got {v!r}")
-        for name in ("learning_rate", "gamma", "gae_lambda", "clip_range", "max_grad_norm", "reward_scale"):
+        for name in (
+            "learning_rate",
+            "gamma",
+            "gae_lambda",
+            "clip_range",
+            "max_grad_norm",
+            "reward_scale",
+            "control_period_s",
+        ):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and 0 < v and np.isfinite(v)):
                 raise ConfigError(f"[train] {name}: expected a positive number, got {v!r}")
+        if self.control_period_s > 0.1:
+            raise ConfigError(f"[train] control_period_s: expected at most 0.1 s, got {self.control_period_s!r}")
         if not (self.gamma <= 1 and self.gae_lambda <= 1):
             raise ConfigError("[train] gamma and gae_lambda must be <= 1")
         if not self.hidden_sizes or any(not isinstance(h, int) or h < 1 for h in self.hidden_sizes):
@@ -115,6 +132,7 @@ def load_train_config(path: str | Path | None, **overrides: Any) -> tuple[TrainC
     """A run's settings: ``[train]`` plus every physics section, from a TOML file (or the
     defaults) with keyword overrides of ``[train]`` keys."""
     env_cfg = default_config()
+    file_sim: dict[str, Any] = {}
     train_fields = {f.name for f in dataclasses.fields(TrainConfig)}
     values: dict[str, Any] = {}
     if path is not None:
@@ -125,14 +143,27 @@ def load_train_config(path: str | Path | None, **overrides: Any) -> tuple[TrainC
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
             raise ConfigError(f"{path}: invalid TOML: {e}") from e
         train = data.pop("train", {})
+        file_sim = dict(data.get("sim", {}))
         unknown = set(train) - train_fields
         if unknown:
             raise ConfigError(f"{path}: [train] unknown key(s) {', '.join(sorted(unknown))}")
         values.update(train)
+        if "control_period_s" not in train and "control_period_s" in file_sim:
+            # [sim] alone (a file written before [train] had the key) sets the agent's period.
+            values["control_period_s"] = file_sim["control_period_s"]
         env_cfg = merge(env_cfg, data, str(path))
     values.update({k: v for k, v in overrides.items() if v is not None})
     tc = TrainConfig(**values).validate()
     env_cfg["env"]["randomization"] = AGENT_RANDOMIZATION[tc.agent]
+    period = float(tc.control_period_s)
+    implied = {"control_period_s": period, "substeps": _core.substeps_for_period(period)}
+    for key, value in implied.items():
+        if key in file_sim and file_sim[key] != value:
+            raise ConfigError(
+                f"{path}: [sim] {key} = {file_sim[key]!r} disagrees with [train] control_period_s = {period!r} "
+                f"(which implies {key} = {value!r}); set the agent's period with [train] control_period_s only"
+            )
+    env_cfg["sim"].update(implied)
     validate(env_cfg, str(path or "config"))
     return tc, env_cfg
 

@@ -37,6 +37,24 @@ impl Scheme {
     }
 }
 
+/// Integration step of the default settings, s: 2 substeps per 1 ms control period.
+pub const DEFAULT_SUBSTEP_S: f64 = 5e-4;
+
+/// Substeps that keep the default integration step ([`DEFAULT_SUBSTEP_S`]) at another control
+/// period: `max(1, round(control_period_s / DEFAULT_SUBSTEP_S))` (half away from zero; a
+/// non-finite or non-positive period gives 1). Training runs at other periods and
+/// `policy-runner --simulate` use this one rule.
+pub fn substeps_for_period(control_period_s: f64) -> u32 {
+    let n = libm::round(control_period_s / DEFAULT_SUBSTEP_S);
+    if n.is_nan() || n < 1.0 {
+        1
+    } else if n > 1e6 {
+        1_000_000
+    } else {
+        n as u32
+    }
+}
+
 /// Validated integrator settings: one control period is divided into `substeps` equal steps.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -53,7 +71,7 @@ impl Default for IntegratorParams {
     /// 1 kHz control, 2 substeps of 500 µs (within 0.1 % of the RK4 reference, see
     /// `tests/test_integrate.py`).
     fn default() -> Self {
-        Self { scheme: Scheme::Split, control_period_s: 1e-3, substeps: 2 }
+        Self { scheme: Scheme::Split, control_period_s: 1e-3, substeps: substeps_for_period(1e-3) }
     }
 }
 
@@ -162,6 +180,17 @@ fn rk4_step<D: Damper>(
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn substeps_keep_the_default_step() {
+        assert_eq!(substeps_for_period(1e-3), 2);
+        assert_eq!(substeps_for_period(5e-3), 10);
+        assert_eq!(substeps_for_period(1e-4), 1);
+        assert_eq!(substeps_for_period(f64::NAN), 1);
+        assert_eq!(substeps_for_period(-1.0), 1);
+        assert_eq!(IntegratorParams::default().substeps, 2);
+    }
+
     use super::*;
     use crate::damper::LinearDamper;
 

@@ -501,6 +501,13 @@ fn step_parallel(
     results.into_iter().collect()
 }
 
+/// Integration substeps that keep the default 0.5 ms integration step at `control_period_s`
+/// (the rule of `mrd_core::integrate::substeps_for_period`).
+#[pyfunction]
+pub fn substeps_for_period(control_period_s: f64) -> u32 {
+    mrd_core::integrate::substeps_for_period(control_period_s)
+}
+
 /// Observation divisors `[z̈_s, ż_s, ż_u, z_s − z_u]` (the only definition is in `mrd-core`).
 #[pyfunction]
 pub fn observation_scale() -> Vec<f64> {

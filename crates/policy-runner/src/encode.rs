@@ -103,6 +103,8 @@ pub struct PolicySpec {
     pub levels_a: Vec<f64>,
     /// `fallback_level`.
     pub fallback_level: u16,
+    /// `control_period_s`, s.
+    pub control_period_s: f64,
     /// The layers, input to output.
     pub layers: Vec<LayerSpec>,
 }
@@ -121,6 +123,7 @@ pub fn encode_weights(spec: &PolicySpec) -> Vec<u8> {
         out.extend_from_slice(&len_u16(n).to_le_bytes());
     }
     out.extend_from_slice(&spec.fallback_level.to_le_bytes());
+    out.extend_from_slice(&spec.control_period_s.to_le_bytes());
     for v in spec.obs_scale.iter().chain(&spec.obs_limit).chain(&spec.levels_a) {
         out.extend_from_slice(&v.to_le_bytes());
     }
@@ -196,6 +199,9 @@ impl SplitMix64 {
     }
 }
 
+/// The control period test files declare, s (mrd-core's default 1 ms).
+pub const DEFAULT_CONTROL_PERIOD_S: f64 = 0.001;
+
 /// The scaling of the env (`mrd_core::env::OBSERVATION_SCALE`) for 4 inputs, 1 otherwise.
 fn default_scale(n_inputs: usize) -> Vec<f64> {
     if n_inputs == mrd_core::env::OBSERVATION_SIZE {
@@ -213,7 +219,7 @@ pub fn default_levels(n: usize) -> Vec<f64> {
 /// A model with layer widths `sizes` (`[n_inputs, hidden..., n_levels]`), ReLU hidden layers,
 /// uniform random weights of scale `1/sqrt(n_in)` and small random biases, stored as
 /// `weight_type`; the env's observation scaling, limits of `1e6 · scale`, levels 0..3 A,
-/// fallback level 0.
+/// fallback level 0, control period [`DEFAULT_CONTROL_PERIOD_S`].
 pub fn random_policy(sizes: &[usize], weight_type: WeightType, seed: u64) -> PolicySpec {
     let mut rng = SplitMix64::new(seed);
     let n_inputs = sizes.first().copied().unwrap_or(1);
@@ -238,7 +244,14 @@ pub fn random_policy(sizes: &[usize], weight_type: WeightType, seed: u64) -> Pol
         .collect();
     let obs_scale = default_scale(n_inputs);
     let obs_limit = obs_scale.iter().map(|s| f64::from(mrd_core::env::OBSERVATION_LIMIT) * s).collect();
-    PolicySpec { obs_scale, obs_limit, levels_a: default_levels(n_levels), fallback_level: 0, layers }
+    PolicySpec {
+        obs_scale,
+        obs_limit,
+        levels_a: default_levels(n_levels),
+        fallback_level: 0,
+        control_period_s: DEFAULT_CONTROL_PERIOD_S,
+        layers,
+    }
 }
 
 /// A model of widths `sizes` whose weights are all zero and whose last bias is 1 at `level`

@@ -7,8 +7,8 @@
 //! random observations (NaN, infinities, huge and in-range values, wrong lengths). Half of the
 //! mutated files get their checksum repaired, so mutations also reach the value checks behind
 //! it. Any panic is a finding; so is a broken invariant (checked with `assert!`):
-//! an accepted file has a matching CRC, every decision names an existing level, every
-//! fallback decision names the fallback level.
+//! an accepted file has a matching CRC and a control period in `(0, 1]`, every decision names
+//! an existing level, every fallback decision names the fallback level.
 //!
 //! `cargo run --release -p policy-runner --example fuzz -- --iterations 1000000` runs it long;
 //! `tests/fuzz.rs` runs a short one in `cargo test`.
@@ -115,7 +115,8 @@ fn mutate(data: &mut Vec<u8>, rng: &mut SplitMix64) {
             }
         }
         7 => {
-            // A boundary count over a header or layer-header u16.
+            // A boundary count over a header or layer-header u16 (the header's u16s are at
+            // 8..20; `control_period_s` follows at 20).
             if len >= 2 {
                 let at = if rng.below(2) == 0 { 8 + 2 * rng.below(6) } else { rng.below(len - 1) };
                 let v = BOUNDARY_U16[rng.below(BOUNDARY_U16.len())].to_le_bytes();
@@ -125,9 +126,9 @@ fn mutate(data: &mut Vec<u8>, rng: &mut SplitMix64) {
             }
         }
         8 => {
-            // A boundary f64 over any 8 bytes.
+            // A boundary f64 over any 8 bytes, one time in four over `control_period_s`.
             if len >= 8 {
-                let at = rng.below(len - 7);
+                let at = if len >= 28 && rng.below(4) == 0 { 20 } else { rng.below(len - 7) };
                 data[at..at + 8].copy_from_slice(&boundary_float(rng).to_le_bytes());
             }
         }
@@ -154,8 +155,10 @@ fn random_raw(rng: &mut SplitMix64, n: usize, out: &mut [f64; 20]) -> usize {
     len
 }
 
-/// Valid weights files of several shapes and types, the seeds of the mutations.
+/// Valid weights files of several shapes, types and control periods (the limit 1 s included),
+/// the seeds of the mutations.
 pub fn seed_files() -> Vec<Vec<u8>> {
+    let periods = [0.001, 0.0005, 0.002, 1.0, 1e-6, 0.001];
     let shapes: [(&[usize], WeightType); 6] = [
         (&[4, 8, 7], WeightType::F32),
         (&[4, 16, 16, 7], WeightType::Int8),
@@ -164,7 +167,16 @@ pub fn seed_files() -> Vec<Vec<u8>> {
         (&[4, 17, 3, 33, 16], WeightType::Int8),
         (&[4, 64, 64, 64, 7], WeightType::F32),
     ];
-    shapes.iter().enumerate().map(|(k, (sizes, t))| encode_weights(&random_policy(sizes, *t, k as u64 + 1))).collect()
+    shapes
+        .iter()
+        .zip(periods)
+        .enumerate()
+        .map(|(k, ((sizes, t), period))| {
+            let mut spec = random_policy(sizes, *t, k as u64 + 1);
+            spec.control_period_s = period;
+            encode_weights(&spec)
+        })
+        .collect()
 }
 
 /// Runs `iterations` mutated inputs from `seed` and reports what happened; panics only when
@@ -196,6 +208,8 @@ pub fn fuzz(iterations: u64, seed: u64) -> FuzzReport {
                     let n = data.len();
                     let stored = u32::from_le_bytes([data[n - 4], data[n - 3], data[n - 2], data[n - 1]]);
                     assert_eq!(stored, crc32(&data[..n - 4]), "accepted a file with a bad checksum");
+                    let period = policy.control_period_s();
+                    assert!(period > 0.0 && period <= 1.0, "accepted control_period_s {period}");
                     let mut c = PolicyController::new(&policy);
                     for _ in 0..4 {
                         let len = random_raw(&mut rng, policy.n_inputs(), &mut raw);

@@ -4,12 +4,51 @@
 //!
 //! As in `mrd.evaluate.run_policy`, the policy decides in every period, warm-up included; the
 //! metrics count only the periods after the warm-up.
+//!
+//! [`closed_loop_run`] builds the run at the control period a weights file declares
+//! (`Policy::control_period_s`): every other parameter is mrd-core's default, the integrator
+//! keeps its default substep ([`substeps_for_period`]), the road is sampled at the period and
+//! the warm-up is [`DEFAULT_WARMUP_S`] counted in periods. At the default 1 ms it is exactly
+//! `ClosedLoopRun::with_defaults`.
 
 use crate::controller::{raw_observation, Decision, PolicyController};
-use mrd_core::closed_loop::{ClosedLoopError, ClosedLoopRun};
+use mrd_core::closed_loop::{periods_in, ClosedLoopError, ClosedLoopRun, DEFAULT_WARMUP_S};
 use mrd_core::control::Measurement;
+use mrd_core::damper::{MrDamper, MrDamperParams};
+use mrd_core::integrate::{substeps_for_period, IntegratorParams};
 use mrd_core::metrics::RideMetrics;
+use mrd_core::quarter_car::QuarterCarParams;
+use mrd_core::road::{IsoRoadParams, RoadClass};
 use mrd_core::simulation::StepRecord;
+use mrd_core::ParamError;
+
+/// The integrator of a closed loop at `control_period_s`: the default scheme, the period, and
+/// [`substeps_for_period`] substeps (2 per 1 ms, the default step), validated.
+pub fn integrator_for_period(control_period_s: f64) -> Result<IntegratorParams, ParamError> {
+    IntegratorParams {
+        control_period_s,
+        substeps: substeps_for_period(control_period_s),
+        ..IntegratorParams::default()
+    }
+    .validate()
+}
+
+/// A closed-loop run with every default of the core except the control period: the
+/// integrator of [`integrator_for_period`], a class `class` road at `speed_mps` sampled at the
+/// period, [`DEFAULT_WARMUP_S`] of warm-up counted in periods ([`periods_in`]), for `seed`.
+pub fn closed_loop_run(
+    class: RoadClass,
+    speed_mps: f64,
+    seed: u64,
+    control_period_s: f64,
+) -> Result<ClosedLoopRun, ParamError> {
+    let integrator = integrator_for_period(control_period_s)?;
+    let car = QuarterCarParams::default().validate()?;
+    let damper = MrDamper::new(MrDamperParams::default())?;
+    let road = IsoRoadParams::new(class, speed_mps, integrator.control_period_s)?;
+    let warmup_steps = periods_in(DEFAULT_WARMUP_S, integrator.control_period_s);
+    Ok(ClosedLoopRun::new(car, integrator, damper, road, seed, warmup_steps))
+}
 
 /// One control period of the loop, for logging.
 #[derive(Debug, Clone, Copy, PartialEq)]

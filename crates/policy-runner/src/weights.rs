@@ -26,8 +26,12 @@ pub const MAX_LAYERS: usize = 8;
 pub const MAX_WIDTH: usize = 128;
 /// Most current levels (outputs of the last layer).
 pub const MAX_LEVELS: usize = 16;
-/// Bytes of the fixed header (magic to `fallback_level`).
-pub const HEADER_BYTES: usize = 20;
+/// Byte offset of `control_period_s` (right after `fallback_level`).
+pub const CONTROL_PERIOD_OFFSET: usize = 20;
+/// Largest control period a file may declare, s.
+pub const MAX_CONTROL_PERIOD_S: f64 = 1.0;
+/// Bytes of the fixed header (magic to `control_period_s`).
+pub const HEADER_BYTES: usize = 28;
 /// Bytes of the fixed part of a layer record (`n_in`, `n_out`, `activation`, `weight_type`).
 pub const LAYER_HEADER_BYTES: usize = 6;
 
@@ -59,6 +63,8 @@ pub enum Field {
     NLevels,
     /// `fallback_level`.
     FallbackLevel,
+    /// `control_period_s`.
+    ControlPeriodS,
     /// `obs_scale`.
     ObsScale,
     /// `obs_limit`.
@@ -85,7 +91,7 @@ pub enum Field {
 
 impl Field {
     /// Every field, in file order.
-    pub const ALL: [Field; 18] = [
+    pub const ALL: [Field; 19] = [
         Field::Magic,
         Field::Version,
         Field::ByteOrder,
@@ -93,6 +99,7 @@ impl Field {
         Field::NLayers,
         Field::NLevels,
         Field::FallbackLevel,
+        Field::ControlPeriodS,
         Field::ObsScale,
         Field::ObsLimit,
         Field::LevelsA,
@@ -116,6 +123,7 @@ impl Field {
             Field::NLayers => "n_layers",
             Field::NLevels => "n_levels",
             Field::FallbackLevel => "fallback_level",
+            Field::ControlPeriodS => "control_period_s",
             Field::ObsScale => "obs_scale",
             Field::ObsLimit => "obs_limit",
             Field::LevelsA => "levels_a",
@@ -219,6 +227,13 @@ pub enum WeightsErrorKind {
         /// The value found.
         value: f64,
     },
+    /// Above the largest allowed value.
+    TooLarge {
+        /// The value found.
+        value: f64,
+        /// Largest allowed.
+        max: f64,
+    },
     /// A level not above the previous one.
     NotIncreasing {
         /// The level found, A.
@@ -308,6 +323,7 @@ impl core::fmt::Display for WeightsError {
             WeightsErrorKind::NonFinite { value } => write!(f, "must be finite, got {value}"),
             WeightsErrorKind::NotPositive { value } => write!(f, "must be > 0, got {value}"),
             WeightsErrorKind::Negative { value } => write!(f, "must be >= 0, got {value}"),
+            WeightsErrorKind::TooLarge { value, max } => write!(f, "must be <= {max}, got {value}"),
             WeightsErrorKind::NotIncreasing { value, previous } => {
                 write!(f, "levels must be strictly increasing, got {value} after {previous}")
             }
@@ -445,6 +461,7 @@ pub struct Policy {
     pub(crate) n_layers: usize,
     pub(crate) n_levels: usize,
     pub(crate) fallback_level: usize,
+    pub(crate) control_period_s: f64,
     pub(crate) obs_scale: [f64; MAX_INPUTS],
     pub(crate) obs_limit: [f64; MAX_INPUTS],
     pub(crate) levels_a: [f64; MAX_LEVELS],
@@ -465,6 +482,7 @@ impl core::fmt::Debug for Policy {
             .field("layers", &self.layers())
             .field("levels_a", &self.levels_a())
             .field("fallback_level", &self.fallback_level)
+            .field("control_period_s", &self.control_period_s)
             .field("file_len", &self.file_len)
             .field("crc32", &self.crc32)
             .finish_non_exhaustive()
@@ -626,6 +644,8 @@ fn structure(bytes: &[u8]) -> Result<Layout, WeightsError> {
             WeightsErrorKind::FallbackOutOfRange { value: fallback, n_levels: n_levels as u16 },
         ));
     }
+    // A value: read and checked in pass 2, behind the checksum.
+    r.take(8, Loc::header(Field::ControlPeriodS), None)?;
     r.skip_array(n_inputs, 8, Loc::header(Field::ObsScale))?;
     r.skip_array(n_inputs, 8, Loc::header(Field::ObsLimit))?;
     r.skip_array(n_levels, 8, Loc::header(Field::LevelsA))?;
@@ -738,6 +758,7 @@ impl Policy {
             n_layers: 0,
             n_levels: 0,
             fallback_level: 0,
+            control_period_s: 0.0,
             obs_scale: [1.0; MAX_INPUTS],
             obs_limit: [0.0; MAX_INPUTS],
             levels_a: [0.0; MAX_LEVELS],
@@ -757,6 +778,7 @@ impl Policy {
         self.n_layers = 0;
         self.n_levels = 0;
         self.n_inputs = 0;
+        self.control_period_s = 0.0;
         let layout = structure(bytes)?;
         match self.store(bytes, &layout) {
             Ok(()) => {
@@ -768,13 +790,31 @@ impl Policy {
                 self.crc32 = layout.crc32;
                 Ok(())
             }
-            Err(e) => Err(e),
+            Err(e) => {
+                self.control_period_s = 0.0;
+                Err(e)
+            }
         }
     }
 
     /// Pass 2: every value, validated and stored.
     fn store(&mut self, bytes: &[u8], layout: &Layout) -> Result<(), WeightsError> {
-        let mut r = Reader::at(bytes, HEADER_BYTES);
+        let mut r = Reader::at(bytes, CONTROL_PERIOD_OFFSET);
+        let loc = Loc::header(Field::ControlPeriodS);
+        let period = f64::from_le_bytes(array(r.take(8, loc, None)?));
+        let kind = if !period.is_finite() {
+            Some(WeightsErrorKind::NonFinite { value: period })
+        } else if period <= 0.0 {
+            Some(WeightsErrorKind::NotPositive { value: period })
+        } else if period > MAX_CONTROL_PERIOD_S {
+            Some(WeightsErrorKind::TooLarge { value: period, max: MAX_CONTROL_PERIOD_S })
+        } else {
+            None
+        };
+        if let Some(kind) = kind {
+            return Err(loc.err(CONTROL_PERIOD_OFFSET, None, kind));
+        }
+        self.control_period_s = period;
         let n = layout.n_inputs;
         let m = layout.n_levels;
         read_f64s(&mut r, self.obs_scale.get_mut(..n).unwrap_or(&mut []), Loc::header(Field::ObsScale), positive)?;
@@ -889,6 +929,11 @@ impl Policy {
     /// The level commanded when the input is invalid.
     pub fn fallback_level(&self) -> usize {
         self.fallback_level
+    }
+
+    /// The period at which the controller decides, s (`0 < period <= 1`; 0 before a load).
+    pub fn control_period_s(&self) -> f64 {
+        self.control_period_s
     }
 
     /// Divisors of the raw observation.

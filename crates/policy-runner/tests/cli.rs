@@ -4,7 +4,7 @@ use mrd_core::closed_loop::ClosedLoopRun;
 use mrd_core::metrics::{SAMPLES_NAME, SUMMARY_NAMES};
 use mrd_core::road::RoadClass;
 use policy_runner::encode::{constant_policy, encode_weights, random_policy};
-use policy_runner::simulate::run_policy;
+use policy_runner::simulate::{closed_loop_run, run_policy};
 use policy_runner::weights::WeightType;
 use policy_runner::{Policy, PolicyController};
 use std::path::{Path, PathBuf};
@@ -222,6 +222,8 @@ fn simulate_matches_the_library_loop_and_its_log_replays() {
     assert_eq!(json_value(&s, "decisions"), "3000");
     assert_eq!(json_value(&s, "fallbacks"), "0");
     assert_eq!(json_value(&s, "warmup_steps"), "1000");
+    assert_eq!(json_value(&s, "control_period_s"), "0.001");
+    assert_eq!(json_value(&s, "substeps"), "2");
 
     // The written log replays to exactly the simulated decisions.
     let o = run(&["--weights", &w, "--log", log_out.to_str().unwrap(), "--json"]);
@@ -234,8 +236,82 @@ fn simulate_matches_the_library_loop_and_its_log_replays() {
     let o = run(&["--weights", &w, "--simulate", "--duration", "0.5"]);
     assert_eq!(code(&o), 0);
     assert!(stdout(&o).contains("rms_body_acc_mps2: "), "{}", stdout(&o));
+    assert!(stdout(&o).contains("control_period_s: 0.001 (2 substeps)"), "{}", stdout(&o));
     assert_eq!(code(&run(&["--weights", &w, "--simulate", "--speed", "90"])), 2);
     assert_eq!(code(&run(&["--weights", &w, "--simulate", "--duration", "0.0001"])), 2);
+}
+
+#[test]
+fn simulate_runs_at_the_files_control_period() {
+    let dir = workdir("simulate-period");
+    let mut spec = random_policy(&[4, 16, 7], WeightType::Int8, 8);
+    spec.control_period_s = 0.004;
+    let bytes = encode_weights(&spec);
+    let w = write(&dir, "w.bin", &bytes);
+    let log_out = dir.join("sim.csv");
+    let o = run(&[
+        "--weights",
+        &w,
+        "--simulate",
+        "--road",
+        "C",
+        "--duration",
+        "2",
+        "--seed",
+        "3",
+        "--json",
+        "--log-out",
+        log_out.to_str().unwrap(),
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let s = stdout(&o);
+    assert_eq!(json_value(&s, "control_period_s"), "0.004");
+    assert_eq!(json_value(&s, "substeps"), "8");
+    // 1 s of warm-up and 2 s recorded, in 4 ms periods.
+    assert_eq!(json_value(&s, "warmup_steps"), "250");
+    assert_eq!(json_value(&s, SAMPLES_NAME), "500");
+    assert_eq!(json_value(&s, "decisions"), "750");
+
+    let mut policy = Box::new(Policy::new());
+    policy.load(&bytes).unwrap();
+    let mut run_ = closed_loop_run(RoadClass::C, 20.0, 3, 0.004).unwrap();
+    let mut c = PolicyController::new(&policy);
+    let want = run_policy(&mut c, &mut run_, 500, |_| Ok::<(), ()>(())).unwrap();
+    for (k, v) in SUMMARY_NAMES.iter().zip(want.metrics.summary()) {
+        let got: f64 = json_value(&s, k).parse().unwrap();
+        assert_eq!(got.to_bits(), v.to_bits(), "{k}");
+    }
+    // The log's times step by the period.
+    let text = std::fs::read_to_string(&log_out).unwrap();
+    let times: Vec<f64> = text
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .skip(1)
+        .take(3)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(times.len(), 3);
+    assert!((times[2] - times[1] - 0.004).abs() < 1e-12, "{times:?}");
+    let o = run(&["--weights", &w, "--log", log_out.to_str().unwrap(), "--json"]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    assert_eq!(json_value(&stdout(&o), "agreements"), "750");
+
+    // Less than half a period (rounds to no period).
+    assert_eq!(code(&run(&["--weights", &w, "--simulate", "--duration", "0.001"])), 2);
+    // A valid file whose period the integrator refuses (below 1 µs): a weights problem.
+    spec.control_period_s = 1e-7;
+    let w = write(&dir, "tiny.bin", &encode_weights(&spec));
+    let o = run(&["--weights", &w, "--simulate", "--duration", "1"]);
+    assert_eq!(code(&o), 3, "{}", stderr(&o));
+    assert!(stderr(&o).contains("control_period_s"), "{}", stderr(&o));
+    // A refused period names the field and its byte.
+    let mut b = bytes.clone();
+    b[20..28].copy_from_slice(&2.0f64.to_le_bytes());
+    policy_runner::encode::fix_crc(&mut b);
+    let w = write(&dir, "slow.bin", &b);
+    let o = run(&["--weights", &w, "--simulate"]);
+    assert_eq!(code(&o), 3, "{}", stderr(&o));
+    assert!(stderr(&o).contains("control_period_s at byte 20: must be <= 1, got 2"), "{}", stderr(&o));
 }
 
 #[test]

@@ -11,7 +11,7 @@ use mrd_core::road::{IsoRoad, IsoRoadParams, RoadClass};
 use mrd_core::simulation::Simulation;
 use policy_runner::encode::{constant_policy, encode_weights, random_policy};
 use policy_runner::log::LogColumns;
-use policy_runner::simulate::run_policy;
+use policy_runner::simulate::{closed_loop_run, integrator_for_period, run_policy};
 use policy_runner::weights::WeightType;
 use policy_runner::{Policy, PolicyController};
 
@@ -53,6 +53,47 @@ fn constant_policy_equals_the_constant_current_baseline_to_the_bit() {
         assert_eq!((s.decisions, s.fallbacks, s.recorded_steps), (1_000 + steps, 0, steps));
         assert_eq!(s.warmup_steps, 1_000);
     }
+}
+
+#[test]
+fn closed_loop_run_at_the_default_period_is_with_defaults() {
+    let policy = load(&encode_weights(&random_policy(&[4, 16, 7], WeightType::Int8, 9)));
+    let mut a = closed_loop_run(RoadClass::D, 20.0, 4, 0.001).unwrap();
+    let mut b = ClosedLoopRun::with_defaults(RoadClass::D, 20.0, 4).unwrap();
+    let sa = run_policy(&mut PolicyController::new(&policy), &mut a, 1_500, |_| Ok::<(), ()>(())).unwrap();
+    let sb = run_policy(&mut PolicyController::new(&policy), &mut b, 1_500, |_| Ok::<(), ()>(())).unwrap();
+    assert_eq!(sa, sb);
+    assert_eq!(integrator_for_period(0.001).unwrap(), IntegratorParams::default());
+}
+
+#[test]
+fn closed_loop_run_at_another_period() {
+    for (period, substeps, warmup) in [(0.002, 4, 500), (0.005, 10, 200), (0.0005, 1, 2_000), (0.0002, 1, 5_000)] {
+        let integrator = integrator_for_period(period).unwrap();
+        assert_eq!((integrator.control_period_s, integrator.substeps), (period, substeps));
+        assert_eq!(integrator.scheme, IntegratorParams::default().scheme);
+        // The constant policy equals the baseline built by hand at that period.
+        let policy = load(&encode_weights(&constant_policy(&[4, 8, 7], 3)));
+        let mut run = closed_loop_run(RoadClass::C, 20.0, 2, period).unwrap();
+        assert_eq!(run.warmup_steps(), warmup);
+        let steps = 400;
+        let s = run_policy(&mut PolicyController::new(&policy), &mut run, steps, |_| Ok::<(), ()>(())).unwrap();
+        let road = IsoRoadParams::new(RoadClass::C, 20.0, period).unwrap();
+        let mut sim = Simulation::new(
+            QuarterCarParams::default(),
+            integrator,
+            MrDamper::new(MrDamperParams::default()).unwrap(),
+            ConstantCurrent { current_a: policy.levels_a()[3] },
+            IsoRoad::seeded(road, 2),
+        );
+        let mut want = RideMetrics::default();
+        assert!(sim.run(periods_in(DEFAULT_WARMUP_S, period), steps, &mut want));
+        assert_eq!(s.metrics, want, "period {period}");
+        assert!((run.time_s() - (warmup + steps) as f64 * period).abs() < 1e-9);
+    }
+    assert!(integrator_for_period(0.0).is_err());
+    assert!(integrator_for_period(2.0).is_err());
+    assert!(closed_loop_run(RoadClass::C, 0.0, 1, 0.001).is_err());
 }
 
 #[test]

@@ -1,9 +1,12 @@
 //! The weights file: round trips and every refusal of docs/weights-format.md, each naming the
 //! field, the layer and the byte offset.
 
-use policy_runner::encode::{constant_policy, encode_weights, fix_crc, random_policy, LayerWeights, PolicySpec};
+use policy_runner::encode::{
+    constant_policy, encode_weights, fix_crc, random_policy, LayerWeights, PolicySpec, DEFAULT_CONTROL_PERIOD_S,
+};
 use policy_runner::weights::{
-    Activation, Field, WeightType, HEADER_BYTES, LAYER_HEADER_BYTES, MAX_INPUTS, MAX_LAYERS, MAX_LEVELS, MAX_WIDTH,
+    Activation, Field, WeightType, CONTROL_PERIOD_OFFSET, HEADER_BYTES, LAYER_HEADER_BYTES, MAX_INPUTS, MAX_LAYERS,
+    MAX_LEVELS, MAX_WIDTH,
 };
 use policy_runner::{Policy, WeightsError, WeightsErrorKind};
 
@@ -58,6 +61,7 @@ fn round_trip_every_type_and_shape() {
         assert_eq!(p.obs_limit(), &s.obs_limit[..]);
         assert_eq!(p.levels_a(), &s.levels_a[..]);
         assert_eq!(p.fallback_level(), 0);
+        assert_eq!(p.control_period_s().to_bits(), DEFAULT_CONTROL_PERIOD_S.to_bits());
         assert_eq!(p.file_len(), bytes.len());
         for (l, info) in p.layers().iter().enumerate() {
             assert_eq!((info.n_in, info.n_out), (sizes[l], sizes[l + 1]));
@@ -325,12 +329,52 @@ fn fallback_level_must_exist() {
 }
 
 #[test]
+fn control_period_is_read_and_validated() {
+    assert_eq!((CONTROL_PERIOD_OFFSET, HEADER_BYTES), (20, 28));
+    let mut s = spec();
+    for period in [1e-9, 0.0005, 0.002, 0.01, 1.0] {
+        s.control_period_s = period;
+        let bytes = encode_weights(&s);
+        assert_eq!(bytes[20..28], period.to_le_bytes());
+        assert_eq!(load(&bytes).unwrap().control_period_s().to_bits(), period.to_bits());
+    }
+    for (period, want) in [
+        (0.0, WeightsErrorKind::NotPositive { value: 0.0 }),
+        (-0.001, WeightsErrorKind::NotPositive { value: -0.001 }),
+        (1.0000000000000002, WeightsErrorKind::TooLarge { value: 1.0000000000000002, max: 1.0 }),
+        (2.0, WeightsErrorKind::TooLarge { value: 2.0, max: 1.0 }),
+    ] {
+        s.control_period_s = period;
+        let e = err(&encode_weights(&s));
+        assert_eq!((e.field, e.layer, e.index, e.offset, e.kind), (Field::ControlPeriodS, None, None, 20, want), "{e}");
+    }
+    for period in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        s.control_period_s = period;
+        let e = err(&encode_weights(&s));
+        assert_eq!((e.field, e.offset), (Field::ControlPeriodS, 20), "{e}");
+        assert!(matches!(e.kind, WeightsErrorKind::NonFinite { .. }), "{e}");
+    }
+    s.control_period_s = 0.0;
+    let e = err(&encode_weights(&s));
+    assert!(e.to_string().starts_with("control_period_s at byte 20: must be > 0"), "{e}");
+    s.control_period_s = 5.0;
+    let e = err(&encode_weights(&s));
+    assert!(e.to_string().starts_with("control_period_s at byte 20: must be <= 1, got 5"), "{e}");
+    // Truncated inside the period: named, no element index.
+    let bytes = encode_weights(&spec());
+    let e = err(&bytes[..CONTROL_PERIOD_OFFSET + 3]);
+    assert_eq!((e.field, e.index, e.offset), (Field::ControlPeriodS, None, CONTROL_PERIOD_OFFSET));
+    assert!(matches!(e.kind, WeightsErrorKind::Truncated { .. }));
+}
+
+#[test]
 fn every_flipped_byte_is_refused() {
     let s = random_policy(&[4, 8, 7], WeightType::Int8, 7);
     let bytes = encode_weights(&s);
     let n = bytes.len();
-    // Bytes the structural pass reads: the header counts and each layer header.
-    let structural: Vec<(usize, usize)> = std::iter::once((0, HEADER_BYTES))
+    // Bytes the structural pass reads: the header counts and each layer header (the control
+    // period is a value, behind the checksum).
+    let structural: Vec<(usize, usize)> = std::iter::once((0, CONTROL_PERIOD_OFFSET))
         .chain((0..s.layers.len()).map(|l| (layer_offset(&s, l), layer_offset(&s, l) + LAYER_HEADER_BYTES)))
         .collect();
     let mut p = Box::new(Policy::new());
@@ -367,6 +411,13 @@ fn a_refused_file_empties_the_storage() {
     assert!(!p.is_loaded());
     assert_eq!(p.levels_a(), &[] as &[f64]);
     assert_eq!(p.layers(), &[]);
+    assert_eq!(p.control_period_s(), 0.0);
+    // Refused by a value after the period: the period is not kept either.
+    p.load(&encode_weights(&constant_policy(&[4, 8, 7], 2))).unwrap();
+    let mut s = spec();
+    s.levels_a[6] = f64::NAN;
+    assert!(p.load(&encode_weights(&s)).is_err());
+    assert_eq!(p.control_period_s(), 0.0);
 }
 
 #[test]

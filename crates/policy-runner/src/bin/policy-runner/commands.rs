@@ -2,14 +2,13 @@
 
 use crate::output::{short, sig17, AtomicFile, JsonObject};
 use crate::CliError;
-use mrd_core::closed_loop::{periods_in, ClosedLoopError, ClosedLoopRun};
+use mrd_core::closed_loop::{periods_in, ClosedLoopError};
 use mrd_core::damper::MrDamperParams;
 use mrd_core::env::{OBSERVATION_SCALE, OBSERVATION_SIZE};
-use mrd_core::integrate::IntegratorParams;
 use mrd_core::metrics::{SAMPLES_NAME, SUMMARY_NAMES};
 use mrd_core::road::RoadClass;
 use policy_runner::log::{line_kind, LineKind, LogColumns, OBSERVATION_COLUMNS};
-use policy_runner::simulate::{run_policy, PolicyRunError};
+use policy_runner::simulate::{closed_loop_run, integrator_for_period, run_policy, PolicyRunError};
 use policy_runner::{Policy, PolicyController};
 use std::hint::black_box;
 use std::path::Path;
@@ -170,14 +169,21 @@ pub struct SimulateArgs<'a> {
     pub json: bool,
 }
 
-/// `--simulate`: the policy in mrd-core's closed loop with every default.
+/// `--simulate`: the policy in mrd-core's closed loop at the file's control period, every
+/// other parameter at its default.
 pub fn simulate(a: &SimulateArgs<'_>) -> Result<(), CliError> {
     let mut report = String::new();
     let (policy, _) = load_policy(a.weights)?;
     require_observation_inputs(&policy, a.weights, "--simulate")?;
-    let mut run = ClosedLoopRun::with_defaults(a.road, a.speed_mps, a.seed)
-        .map_err(|e| CliError::Usage(format!("--speed: {e}")))?;
-    let period = IntegratorParams::default().control_period_s;
+    let period = policy.control_period_s();
+    let integrator = integrator_for_period(period).map_err(|e| {
+        CliError::BadWeights(format!(
+            "{}: control_period_s {period} s cannot drive the closed loop: {e}",
+            a.weights.display()
+        ))
+    })?;
+    let mut run =
+        closed_loop_run(a.road, a.speed_mps, a.seed, period).map_err(|e| CliError::Usage(format!("--speed: {e}")))?;
     let steps = periods_in(a.duration_s, period);
     if steps == 0 {
         return Err(CliError::Usage(format!(
@@ -253,6 +259,8 @@ pub fn simulate(a: &SimulateArgs<'_>) -> Result<(), CliError> {
             .num("speed_mps", a.speed_mps)
             .num("duration_s", a.duration_s)
             .int("seed", a.seed)
+            .num("control_period_s", period)
+            .int("substeps", u64::from(integrator.substeps))
             .int("warmup_steps", summary.warmup_steps)
             .raw("metrics", m.render(1))
             .int("decisions", summary.decisions)
@@ -272,6 +280,7 @@ pub fn simulate(a: &SimulateArgs<'_>) -> Result<(), CliError> {
             summary.warmup_steps,
             a.seed
         );
+        say!(report, "control_period_s: {} ({} substeps)", short(period), integrator.substeps);
         for (k, v) in SUMMARY_NAMES.iter().zip(values) {
             say!(report, "{k}: {}", short(v));
         }

@@ -85,17 +85,22 @@ MODES
                   agree with it.
   --simulate      Close the loop on mrd-core with the policy choosing the current every control
                   period: the same run as the Python evaluation (mrd.evaluate.run_policy with
-                  the default config), so the RMS metrics are identical to the bit. Defaults of
-                  mrd-core throughout (car, MR damper, split integrator, 1 ms control period,
-                  1 s warm-up during which the policy already decides but nothing is recorded).
+                  the default config at the same control period), so the RMS metrics are
+                  identical to the bit. The control period is the weights file's
+                  control_period_s: the plant runs at it (split integrator, substeps of the
+                  default 0.5 ms step: max(1, round(period / 0.0005))), the road is sampled at
+                  it, and the 1 s warm-up (during which the policy already decides but nothing
+                  is recorded) is counted in its periods. Everything else is mrd-core's default
+                  (car, MR damper).
                   --road is the ISO 8608 class A-H (default C), --speed m/s (default 20),
                   --duration the recorded seconds after the warm-up (default 120), --seed the
                   road seed (default 1, the same road as `mrd simulate --seed`). Prints the
                   metrics under the Python key names (rms_body_acc_mps2,
                   rms_suspension_deflection_m, rms_dynamic_tire_load_n, peak_*, rms_damper_force_n,
-                  mean_current_a, samples), the decisions and the fallback count. --log-out writes
-                  the closed-loop log of every decision (warm-up included), floats with 17
-                  significant digits, so it replays bit-identically with --log.
+                  mean_current_a, samples), control_period_s, the decisions and the fallback
+                  count. --log-out writes the closed-loop log of every decision (warm-up
+                  included), floats with 17 significant digits, so it replays bit-identically
+                  with --log.
   bench           Time decisions (validity check, scaling, forward pass, argmax), one
                   observation per call, over --iterations decisions measured with a monotonic
                   clock; reports ns per decision (mean, median and best 10 000-decision batch)
