@@ -146,3 +146,31 @@ def test_runner_refuses_a_corrupt_weights_file(exported, tmp_path) -> None:
 def test_default_config_matches_the_runner_defaults() -> None:
     cfg = default_config()
     assert cfg["sim"]["warmup_s"] == 1.0 and cfg["road"]["speed_mps"] == 20.0
+
+
+def test_runner_closed_loop_equals_evaluate_at_the_agents_5_ms_period(tmp_path) -> None:
+    from mrd.evaluate import evaluation_config
+    from mrd.export import export_all
+    from mrd.train import load_train_config, train
+
+    cfg_file = tmp_path / "run.toml"
+    cfg_file.write_text("[train]\nn_steps = 64\nbatch_size = 64\nn_epochs = 1\n[env]\nepisode_duration_s = 0.5\n")
+    tc, env_cfg = load_train_config(cfg_file, timesteps=256, num_envs=2, seed=3)
+    assert tc.control_period_s == 0.005 and env_cfg["sim"]["substeps"] == 10
+    model = train(tmp_path / "run", tc, env_cfg, progress=False)
+    export_all(model, tmp_path / "export")
+    cfg = evaluation_config([model])
+    assert cfg["sim"]["control_period_s"] == 0.005
+    want = run_policy(torch_predictor(model), "D", (2,), 4.0, cfg).metrics["D"][0]
+    got = _runner(
+        "--weights",
+        str(tmp_path / "export" / "weights.bin"),
+        "--simulate",
+        "--road",
+        "D",
+        "--duration",
+        "4",
+        "--seed",
+        "2",
+    )
+    assert got["control_period_s"] == 0.005 and got["metrics"] == want

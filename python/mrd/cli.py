@@ -492,9 +492,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="the whole pipeline: identification, Skyhook tuning, Agents A and B, evaluation, export, replay",
         formatter_class=_FORMATTER,
         description="Runs every stage and writes OUT/report.md (every table and figure) and OUT/results.json\n"
-        "(every number). Budgets: quick (4e6 env steps per agent, about 12 min on 2 cores), paper\n"
-        "(5 000 episodes = 2.5e7 steps per agent), smoke (seconds; for tests). A finished agent with the\n"
-        "same settings in OUT is reused.",
+        "(every number). Budgets: quick (2 000 episodes = 2e6 steps of 5 ms per agent, about 15 min on\n"
+        "2 cores), paper (5 000 episodes = 5e6 steps per agent), smoke (seconds; for tests). A finished\n"
+        "agent with the same settings in OUT is reused; an interrupted one is resumed.",
     )
     rp.add_argument("--out", default="report", help="output directory (default report/)")
     rp.add_argument("--budget", choices=["quick", "paper", "smoke"], default="quick")

@@ -111,10 +111,12 @@ class Budget:
     train_overrides: dict[str, Any] = field(default_factory=dict)
 
 
-#: ``quick`` fits 30 minutes on the 2-core target; ``paper`` trains 5 000 episodes per agent.
+#: ``quick`` (2 000 episodes per agent) fits 30 minutes on the 2-core target; ``paper`` trains
+#: 5 000 episodes per agent, as the paper.
 BUDGETS = {
-    "quick": Budget("quick", 4_000_000, 5, 100.0, 20, 30.0, 120.0),
-    "paper": Budget("paper", 25_000_000, 5, 100.0, 100, 60.0, 120.0),
+    "quick": Budget("quick", 2_000_000, 5, 100.0, 20, 30.0, 120.0),
+    # 5 000 episodes of 5 s at the agents' 5 ms period.
+    "paper": Budget("paper", 5_000_000, 5, 100.0, 100, 60.0, 120.0),
     "smoke": Budget(
         "smoke",
         2048,
