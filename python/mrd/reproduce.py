@@ -333,7 +333,10 @@ def _report(results: dict[str, Any], cfg: Config, tables: str, figures: list[str
             + "."
         )
         for k in ("replay_f32", "replay_int8"):
-            dep_lines.append(f"- `policy-runner` {k}: `{json.dumps(dep[k])}`")
+            if k in dep:
+                dep_lines.append(f"- `policy-runner` {k}: `{json.dumps(dep[k])}`")
+        if "error" in dep:
+            dep_lines.append(f"- **failed**: {dep['error']}")
     else:
         dep_lines.append(f"Not completed: {dep.get('skipped') or dep.get('error')}")
     for k, label in (("replay_f32", "f32"), ("replay_int8", "int8")):
