@@ -112,7 +112,9 @@ impl ClosedLoop {
         Ok(out)
     }
 
-    /// One control period of every run; `actions` is an int64 array of shape `(K,)`.
+    /// One control period of every run; `actions` is an int64 array of shape `(K,)`. Actions
+    /// are checked before any run moves; after a divergence error the runs before the
+    /// diverged one have advanced and the others not, so build a new `ClosedLoop` to go on.
     fn step(&mut self, py: Python<'_>, actions: PyReadonlyArray1<'_, i64>) -> PyResult<()> {
         let n = self.levels.len();
         if actions.len() != self.runs.len() {
