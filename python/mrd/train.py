@@ -65,8 +65,10 @@ class TrainConfig:
     """Seed of the env batch and of torch/NumPy."""
     num_envs: int = 16
     """Envs stepped together in Rust (chosen)."""
-    n_steps: int = 512
-    """Rollout length per env between updates (chosen): 16 x 512 = 8192 steps per update."""
+    n_steps: int = 256
+    """Rollout length per env between updates (chosen): 16 x 256 = 4096 decisions per update.
+    At 2e6 decisions (agent A, C/D body acc. x passive, seeds 101-103): 512 gave 0.849/0.810,
+    256 0.801/0.794, 128 0.804/0.792; 512 with 10 epochs 0.800/0.788 at 2/3 of the speed."""
     batch_size: int = 256
     """Minibatch size (paper)."""
     n_epochs: int = 5
