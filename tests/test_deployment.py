@@ -101,33 +101,25 @@ def test_torch_onnxruntime_and_runner_agree_on_100k_logged_states(exported, log,
 
 def test_runner_closed_loop_equals_evaluate_and_int8_stays_close(exported) -> None:
     want = run_policy(torch_predictor(MODEL), "C", (1,), 10.0).metrics["C"][0]
-    got = _runner(
-        "--weights",
-        str(exported / "weights.bin"),
-        "--simulate",
-        "--road",
-        "C",
-        "--speed",
-        "20",
-        "--duration",
-        "10",
-        "--seed",
-        "1",
-    )
+
+    def simulate_c(weights: str) -> dict:
+        return _runner(
+            "--weights",
+            str(exported / weights),
+            "--simulate",
+            "--road",
+            "C",
+            "--speed",
+            "20",
+            "--duration",
+            "10",
+            "--seed",
+            "1",
+        )
+
+    got = simulate_c("weights.bin")
     assert got["metrics"] == want  # identical action sequence, identical physics
-    i8 = _runner(
-        "--weights",
-        str(exported / "weights-int8.bin"),
-        "--simulate",
-        "--road",
-        "C",
-        "--speed",
-        "20",
-        "--duration",
-        "10",
-        "--seed",
-        "1",
-    )
+    i8 = simulate_c("weights-int8.bin")
     rel = i8["metrics"]["rms_body_acc_mps2"] / want["rms_body_acc_mps2"] - 1
     assert abs(rel) <= 0.02
 

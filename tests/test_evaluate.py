@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from mrd import ConfigError, default_config, simulate
-from mrd.evaluate import constant_predictor, run_policy, sb3_predictor
+from mrd.evaluate import constant_predictor, run_policy, torch_predictor
 
 
 def test_constant_policy_equals_the_constant_current_baseline() -> None:
@@ -29,7 +29,7 @@ def test_trained_model_runs_in_the_loop(tmp_path) -> None:
     torch.set_num_threads(1)
     model = PPO("MlpPolicy", RustVecEnv(2, episode_duration_s=0.1, warmup_s=0.0), n_steps=64, batch_size=64, seed=0)
     model.save(tmp_path / "m.zip")
-    out = run_policy(sb3_predictor(tmp_path / "m.zip"), "B", (1, 2), 1.0)
+    out = run_policy(torch_predictor(tmp_path / "m.zip"), "B", (1, 2), 1.0)
     assert len(out.metrics["B"]) == 2 and all(np.isfinite(m["rms_body_acc_mps2"]) for m in out.metrics["B"])
 
 

@@ -8,40 +8,11 @@ import os
 import sys
 from collections.abc import Sequence
 
+from mrd.cli_args import positive_float, positive_int, road_class, seed
 from mrd.config import ConfigError, load_config, to_toml
 from mrd.simulate import CONTROLLERS, SimulationResult, simulate
 
 _FORMATTER = argparse.RawDescriptionHelpFormatter
-
-
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not v > 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
-    return v
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
-    return v
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if not 0 <= v < 2**64:
-        raise argparse.ArgumentTypeError(f"must be in 0..2^64, got {text}")
-    return v
 
 
 def _currents(text: str) -> list[float]:
@@ -49,12 +20,6 @@ def _currents(text: str) -> list[float]:
         return [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected comma-separated currents in A, got {text!r}") from None
-
-
-def _road_class(text: str) -> str:
-    if len(text) != 1 or text.upper() not in "ABCDEFGH":
-        raise argparse.ArgumentTypeError(f"ISO 8608 class must be one letter A-H, got {text!r}")
-    return text.upper()
 
 
 def _print_table(results: Sequence[SimulationResult]) -> None:
@@ -359,33 +324,33 @@ def build_parser() -> argparse.ArgumentParser:
         description="Closed-loop quarter-car run. Controllers:\n" + ctrl_help + "\n  all            every one of them",
     )
     s.add_argument("--controller", default="skyhook", choices=[*CONTROLLERS, "all"], metavar="NAME")
-    s.add_argument("--road", type=_road_class, default=None, help="ISO 8608 class A-H (default: [road] class)")
-    s.add_argument("--speed", type=_positive_float, default=None, help="speed in m/s (default: [road] speed_mps)")
+    s.add_argument("--road", type=road_class, default=None, help="ISO 8608 class A-H (default: [road] class)")
+    s.add_argument("--speed", type=positive_float, default=None, help="speed in m/s (default: [road] speed_mps)")
     s.add_argument(
-        "--duration", type=_positive_float, default=120.0, help="recorded seconds after warm-up (default 120)"
+        "--duration", type=positive_float, default=120.0, help="recorded seconds after warm-up (default 120)"
     )
-    s.add_argument("--seed", type=_seed, default=1, help="road seed (default 1)")
+    s.add_argument("--seed", type=seed, default=1, help="road seed (default 1)")
     s.add_argument("--config", default=None, help="TOML config file")
     s.add_argument("--road-csv", default=None, help="replay a measured profile (t_s,z_m CSV) instead")
     s.add_argument("--json", action="store_true", help="print one JSON object (a list for --controller all)")
     s.add_argument("--plot", default=None, metavar="FILE.png", help="draw time histories")
-    s.add_argument("--plot-window", type=_positive_float, default=10.0, help="seconds shown in --plot")
+    s.add_argument("--plot-window", type=positive_float, default=10.0, help="seconds shown in --plot")
     s.set_defaults(func=cmd_simulate)
 
     r = sub.add_parser("road", help="write a random ISO 8608 road profile as t_s,z_m CSV")
-    r.add_argument("--class", dest="road_class", type=_road_class, default="C", help="ISO 8608 class A-H")
-    r.add_argument("--speed", type=_positive_float, default=20.0, help="speed in m/s")
-    r.add_argument("--duration", type=_positive_float, default=600.0, help="seconds")
-    r.add_argument("--seed", type=_seed, default=1)
-    r.add_argument("--sample-period", type=_positive_float, default=1e-3, help="seconds between samples")
+    r.add_argument("--class", dest="road_class", type=road_class, default="C", help="ISO 8608 class A-H")
+    r.add_argument("--speed", type=positive_float, default=20.0, help="speed in m/s")
+    r.add_argument("--duration", type=positive_float, default=600.0, help="seconds")
+    r.add_argument("--seed", type=seed, default=1)
+    r.add_argument("--sample-period", type=positive_float, default=1e-3, help="seconds between samples")
     r.add_argument("--out", required=True, help="output CSV")
     r.add_argument("--plot", default=None, metavar="FILE.png", help="draw the profile and its PSD vs ISO")
     r.set_defaults(func=cmd_road)
 
     d = sub.add_parser("damper", help="hysteresis loops of the MR damper model under sinusoidal motion")
     d.add_argument("--current", type=_currents, default=[0.0, 1.0, 2.0, 3.0], help="comma-separated currents, A")
-    d.add_argument("--amplitude", type=_positive_float, default=0.02, help="displacement amplitude, m")
-    d.add_argument("--frequency", type=_positive_float, default=1.5, help="frequency, Hz")
+    d.add_argument("--amplitude", type=positive_float, default=0.02, help="displacement amplitude, m")
+    d.add_argument("--frequency", type=positive_float, default=1.5, help="frequency, Hz")
     d.add_argument("--config", default=None, help="TOML config file (its [damper] section is used)")
     d.add_argument("--json", action="store_true")
     d.add_argument("--plot", default=None, metavar="FILE.png", help="force-displacement and force-velocity loops")
@@ -398,8 +363,8 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="benchmarks (JSON); see docs/benchmarks.md")
     bsub = b.add_subparsers(dest="bench", required=True, metavar="WHAT")
     bs = bsub.add_parser("sim", help="CPU time per simulated second with the MR damper, and accuracy vs RK4")
-    bs.add_argument("--duration", type=_positive_float, default=200.0, help="simulated seconds per timed run")
-    bs.add_argument("--repeats", type=_positive_int, default=5)
+    bs.add_argument("--duration", type=positive_float, default=200.0, help="simulated seconds per timed run")
+    bs.add_argument("--repeats", type=positive_int, default=5)
     bs.add_argument("--config", default=None)
     bs.add_argument("--json", action="store_true")
     bs.set_defaults(func=cmd_bench)
@@ -408,18 +373,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="env-steps/s of the Rust VecEnv vs the NumPy oracle and Gymnasium's SyncVectorEnv",
     )
     be.add_argument("--num-envs", type=_int_list, default=[1, 16, 64, 256], help="comma-separated batch sizes")
-    be.add_argument("--seconds", type=_positive_float, default=1.0, help="wall-clock seconds per measurement")
+    be.add_argument("--seconds", type=positive_float, default=1.0, help="wall-clock seconds per measurement")
     be.add_argument("--threads", type=int, default=None, help="Rust threads for batches of >= 128 envs (default 2)")
     be.add_argument("--rust-only", action="store_true", help="skip the NumPy and SyncVectorEnv baselines")
     be.add_argument("--json", action="store_true")
     be.set_defaults(func=cmd_bench_env)
     btr = bsub.add_parser("train", help="env-steps/s of the whole PPO training loop (target 10 000 on 2 cores)")
-    btr.add_argument("--timesteps", type=_positive_int, default=400_000)
+    btr.add_argument("--timesteps", type=positive_int, default=400_000)
     btr.add_argument("--json", action="store_true", help="(always JSON)")
     btr.set_defaults(func=lambda a: _print_json(__import__("mrd.bench", fromlist=["x"]).bench_train(a.timesteps)))
     bru = bsub.add_parser("runner", help="policy-runner latency (f32, int8) vs onnxruntime, and file sizes")
     bru.add_argument("--model", default="tests/data/agent_regression/model.zip", help="model.zip to export and time")
-    bru.add_argument("--iterations", type=_positive_int, default=200_000)
+    bru.add_argument("--iterations", type=positive_int, default=200_000)
     bru.add_argument("--json", action="store_true", help="(always JSON)")
     bru.set_defaults(
         func=lambda a: _print_json(__import__("mrd.bench", fromlist=["x"]).bench_runner(a.model, a.iterations))
@@ -441,10 +406,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     idp.add_argument("--data", required=True, help="rig CSV (for example data/mr_damper_rig.csv)")
     idp.add_argument("--algorithm", choices=["mrfo", "de"], default="mrfo", help="optimiser (default mrfo)")
-    idp.add_argument("--budget", type=_positive_int, default=4000, help="objective evaluations (default 4000)")
-    idp.add_argument("--population", type=_positive_int, default=30, help="agents / DE population (default 30)")
-    idp.add_argument("--seed", type=_seed, default=1)
-    idp.add_argument("--threads", type=_positive_int, default=None, help="threads for the objective (default 2)")
+    idp.add_argument("--budget", type=positive_int, default=4000, help="objective evaluations (default 4000)")
+    idp.add_argument("--population", type=positive_int, default=30, help="agents / DE population (default 30)")
+    idp.add_argument("--seed", type=seed, default=1)
+    idp.add_argument("--threads", type=positive_int, default=None, help="threads for the objective (default 2)")
     idp.add_argument(
         "--config", default=None, help="TOML config (its [damper] max_current_a and current_lag_s are kept)"
     )
@@ -463,9 +428,9 @@ def build_parser() -> argparse.ArgumentParser:
         "(TensorBoard). Ctrl-C leaves a usable checkpoint; --resume DIR continues it.",
     )
     tr.add_argument("--agent", choices=["A", "B"], default=None, help="agent (default A)")
-    tr.add_argument("--timesteps", type=_positive_int, default=None, help="total env steps (default 200000)")
-    tr.add_argument("--seed", type=_seed, default=None)
-    tr.add_argument("--num-envs", type=_positive_int, default=None, help="envs per batch (default 16)")
+    tr.add_argument("--timesteps", type=positive_int, default=None, help="total env steps (default 200000)")
+    tr.add_argument("--seed", type=seed, default=None)
+    tr.add_argument("--num-envs", type=positive_int, default=None, help="envs per batch (default 16)")
     tr.add_argument("--out", default=None, metavar="DIR")
     tr.add_argument("--config", default=None, help="TOML with [train] and physics sections")
     tr.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR from its checkpoint")
@@ -475,7 +440,7 @@ def build_parser() -> argparse.ArgumentParser:
     ts = sub.add_parser("tune-skyhook", help="sweep the Skyhook gain c_sky and report the best one per law")
     ts.add_argument("--roads", default="CD", help="ISO 8608 classes to tune on (default CD)")
     ts.add_argument("--seeds", type=_int_list, default=[1, 2], help="comma-separated road seeds")
-    ts.add_argument("--duration", type=_positive_float, default=60.0, help="seconds per run")
+    ts.add_argument("--duration", type=positive_float, default=60.0, help="seconds per run")
     ts.add_argument("--config", default=None)
     ts.add_argument("--plot", default=None, metavar="FILE.png")
     ts.add_argument("--json", action="store_true")
@@ -483,7 +448,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     rd = sub.add_parser("rig-data", help="regenerate the synthetic rig data set (see data/README.md)")
     rd.add_argument("--damper", choices=["shipped", "second"], default="shipped", help="which true damper")
-    rd.add_argument("--seed", type=_seed, default=2026, help="noise seed")
+    rd.add_argument("--seed", type=seed, default=2026, help="noise seed")
     rd.add_argument("--out", required=True)
     rd.set_defaults(func=cmd_rig_data)
 
@@ -498,7 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rp.add_argument("--out", default="report", help="output directory (default report/)")
     rp.add_argument("--budget", choices=["quick", "paper", "smoke"], default="quick")
-    rp.add_argument("--seed", type=_seed, default=1)
+    rp.add_argument("--seed", type=seed, default=1)
     rp.add_argument("--quiet", action="store_true", help="no progress bars")
     rp.set_defaults(func=cmd_reproduce)
 

@@ -10,8 +10,6 @@ with torch choosing the action at every control period). Metrics are taken after
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 import re
 from collections.abc import Callable, Sequence
@@ -226,10 +224,6 @@ def torch_predictor(model_path: str | Path, n_levels: int | None = None) -> Pred
     return predict
 
 
-#: Kept for callers of the earlier name.
-sb3_predictor = torch_predictor
-
-
 def constant_predictor(action: int) -> Predict:
     """A policy that always picks ``action`` (for checks against ``simulate``)."""
 
@@ -237,15 +231,6 @@ def constant_predictor(action: int) -> Predict:
         return np.full(obs.shape[0], action, dtype=np.int64)
 
     return predict
-
-
-def summarize(per_seed: list[dict[str, float]]) -> dict[str, Any]:
-    """Mean and standard deviation over seeds of each metric."""
-    keys = per_seed[0].keys()
-    return {
-        k: {"mean": float(np.mean([m[k] for m in per_seed])), "std": float(np.std([m[k] for m in per_seed]))}
-        for k in keys
-    }
 
 
 def agent_name(model_path: str | Path, index: int) -> str:
@@ -525,16 +510,3 @@ def tables_text(table: dict[str, Any]) -> str:
             cells = [f"{e['change_vs_passive_pct'][k]:+.1f} ± {e['change_vs_passive_pct_std'][k]:.1f}" for k in scale]
             lines.append(f"| {road} | {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def save_json(path: str | Path, obj: dict[str, Any]) -> None:
-    """Write ``obj`` as indented JSON atomically."""
-    with atomic_open(Path(path)) as f:
-        f.write(json.dumps(obj, indent=2) + "\n")
-
-
-def read_log_actions(path: str | Path) -> npt.NDArray[np.int64]:
-    """The ``action`` column of a closed-loop log (tests and reports)."""
-    with Path(path).open(encoding="utf-8") as f:
-        rows = (line for line in f if not line.startswith("#"))
-        return np.array([int(r["action"]) for r in csv.DictReader(rows)], dtype=np.int64)

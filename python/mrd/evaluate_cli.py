@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from mrd.cli_args import positive_int
 from mrd.config import ConfigError, load_config
 
 _EPILOG = """\
@@ -37,16 +38,6 @@ def _roads(text: str) -> str:
     return letters
 
 
-def _count(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return n
-
-
 def _duration(text: str) -> float:
     try:
         v = float(text)
@@ -70,13 +61,13 @@ def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
         "--model", action="append", default=[], metavar="DIR/model.zip", help="a trained agent or its run dir (repeat)"
     )
     ev.add_argument("--roads", type=_roads, default="BCD", help="road classes, e.g. B,C,D (default)")
-    ev.add_argument("--seeds", type=_count, default=5, help="road seeds 1..N per class (default 5)")
+    ev.add_argument("--seeds", type=positive_int, default=5, help="road seeds 1..N per class (default 5)")
     ev.add_argument("--duration", type=_duration, default=100.0, help="recorded seconds per run (default 100)")
     ev.add_argument(
         "--config", default=None, help="TOML of the evaluation physics (default: the first model's training config)"
     )
     ev.add_argument("--no-tune", action="store_true", help="use [control] skyhook_nspm instead of a c_sky sweep")
-    ev.add_argument("--robustness", type=_count, default=None, metavar="N", help="also N plants within +-20 %%")
+    ev.add_argument("--robustness", type=positive_int, default=None, metavar="N", help="also N plants within +-20 %%")
     ev.add_argument("--robustness-road", type=_roads, default="C", help="road class of the robustness study")
     ev.add_argument("--robustness-duration", type=_duration, default=30.0, help="seconds per plant (default 30)")
     ev.add_argument("--plot", default=None, metavar="DIR", help="write Figures 8-11 (and box plots) into DIR")

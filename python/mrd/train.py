@@ -180,16 +180,7 @@ def run_toml(tc: TrainConfig, env_cfg: Config) -> str:
 
 
 def _episode_rows_to_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    keys = [
-        "episode",
-        "timesteps",
-        "return",
-        "length",
-        "rms_body_acc_mps2",
-        "rms_suspension_deflection_m",
-        "rms_dynamic_tire_load_n",
-        "mean_current_a",
-    ]
+    keys = ["episode", "timesteps", *EPISODE_KEYS]
     with atomic_open(path) as f:
         w = csv.DictWriter(f, fieldnames=keys, lineterminator="\n", extrasaction="ignore")
         w.writeheader()
