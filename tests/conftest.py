@@ -42,7 +42,9 @@ def make_weights(path: Path, seed: int = 0) -> Path:
         DenseLayer(rng.normal(size=(7, 8)).astype(np.float32), rng.normal(size=7).astype(np.float32), False),
     ]
     levels = [0.5 * k for k in range(7)]
-    data = encode_weights(layer_records(layers, "f32"), _core.observation_scale(), DEFAULT_OBS_LIMIT, levels, 0, 0.005)
+    data = encode_weights(
+        layer_records(layers, "f32"), _core.observation_scale()[:4], DEFAULT_OBS_LIMIT[:4], levels, 0, 0.005
+    )
     path.write_bytes(data)
     return path
 

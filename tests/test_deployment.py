@@ -73,7 +73,7 @@ def test_torch_onnxruntime_and_runner_agree_on_100k_logged_states(exported, log,
 
     raw, logged = _log_states(log)
     assert raw.shape[0] >= 100_000
-    scaled = (raw / np.asarray(_core.observation_scale())).astype(np.float32)  # exactly the env's observe()
+    scaled = (raw / np.asarray(_core.observation_scale()[:4])).astype(np.float32)  # exactly the env's observe()
     policy = PPO.load(MODEL, device="cpu").policy
     with torch.no_grad():
         t_logits = policy.action_net(policy.mlp_extractor.forward_actor(torch.as_tensor(scaled))).numpy()
@@ -166,3 +166,40 @@ def test_runner_closed_loop_equals_evaluate_at_the_agents_5_ms_period(tmp_path) 
         "2",
     )
     assert got["control_period_s"] == 0.005 and got["metrics"] == want
+
+
+def test_an_agent_observing_current_and_wheel_acc_deploys_bit_exactly(tmp_path) -> None:
+    """The longest observation kind end to end: trained, exported (6 inputs), replayed from the
+    evaluation log and run in the runner's own closed loop, where it must see the same previous
+    current and wheel acceleration as in the Python evaluation."""
+    from mrd.evaluate import evaluation_config
+    from mrd.export import export_all
+    from mrd.train import load_train_config, train
+
+    cfg_file = tmp_path / "run.toml"
+    cfg_file.write_text(
+        "[train]\nn_steps = 64\nbatch_size = 64\nn_epochs = 1\n"
+        '[env]\nepisode_duration_s = 0.5\nobservation = "paper+current+wheel_acc"\n'
+    )
+    tc, env_cfg = load_train_config(cfg_file, timesteps=256, num_envs=2, seed=4)
+    model = train(tmp_path / "run", tc, env_cfg, progress=False)
+    summary = export_all(model, tmp_path / "export")
+    assert "(N, 6)" in json.dumps(summary)
+    cfg = evaluation_config([model])
+    want = run_policy(torch_predictor(model), "D", (2,), 4.0, cfg).metrics["D"][0]
+    weights = str(tmp_path / "export" / "weights.bin")
+    got = _runner("--weights", weights, "--simulate", "--road", "D", "--duration", "4", "--seed", "2")
+    assert got["metrics"] == want
+    log = tmp_path / "log.csv"
+    evaluate([model], roads="C", seeds=[1], duration_s=5.0, progress=False, log_out=log, config=cfg)
+    replay = _runner("--weights", weights, "--log", str(log))
+    assert replay["compared"] == replay["rows"] == 1000 and replay["fallbacks"] == 0
+    assert replay["agreement_fraction"] == 1.0
+    # A log without the two extra columns cannot drive a 6-input policy.
+    short_log = tmp_path / "short.csv"
+    lines = [ln for ln in log.read_text().splitlines() if not ln.startswith("#")]
+    header = lines[0].split(",")
+    keep = [i for i, c in enumerate(header) if c not in ("previous_current_a", "wheel_acc_mps2")]
+    short_log.write_text("\n".join(",".join(ln.split(",")[i] for i in keep) for ln in lines[:10]) + "\n")
+    proc = subprocess.run([str(RUNNER), "--weights", weights, "--log", str(short_log)], capture_output=True, text=True)
+    assert proc.returncode == 2 and "previous_current_a" in proc.stderr

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 from mrd import _core, default_config
-from mrd.env import OBSERVATION_SCALE, QuarterCarEnv, QuarterCarVectorEnv
+from mrd.env import OBSERVATION_KINDS, OBSERVATION_SCALE, REWARD_TERMS, QuarterCarEnv, QuarterCarVectorEnv
 from scipy.stats import kstest
 
 SHORT = {"episode_duration_s": 0.15, "warmup_s": 0.05}
@@ -177,7 +177,47 @@ def test_vector_env_spaces_and_metadata() -> None:
     assert venv.observation_space.shape == (3, 4)
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
     assert venv.current_levels_a == [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
-    assert len(OBSERVATION_SCALE) == 4
+    assert len(OBSERVATION_SCALE) == 6
+
+
+def test_observation_kinds_are_prefixes_of_one_vector() -> None:
+    """Every kind observes a prefix of the same vector: the paper's four, then the previous
+    commanded current (0 A after the warm-up, then the level of the last action) and the wheel
+    acceleration, whose sum with the body's, mass-weighted, is minus the dynamic tire load."""
+    obs = {}
+    for kind, n in OBSERVATION_KINDS.items():
+        venv = QuarterCarVectorEnv(2, observation=kind)
+        assert venv.single_observation_space.shape == (n,)
+        o0, _ = venv.reset(seed=3)
+        o1, *_ = venv.step(np.array([6, 2]))
+        o2, *_ = venv.step(np.array([1, 4]))
+        obs[kind] = (o0, o1, o2)
+    full = obs["paper+current+wheel_acc"]
+    for kind, n in OBSERVATION_KINDS.items():
+        for a, b in zip(obs[kind], full, strict=True):
+            np.testing.assert_array_equal(a, b[:, :n])
+    scale = OBSERVATION_SCALE[4]
+    np.testing.assert_array_equal(full[0][:, 4], [0.0, 0.0])
+    np.testing.assert_array_equal(full[1][:, 4] * scale, [3.0, 1.0])
+    np.testing.assert_array_equal(full[2][:, 4] * scale, [0.5, 2.0])
+    # The tire load seen through the two accelerometers equals the reward's tire-load term.
+    venv = QuarterCarVectorEnv(1, observation="paper+current+wheel_acc")
+    venv.reset(seed=5)
+    cfg = venv.config
+    m_s, m_u = cfg["car"]["sprung_mass_kg"], cfg["car"]["unsprung_mass_kg"]
+    f_bar, k3 = cfg["reward"]["tire_load_scale_n"], cfg["reward"]["tire_load_weight"]
+    tire_term = REWARD_TERMS.index("dynamic_tire_load")
+    for a in (0, 3, 6, 2):
+        o, _, _, _, info = venv.step(np.array([a]))
+        tire_n = -(m_s * float(o[0, 0]) * OBSERVATION_SCALE[0] + m_u * float(o[0, 5]) * OBSERVATION_SCALE[5])
+        term = float(info["reward_terms"][0, tire_term])
+        assert term != 0.0
+        assert -k3 * abs(tire_n) / f_bar == pytest.approx(term, rel=1e-4)
+
+
+def test_unknown_observation_kind_is_refused() -> None:
+    with pytest.raises(mrd.ConfigError, match=r'\[env\] observation: unknown kind "x" \(use one of paper, '):
+        QuarterCarVectorEnv(1, observation="x")
 
 
 def test_configurable_level_table_and_episode_length() -> None:

@@ -92,7 +92,7 @@ def states(run_dir):
     cfg = load_train_config(run_dir / "config.toml")[1]
     env = RustVecEnv(16, config=cfg, seed=11)
     rng = np.random.default_rng(3)
-    scale = np.asarray(_core.observation_scale())
+    scale = np.asarray(_core.observation_scale()[:4])
     rows = [env.reset()]
     for _ in range(700):
         obs, *_ = env.step(rng.integers(0, len(LEVELS), size=16))
@@ -134,7 +134,7 @@ def test_export_writes_every_file_and_the_onnx_check_passes(exported) -> None:
     onnx.checker.check_model(model, full_check=True)
     assert model.opset_import[0].version == OPSET
     meta = {p.key: p.value for p in model.metadata_props}
-    assert json.loads(meta[META_OBS_SCALE]) == _core.observation_scale()  # the Rust constant, f64
+    assert json.loads(meta[META_OBS_SCALE]) == _core.observation_scale()[:4]  # the Rust constant, f64
     assert json.loads(meta[META_LEVELS]) == LEVELS  # from config.toml beside model.zip
     assert meta[META_CONTROL_PERIOD] == repr(PERIOD)  # [sim] control_period_s of config.toml
     assert result["onnx"]["control_period_s"] == PERIOD
@@ -173,8 +173,8 @@ def test_f32_weights_parse_and_match_onnxruntime(exported, states) -> None:
     policy = weights_reader.read(str(out / "weights.bin"))
     assert policy.n_inputs == 4 and policy.n_levels == len(LEVELS) and policy.fallback_level == 0
     assert policy.control_period_s == PERIOD
-    assert policy.obs_scale.tolist() == _core.observation_scale()
-    assert policy.obs_limit.tolist() == list(DEFAULT_OBS_LIMIT)
+    assert policy.obs_scale.tolist() == _core.observation_scale()[:4]
+    assert policy.obs_limit.tolist() == list(DEFAULT_OBS_LIMIT[:4])
     assert policy.levels_a.tolist() == LEVELS
     assert [(layer.n_in, layer.n_out, layer.relu, layer.weight_type) for layer in policy.layers] == [
         (4, 64, True, 0),
@@ -259,7 +259,7 @@ def test_written_layout_matches_the_spec_byte_for_byte(exported) -> None:
     assert struct.unpack("<I", data[-4:])[0] == zlib.crc32(data[:-4])
     n_levels = len(LEVELS)
     header = 28 + 8 * (4 + 4 + n_levels)
-    assert struct.unpack_from("<4d", data, 28) == tuple(_core.observation_scale())  # obs_scale follows
+    assert struct.unpack_from("<4d", data, 28) == tuple(_core.observation_scale()[:4])  # obs_scale follows
     layers = [(4, 64), (64, 64), (64, 64), (64, n_levels)]
     assert len(data) == header + sum(6 + 4 * o + o * i + 4 * o for i, o in layers) + 4
     flipped = bytearray(data)

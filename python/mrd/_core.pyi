@@ -23,6 +23,8 @@ __all__ = [
     "mrfo_identify",
     "objective_scales",
     "observation_limit",
+    "observation_kinds",
+    "observation_names",
     "observation_scale",
     "preview_bound",
     "preview_weightings",
@@ -106,7 +108,13 @@ def substeps_for_period(control_period_s: float) -> int:
     """Integration substeps that keep the default 0.5 ms step at ``control_period_s``."""
 
 def observation_scale() -> list[float]:
-    """Divisors of ``[z̈_s, ż_s, ż_u, z_s - z_u]``."""
+    """Divisors of every observable, in the order of :func:`observation_names`."""
+
+def observation_names() -> list[str]:
+    """Every observable (raw unit in the name), in the order of every observation vector."""
+
+def observation_kinds() -> list[tuple[str, int]]:
+    """``(name, components)`` of every ``[env] observation`` kind, shortest first."""
 
 def observation_limit() -> float:
     """Bound of every observation component."""
@@ -175,9 +183,9 @@ class ClosedLoop:
         car_scales: list[list[float]] | None = None,
     ) -> ClosedLoop: ...
     def observations(self) -> npt.NDArray[np.float32]:
-        """``(K, 4)`` scaled observations now."""
+        """``(K, 6)`` scaled observables now (a kind of ``n`` components takes the first ``n``)."""
     def measurements(self) -> npt.NDArray[np.float64]:
-        """``(K, 4)`` raw measurements now (body acc., body vel., wheel vel., deflection)."""
+        """``(K, 6)`` raw observables now, in the order of :func:`observation_names`."""
     def last_step(self) -> npt.NDArray[np.float64]:
         """``(K, 5)``: body acc., deflection, dynamic tire load, damper force, commanded current."""
     def step(self, actions: npt.NDArray[np.int64]) -> None:
@@ -204,6 +212,8 @@ class Env:
         """Summary of the episode so far."""
     @property
     def current_levels_a(self) -> list[float]: ...
+    @property
+    def observation(self) -> npt.NDArray[np.float32]: ...
     @property
     def episode_steps(self) -> int: ...
     @property

@@ -70,6 +70,9 @@ FIELD_DOCS: dict[str, dict[str, str]] = {
         "road_classes": 'ISO 8608 classes drawn from per episode, e.g. "C" or "BCD"',
         "randomization": "half-width r of the uniform draw of m_s, m_u, k_s, k_t (0.2 = +-20 %)",
         "current_levels_a": "action table: the current of each discrete action, A",
+        "observation": 'what the agent observes: "paper" (z_s acc, z_s vel, z_u vel, deflection), '
+        '"paper+current" (and the previous commanded current) '
+        'or "paper+current+wheel_acc" (and the wheel acceleration)',
     },
     "reward": {
         "constant": "C in r = C - (K1 |a|/a_bar + K2 |x|/x_bar + K3 |F|/F_bar)",

@@ -4,7 +4,9 @@
 * :class:`QuarterCarVectorEnv` — a ``gymnasium.vector.VectorEnv`` over the Rust batch.
 * :class:`mrd.sb3.RustVecEnv` — a stable-baselines3 ``VecEnv`` over the same batch.
 
-Observation: ``[z̈_s, ż_s, ż_u, z_s - z_u]`` divided by :data:`OBSERVATION_SCALE` (float32).
+Observation (``[env] observation``): the paper's ``[z̈_s, ż_s, ż_u, z_s - z_u]``, optionally
+followed by the previous commanded current and the wheel acceleration z̈_u (the order of
+:data:`OBSERVATION_NAMES`), each divided by its :data:`OBSERVATION_SCALE` (float32).
 Action: an index into the ``[env] current_levels_a`` table. Reward: MODEL.md §4, with its four
 terms in ``info["reward_terms"]`` (they sum to the reward exactly). Episodes are truncated after
 ``[env] episode_duration_s``; nothing terminates them (a diverged simulation raises
@@ -29,8 +31,13 @@ from gymnasium.vector.utils import batch_space
 from mrd import _core
 from mrd.config import Config, ConfigError, default_config
 
-#: Divisors of the raw observation components (defined once, in ``mrd-core``).
+#: Divisors of the raw observation components (defined once, in ``mrd-core``), in the order
+#: of :data:`OBSERVATION_NAMES`.
 OBSERVATION_SCALE: tuple[float, ...] = tuple(_core.observation_scale())
+#: Every observable, with its raw unit: an observation kind of ``n`` components takes the first ``n``.
+OBSERVATION_NAMES: tuple[str, ...] = tuple(_core.observation_names())
+#: ``[env] observation`` kinds and their component counts.
+OBSERVATION_KINDS: dict[str, int] = dict(_core.observation_kinds())
 #: Bound of every observation component (a state beyond it raises ``RuntimeError``).
 OBSERVATION_LIMIT: float = float(_core.observation_limit())
 #: Names of the reward terms, in the order of the ``terms`` arrays.
@@ -39,10 +46,19 @@ REWARD_TERMS: tuple[str, ...] = tuple(_core.reward_term_names())
 ENV_ID = "mrd/QuarterCar-v0"
 
 
-def observation_space() -> spaces.Box:
-    """The float32 observation space of one env."""
+def observation_space(size: int) -> spaces.Box:
+    """The float32 observation space of one env observing ``size`` components."""
     lim = np.float32(OBSERVATION_LIMIT)
-    return spaces.Box(-lim, lim, shape=(len(OBSERVATION_SCALE),), dtype=np.float32)
+    return spaces.Box(-lim, lim, shape=(size,), dtype=np.float32)
+
+
+def observation_kind_of(size: int) -> str:
+    """The ``[env] observation`` kind with ``size`` components (a model's input count)."""
+    for name, n in OBSERVATION_KINDS.items():
+        if n == size:
+            return name
+    known = ", ".join(f"{k} ({n})" for k, n in OBSERVATION_KINDS.items())
+    raise ConfigError(f"no observation kind has {size} components (known: {known})")
 
 
 def _config(config: Config | None, overrides: dict[str, Any] | None) -> Config:
@@ -91,7 +107,7 @@ class QuarterCarEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
             raise ConfigError(str(e)) from e
         self.current_levels_a = list(self._env.current_levels_a)
         self.control_period_s = float(self._env.control_period_s)
-        self.observation_space = observation_space()  # type: ignore[assignment]
+        self.observation_space = observation_space(len(self._env.observation))  # type: ignore[assignment]
         self.action_space = spaces.Discrete(len(self.current_levels_a))
 
     def reset(
@@ -141,7 +157,7 @@ class QuarterCarVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.int6
             raise ConfigError(str(e)) from e
         self.num_envs = num_envs
         self.current_levels_a = list(self.batch.current_levels_a)
-        self.single_observation_space = observation_space()
+        self.single_observation_space = observation_space(self.batch.observations.shape[1])
         self.single_action_space = spaces.Discrete(len(self.current_levels_a))
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)

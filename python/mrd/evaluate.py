@@ -27,6 +27,11 @@ from mrd.config import Config, ConfigError, default_config
 from mrd.io import atomic_open
 from mrd.simulate import RMS_METRICS, SimulationResult, simulate
 
+#: Every observable, in the order of ``ClosedLoop.observations()`` (defined in ``mrd-core``).
+OBSERVATION_NAMES: tuple[str, ...] = tuple(_core.observation_names())
+#: ``[env] observation`` kinds and their component counts.
+OBSERVATION_KINDS: dict[str, int] = dict(_core.observation_kinds())
+
 Predict = Callable[[npt.NDArray[np.float32]], npt.NDArray[np.int64]]
 
 #: Skyhook laws compared (``mrd simulate`` controller name -> name in the tables); the best
@@ -100,17 +105,7 @@ PERTURBED = (
     ("car", "tire_stiffness_npm"),
 )
 #: Columns of the closed-loop log (docs/weights-format.md).
-LOG_COLUMNS = (
-    "run",
-    "time_s",
-    "body_acc_mps2",
-    "body_vel_mps",
-    "wheel_vel_mps",
-    "suspension_deflection_m",
-    "action",
-    "current_a",
-    "force_n",
-)
+LOG_COLUMNS = ("run", "time_s", *OBSERVATION_NAMES, "action", "current_a", "force_n")
 #: Signals of ``ClosedLoop.last_step()``, in its column order.
 STEP_SIGNALS = ("body_acc_mps2", "suspension_deflection_m", "dynamic_tire_load_n", "damper_force_n", "current_a")
 
@@ -136,11 +131,11 @@ def run_policy(
     car_scales: Sequence[Sequence[float]] | None = None,
     desc: str = "evaluating",
 ) -> PolicyRuns:
-    """Run the policy ``predict`` (scaled observations of shape ``(K, 4)`` to action indices
-    of shape ``(K,)``) on one closed loop per (road, seed) pair for ``duration_s`` after
-    ``[sim] warmup_s``. ``record`` lists the pairs whose time histories are kept;
-    ``car_scales`` (one ``[m_s, m_u, k_s, k_t]`` multiplier row per seed) perturbs the plant
-    of each seed's runs."""
+    """Run the policy ``predict`` (every scaled observable, shape ``(K, 6)`` in the order of
+    :data:`OBSERVATION_NAMES`, to action indices of shape ``(K,)``) on one closed loop per
+    (road, seed) pair for ``duration_s`` after ``[sim] warmup_s``. ``record`` lists the pairs
+    whose time histories are kept; ``car_scales`` (one ``[m_s, m_u, k_s, k_t]`` multiplier row
+    per seed) perturbs the plant of each seed's runs."""
     cfg = default_config() if config is None else config
     pairs = [(r, s) for r in roads for s in seeds]
     scales = None
@@ -158,7 +153,7 @@ def run_policy(
         raise ConfigError(f"duration_s: {duration_s} s is shorter than one control period")
     rec_idx = [pairs.index(p) for p in record if p in pairs]
     n_rec = len(rec_idx)
-    meas = np.empty((steps, n_rec, 4)) if n_rec else None
+    meas = np.empty((steps, n_rec, len(OBSERVATION_NAMES))) if n_rec else None
     acts = np.empty((steps, n_rec), dtype=np.int64) if n_rec else None
     sig = np.empty((steps, n_rec, len(STEP_SIGNALS))) if n_rec else None
     warm = loop.warmup_steps
@@ -181,7 +176,7 @@ def run_policy(
         t = (warm + np.arange(steps)) * period
         for i, p in enumerate(pairs[j] for j in rec_idx):
             h: dict[str, npt.NDArray[Any]] = {"t_s": t}
-            for c, name in enumerate(("body_acc_mps2", "body_vel_mps", "wheel_vel_mps", "deflection_m")):
+            for c, name in enumerate(OBSERVATION_NAMES):
                 h[f"obs_{name}"] = meas[:, i, c].copy()  # type: ignore[index]
             h["action"] = acts[:, i].copy()  # type: ignore[index]
             for c, name in enumerate(STEP_SIGNALS):
@@ -267,8 +262,11 @@ def torch_predictor(model_path: str | Path, n_levels: int | None = None) -> Pred
     except Exception as e:  # SB3 raises many types for a file that is not its zip
         raise ConfigError(f"{path}: not a stable-baselines3 PPO model ({e})") from e
     policy = model.policy
-    if tuple(model.observation_space.shape or ()) != (4,):
-        raise ConfigError(f"{path}: model observes {model.observation_space.shape}, the env gives (4,)")
+    shape = tuple(model.observation_space.shape or ())
+    if len(shape) != 1 or shape[0] not in OBSERVATION_KINDS.values():
+        known = ", ".join(f"{k} ({n})" for k, n in OBSERVATION_KINDS.items())
+        raise ConfigError(f"{path}: model observes shape {shape}; the env's observation kinds are {known}")
+    n_inputs = int(shape[0])
     n_actions = getattr(model.action_space, "n", None)
     if n_levels is not None and n_actions != n_levels:
         raise ConfigError(f"{path}: the model has {n_actions} actions, the config {n_levels} current levels")
@@ -276,7 +274,7 @@ def torch_predictor(model_path: str | Path, n_levels: int | None = None) -> Pred
 
     def predict(obs: npt.NDArray[np.float32]) -> npt.NDArray[np.int64]:
         with torch.no_grad():
-            x = torch.as_tensor(obs, dtype=torch.float32)
+            x = torch.as_tensor(obs[:, :n_inputs], dtype=torch.float32)
             features = policy.extract_features(x, policy.pi_features_extractor)
             assert isinstance(features, torch.Tensor)  # one shared (Flatten) extractor
             logits = policy.action_net(policy.mlp_extractor.forward_actor(features))
@@ -506,13 +504,7 @@ def write_log(path: str | Path, controller: str, histories: dict[tuple[str, int]
         f.write(",".join(LOG_COLUMNS) + "\n")
         for (road, seed), h in histories.items():
             run = f"{controller}/{road}/{seed}"
-            cols = [
-                h["t_s"],
-                h["obs_body_acc_mps2"],
-                h["obs_body_vel_mps"],
-                h["obs_wheel_vel_mps"],
-                h["obs_deflection_m"],
-            ]
+            cols = [h["t_s"], *(h[f"obs_{name}"] for name in OBSERVATION_NAMES)]
             for k in range(h["t_s"].size):
                 f.write(
                     f"{run},"

@@ -1,7 +1,7 @@
 """Deployment export of a trained actor (``mrd export``): ONNX, then the compact weights files.
 
 1. :func:`export_onnx` loads a stable-baselines3 PPO ``model.zip`` and writes ``actor.onnx``:
-   input ``obs_raw`` (float32, ``(N, 4)``, raw units ``[z̈_s m/s², ż_s m/s, ż_u m/s, z_s - z_u m]``),
+   input ``obs_raw`` (float32, ``(N, n)``, the first ``n`` observables of ``[env] observation`` in raw units),
    outputs ``logits`` (float32, ``(N, n_levels)``) and ``level`` (int64, ``(N,)``, the first index
    of the largest logit), dynamic batch axis, opset :data:`OPSET`. The graph scales the input as
    ``mrd_core::env::observe`` does: ``Cast`` to double, ``Div`` by the f64 observation scale,
@@ -43,7 +43,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mrd.config import Config, ConfigError, default_config, validate
-from mrd.env import OBSERVATION_SCALE
+from mrd.env import OBSERVATION_KINDS, OBSERVATION_NAMES, OBSERVATION_SCALE
 from mrd.io import atomic_save, atomic_write_text
 
 if TYPE_CHECKING:
@@ -74,11 +74,11 @@ WEIGHTS_FILES = {"f32": "weights.bin", "int8": "weights-int8.bin", "int16": "wei
 ONNX_FILE = "actor.onnx"
 CHECK_FILE = "export_check.json"
 
-#: Names of the raw observation components (the closed-loop log columns of docs/weights-format.md).
-OBSERVATION_NAMES = ("body_acc_mps2", "body_vel_mps", "wheel_vel_mps", "suspension_deflection_m")
-#: Sensor range in raw units (|z̈_s| ≤ 100 m/s², |ż_s| ≤ 10 m/s, |ż_u| ≤ 20 m/s, |z_s - z_u| ≤ 0.5 m):
-#: the default ``obs_limit`` of the weights file; a reading outside it takes the fallback level.
-DEFAULT_OBS_LIMIT = (100.0, 10.0, 20.0, 0.5)
+#: Sensor range in raw units, in the order of :data:`mrd.env.OBSERVATION_NAMES` (|z̈_s| ≤ 100 m/s²,
+#: |ż_s| ≤ 10 m/s, |ż_u| ≤ 20 m/s, |z_s - z_u| ≤ 0.5 m, previous current ≤ 10 A, |z̈_u| ≤ 1000 m/s²):
+#: the default ``obs_limit`` of the weights file (its first ``n_inputs`` values); a reading outside
+#: it takes the fallback level.
+DEFAULT_OBS_LIMIT = (100.0, 10.0, 20.0, 0.5, 10.0, 1000.0)
 #: Default fail-safe level: 0, the lowest current (0 A with the default table). An MR damper whose
 #: driver loses power goes to 0 A, its soft passive mode, so commanding it is always safe.
 DEFAULT_FALLBACK_LEVEL = 0
@@ -171,17 +171,23 @@ def actor_layers(model: Any, source: str) -> list[DenseLayer]:
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
-    n_obs = len(OBSERVATION_SCALE)
     policy = getattr(model, "policy", None)
     if not isinstance(policy, ActorCriticPolicy):
         raise ConfigError(f"{source}: expected a PPO actor-critic policy, got {type(policy).__name__}")
     obs_space = policy.observation_space
-    if not isinstance(obs_space, spaces.Box) or obs_space.shape != (n_obs,):
-        shape = getattr(obs_space, "shape", None)
+    shape = getattr(obs_space, "shape", None)
+    if (
+        not isinstance(obs_space, spaces.Box)
+        or shape is None
+        or len(shape) != 1
+        or shape[0] not in OBSERVATION_KINDS.values()
+    ):
+        kinds = ", ".join(f"{k} ({n})" for k, n in OBSERVATION_KINDS.items())
         raise ConfigError(
-            f"{source}: observation space {obs_space} has shape {shape}; the exported actor takes the "
-            f"{n_obs} components {', '.join(OBSERVATION_NAMES)}"
+            f"{source}: observation space {obs_space} has shape {shape}; the exported actor takes the first n of "
+            f"{', '.join(OBSERVATION_NAMES)} for an observation kind ({kinds})"
         )
+    n_obs = int(shape[0])
     if not isinstance(policy.action_space, spaces.Discrete):
         raise ConfigError(f"{source}: action space {policy.action_space} is not Discrete (one action per level)")
     extractor = policy.pi_features_extractor
@@ -309,12 +315,17 @@ def _check_levels(levels: Sequence[float], where: str) -> tuple[float, ...]:
 
 
 def check_states(
-    predict: Any, cfg: Config, seed: int = 0, roads: str = CHECK_ROADS, seeds: Sequence[int] = CHECK_SEEDS
+    predict: Any,
+    cfg: Config,
+    seed: int = 0,
+    roads: str = CHECK_ROADS,
+    seeds: Sequence[int] = CHECK_SEEDS,
+    n_inputs: int = 4,
 ) -> tuple[F32, dict[str, tuple[int, int]]]:
-    """Raw float32 observations ``(N, 4)`` to compare the runtimes on, and where each block of
-    rows came from (``{name: (start, stop)}``):
+    """Raw float32 observations ``(N, n_inputs)`` (the first ``n_inputs`` observables) to compare
+    the runtimes on, and where each block of rows came from (``{name: (start, stop)}``):
 
-    * ``closed_loop_policy``: the policy ``predict`` (scaled obs → levels) in closed loop on the
+    * ``closed_loop_policy``: the policy ``predict`` (scaled obs ``(K, n_inputs)`` → levels) in closed loop on the
       roads ``roads`` x ``seeds`` (:data:`CHECK_POLICY_STEPS` steps after ``[sim] warmup_s`` each);
     * ``closed_loop_random``: the same roads under uniformly random levels (:data:`CHECK_RANDOM_STEPS`);
     * ``uniform``: :data:`CHECK_UNIFORM` draws uniform in ±:data:`UNIFORM_BOX` of the scaled observation.
@@ -325,7 +336,7 @@ def check_states(
 
     rng = np.random.default_rng(seed)
     n_levels = len(cfg["env"]["current_levels_a"])
-    scale = np.asarray(OBSERVATION_SCALE, dtype=np.float64)
+    scale = np.asarray(OBSERVATION_SCALE[:n_inputs], dtype=np.float64)
     pairs = [(r, s) for r in roads for s in seeds]
     blocks: list[F32] = []
     sources: dict[str, tuple[int, int]] = {}
@@ -337,7 +348,7 @@ def check_states(
             raise ConfigError(str(e)) from e
         rows = []
         for k in range(loop.warmup_steps + steps):
-            obs = loop.observations()
+            obs = loop.observations()[:, :n_inputs]
             if k >= loop.warmup_steps:
                 rows.append(obs.copy())
             if name == "closed_loop_policy":
@@ -465,7 +476,8 @@ def _export_onnx(
             f"{path}: the actor has {layers[-1].weight.shape[0]} actions but [env] current_levels_a "
             f"{list(levels)} has {len(levels)} levels"
         )
-    scale = [float(v) for v in OBSERVATION_SCALE]
+    n_inputs = int(layers[0].weight.shape[1])
+    scale = [float(v) for v in OBSERVATION_SCALE[:n_inputs]]
     with _torch_threads(1):
         actor = actor_module(layers, scale)
         proto = _to_onnx(actor, len(scale))
@@ -474,12 +486,12 @@ def _export_onnx(
             META_OBS_SCALE: json.dumps(scale),
             META_LEVELS: json.dumps(list(levels)),
             META_CONTROL_PERIOD: repr(period),
-            META_OBS_NAMES: json.dumps(list(OBSERVATION_NAMES)),
+            META_OBS_NAMES: json.dumps(list(OBSERVATION_NAMES[:n_inputs])),
             META_SOURCE_SHA256: hashlib.sha256(path.read_bytes()).hexdigest(),
         }
         onnx.helper.set_model_props(proto, meta)
         proto.doc_string = (
-            "Actor of an mrd PPO policy: obs_raw [z_s'' m/s^2, z_s' m/s, z_u' m/s, z_s - z_u m] -> logits over "
+            f"Actor of an mrd PPO policy: obs_raw [{', '.join(OBSERVATION_NAMES[:n_inputs])}] -> logits over "
             "the current levels (metadata mrd.levels_a, A) and level = argmax (first index of the largest), "
             "one decision per control period (metadata mrd.control_period_s, s)."
         )
@@ -496,7 +508,7 @@ def _export_onnx(
                 logits = net(torch.from_numpy(np.ascontiguousarray(obs_scaled, dtype=np.float32)))
             return torch.argmax(logits, dim=1).numpy()
 
-        states, sources = check_states(predict, cfg, seed=seed)
+        states, sources = check_states(predict, cfg, seed=seed, n_inputs=n_inputs)
         with torch.no_grad():
             t_logits, t_level = actor(torch.from_numpy(states))
             # The wrapper must decide as SB3 itself does on the same scaled observations.
@@ -518,7 +530,7 @@ def _export_onnx(
         "file": ONNX_FILE,
         "bytes": len(model_bytes),
         "opset": OPSET,
-        "input": "obs_raw float32 (N, 4), raw units: " + ", ".join(OBSERVATION_NAMES),
+        "input": f"obs_raw float32 (N, {n_inputs}), raw units: " + ", ".join(OBSERVATION_NAMES[:n_inputs]),
         "outputs": "logits float32 (N, n_levels); level int64 (N,)",
         "obs_scale": scale,
         "levels_a": list(levels),
@@ -975,7 +987,7 @@ def records_logits(records: Sequence[LayerRecord], x: F32) -> F32:
 
 
 def _obs_limit(obs_limit: Sequence[float] | None, n_inputs: int, where: str) -> tuple[float, ...]:
-    limit = tuple(float(v) for v in (DEFAULT_OBS_LIMIT if obs_limit is None else obs_limit))
+    limit = tuple(float(v) for v in (DEFAULT_OBS_LIMIT[:n_inputs] if obs_limit is None else obs_limit))
     if len(limit) != n_inputs:
         raise ConfigError(f"{where}: obs_limit has {len(limit)} values but the actor takes {n_inputs} inputs")
     if not all(math.isfinite(v) and v > 0 for v in limit):

@@ -53,7 +53,9 @@ class RustVecEnv(VecEnv):
         self._batch_seed: int | None = _seed_value(seed)
         self._actions: npt.NDArray[np.int64] | None = None
         self._elapsed_s = 0.0
-        super().__init__(num_envs, observation_space(), spaces.Discrete(len(self.current_levels_a)))
+        super().__init__(
+            num_envs, observation_space(self.batch.observations.shape[1]), spaces.Discrete(len(self.current_levels_a))
+        )
 
     # -- VecEnv API ----------------------------------------------------------------------
     def reset(self) -> npt.NDArray[np.float32]:

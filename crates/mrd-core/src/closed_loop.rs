@@ -9,7 +9,7 @@
 
 use crate::control::{ConstantCurrent, Measurement};
 use crate::damper::{Damper, MrDamper, MrDamperParams};
-use crate::env::{observe, CurrentLevels, OBSERVATION_SIZE};
+use crate::env::{observables, observe, CurrentLevels, MAX_OBSERVATION_SIZE};
 use crate::error::ParamError;
 use crate::integrate::IntegratorParams;
 use crate::metrics::RideMetrics;
@@ -76,6 +76,8 @@ pub struct ClosedLoopRun {
     steps_taken: u64,
     /// The measurement of the current state (what the next step starts from).
     measurement: Measurement,
+    /// Current commanded over the last period, A (0 before the first step).
+    previous_current_a: f64,
 }
 
 impl ClosedLoopRun {
@@ -93,7 +95,14 @@ impl ClosedLoopRun {
         let sim =
             Simulation::new(car, integrator, damper, ConstantCurrent { current_a: 0.0 }, IsoRoad::seeded(road, seed));
         let measurement = sim.measurement();
-        Self { sim, metrics: RideMetrics::default(), warmup_steps, steps_taken: 0, measurement }
+        Self {
+            sim,
+            metrics: RideMetrics::default(),
+            warmup_steps,
+            steps_taken: 0,
+            measurement,
+            previous_current_a: 0.0,
+        }
     }
 
     /// A run with every default of the core (`QuarterCarParams::default()`,
@@ -112,9 +121,20 @@ impl ClosedLoopRun {
         self.measurement
     }
 
-    /// The scaled observation now ([`observe`] of [`Self::measurement`]).
-    pub fn observation(&self) -> [f32; OBSERVATION_SIZE] {
-        observe(&self.measurement)
+    /// The current commanded over the last period (after clipping), A; 0 before the first step.
+    pub fn previous_current_a(&self) -> f64 {
+        self.previous_current_a
+    }
+
+    /// Every raw observable now ([`observables`] of [`Self::measurement`] and
+    /// [`Self::previous_current_a`]); an observation kind uses a prefix.
+    pub fn observables(&self) -> [f64; MAX_OBSERVATION_SIZE] {
+        observables(&self.measurement, self.previous_current_a)
+    }
+
+    /// Every scaled observable now ([`observe`]); an observation kind uses a prefix.
+    pub fn observation(&self) -> [f32; MAX_OBSERVATION_SIZE] {
+        observe(&self.measurement, self.previous_current_a)
     }
 
     /// One control period at `current_a` (NaN → 0 A, otherwise clipped to the damper's range).
@@ -130,6 +150,7 @@ impl ClosedLoopRun {
         }
         self.steps_taken += 1;
         self.measurement = self.sim.measurement();
+        self.previous_current_a = r.commanded_current_a;
         Ok(r)
     }
 

@@ -27,6 +27,9 @@ pub struct Measurement {
     pub wheel_vel_mps: f64,
     /// Suspension deflection z_s − z_u, m.
     pub deflection_m: f64,
+    /// Wheel (unsprung-mass) acceleration z̈_u, m/s²: a hub accelerometer. With the body
+    /// accelerometer it gives the dynamic tire load, `−(m_s z̈_s + m_u z̈_u)`.
+    pub wheel_acc_mps2: f64,
 }
 
 impl Measurement {
@@ -464,7 +467,7 @@ mod tests {
     fn sh_add_switches_between_its_rules() {
         let mut c = MixedSkyhookAdd { crossover_radps: 10.0, max_current_a: 3.0 };
         let m =
-            |acc, vs, vu| Measurement { body_acc_mps2: acc, body_vel_mps: vs, wheel_vel_mps: vu, deflection_m: 0.0 };
+            |acc, vs, vu| Measurement { body_acc_mps2: acc, body_vel_mps: vs, wheel_vel_mps: vu, ..Default::default() };
         // Low frequency (|acc| ≤ α|vel|): Skyhook rule, ż_s v > 0 → on, regardless of acc.
         assert_eq!(c.current_a(&m(-0.5, 0.1, -0.1)), 3.0);
         assert_eq!(c.current_a(&m(0.5, 0.1, 0.2)), 0.0);
@@ -533,7 +536,7 @@ mod tests {
             }
         }
         // Output-only call: tire deflection taken as 0, same as a full state with x3 = 0.
-        let m = Measurement { deflection_m: 0.01, body_vel_mps: 0.2, wheel_vel_mps: -0.1, body_acc_mps2: 0.0 };
+        let m = Measurement { deflection_m: 0.01, body_vel_mps: 0.2, wheel_vel_mps: -0.1, ..Default::default() };
         let a = c.current_a(&m);
         let b = c.current_full_state_a(&m, &plant([0.01, 0.2, 0.0, -0.1]));
         assert!((a - b).abs() < 1e-9);

@@ -15,13 +15,29 @@ use crate::rng::Xoshiro256PlusPlus;
 use crate::road::{IsoRoad, IsoRoadParams, RoadClass};
 use crate::simulation::Simulation;
 
-/// Number of observation components.
+/// Most observation components any [`ObservationKind`] has.
+pub const MAX_OBSERVATION_SIZE: usize = 6;
+
+/// Components of the paper's observation ([`ObservationKind::Paper`]).
 pub const OBSERVATION_SIZE: usize = 4;
 
-/// Divisors that scale the raw observation `[z̈_s (m/s²), ż_s (m/s), ż_u (m/s), z_s − z_u (m)]`
-/// to order one on B–D roads. The exported controller applies the same constants; this is
-/// their only definition.
-pub const OBSERVATION_SCALE: [f64; OBSERVATION_SIZE] = [5.0, 0.25, 1.0, 0.025];
+/// The signals an observation is made of, in the order of every observation vector (raw
+/// units in the names): an [`ObservationKind`] of `n` components takes the first `n`.
+/// `previous_current_a` is the current the controller commanded over the period that just
+/// ended (0 A after the warm-up); `wheel_acc_mps2` is a hub accelerometer's z̈_u.
+pub const OBSERVATION_NAMES: [&str; MAX_OBSERVATION_SIZE] = [
+    "body_acc_mps2",
+    "body_vel_mps",
+    "wheel_vel_mps",
+    "suspension_deflection_m",
+    "previous_current_a",
+    "wheel_acc_mps2",
+];
+
+/// Divisors that scale the raw observation (in the order of [`OBSERVATION_NAMES`]) to order
+/// one on B–D roads. The exported controller applies the same constants; this is their only
+/// definition.
+pub const OBSERVATION_SCALE: [f64; MAX_OBSERVATION_SIZE] = [5.0, 0.25, 1.0, 0.025, 3.0, 20.0];
 
 /// Bound of every scaled observation component; a state beyond it is reported as diverged,
 /// so observations always lie in `[-OBSERVATION_LIMIT, OBSERVATION_LIMIT]`.
@@ -35,10 +51,70 @@ pub const REWARD_TERMS: usize = 4;
 
 use crate::simulation::DIVERGENCE_LIMIT;
 
-/// The scaled observation of a measurement.
+/// What the agent observes (`[env] observation`): a prefix of [`OBSERVATION_NAMES`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum ObservationKind {
+    /// The paper's four measurements `[z̈_s, ż_s, ż_u, z_s − z_u]`.
+    #[default]
+    Paper,
+    /// The paper's four and the previous commanded current.
+    PaperCurrent,
+    /// The paper's four, the previous commanded current and the wheel acceleration z̈_u.
+    PaperCurrentWheelAcc,
+}
+
+impl ObservationKind {
+    /// Every kind, shortest first.
+    pub const ALL: [ObservationKind; 3] =
+        [ObservationKind::Paper, ObservationKind::PaperCurrent, ObservationKind::PaperCurrentWheelAcc];
+
+    /// Number of components.
+    pub const fn len(self) -> usize {
+        match self {
+            ObservationKind::Paper => 4,
+            ObservationKind::PaperCurrent => 5,
+            ObservationKind::PaperCurrentWheelAcc => 6,
+        }
+    }
+
+    /// Never true.
+    pub const fn is_empty(self) -> bool {
+        false
+    }
+
+    /// The config name (`[env] observation`).
+    pub const fn name(self) -> &'static str {
+        match self {
+            ObservationKind::Paper => "paper",
+            ObservationKind::PaperCurrent => "paper+current",
+            ObservationKind::PaperCurrentWheelAcc => "paper+current+wheel_acc",
+        }
+    }
+
+    /// The kind called `name`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
+
+    /// The kind with `n` components (how a weights file's input count names its observation).
+    pub fn from_len(n: usize) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.len() == n)
+    }
+}
+
+/// The raw observables of a measurement and the previous commanded current, in the order
+/// of [`OBSERVATION_NAMES`].
 #[inline]
-pub fn observe(m: &Measurement) -> [f32; OBSERVATION_SIZE] {
-    let raw = [m.body_acc_mps2, m.body_vel_mps, m.wheel_vel_mps, m.deflection_m];
+pub fn observables(m: &Measurement, previous_current_a: f64) -> [f64; MAX_OBSERVATION_SIZE] {
+    [m.body_acc_mps2, m.body_vel_mps, m.wheel_vel_mps, m.deflection_m, previous_current_a, m.wheel_acc_mps2]
+}
+
+/// The scaled observation of a measurement and the previous commanded current: every
+/// observable, of which an [`ObservationKind`] uses the first [`ObservationKind::len`].
+#[inline]
+pub fn observe(m: &Measurement, previous_current_a: f64) -> [f32; MAX_OBSERVATION_SIZE] {
+    let raw = observables(m, previous_current_a);
     core::array::from_fn(|i| (raw[i] / OBSERVATION_SCALE[i]) as f32)
 }
 
@@ -235,6 +311,8 @@ pub struct EnvParams {
     pub randomization: f64,
     /// Action table.
     pub levels: CurrentLevels,
+    /// What the agent observes.
+    pub observation: ObservationKind,
     /// Reward.
     pub reward: RewardParams,
 }
@@ -253,6 +331,7 @@ impl EnvParams {
             warmup_steps: 500,
             randomization: 0.0,
             levels: CurrentLevels::evenly_spaced(damper.max_current_a, 6)?,
+            observation: ObservationKind::default(),
             reward: RewardParams::default(),
         })
     }
@@ -359,8 +438,9 @@ pub struct EpisodeSummary {
 /// What one step produced.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepOutcome {
-    /// Observation after the step.
-    pub observation: [f32; OBSERVATION_SIZE],
+    /// Observation after the step (every observable; the env's kind uses the first
+    /// [`ObservationKind::len`]).
+    pub observation: [f32; MAX_OBSERVATION_SIZE],
     /// Reward (equal to [`reward_from_terms`] of `terms`).
     pub reward: f64,
     /// The reward terms.
@@ -389,10 +469,12 @@ pub struct QuarterCarEnv {
     episode_return: f64,
     term_sums: [f64; REWARD_TERMS],
     metrics: RideMetrics,
-    observation: [f32; OBSERVATION_SIZE],
+    observation: [f32; MAX_OBSERVATION_SIZE],
     /// The measurement behind `observation`: the next step starts from it, so it is not
     /// recomputed there.
     measurement: Measurement,
+    /// Current commanded over the last period, A (0 after the warm-up).
+    previous_current_a: f64,
 }
 
 impl QuarterCarEnv {
@@ -414,8 +496,9 @@ impl QuarterCarEnv {
             episode_return: 0.0,
             term_sums: [0.0; REWARD_TERMS],
             metrics: RideMetrics::default(),
-            observation: [0.0; OBSERVATION_SIZE],
+            observation: [0.0; MAX_OBSERVATION_SIZE],
             measurement: Measurement::default(),
+            previous_current_a: 0.0,
         };
         env.reset(None).map_err(EnvBuildError::Diverged)?;
         Ok(env)
@@ -427,7 +510,7 @@ impl QuarterCarEnv {
         let z = crate::damper::Damper::internal_state(self.sim.damper());
         self.sim.state().is_bounded(DIVERGENCE_LIMIT)
             && z.is_finite()
-            && self.observation.iter().all(|o| !o.is_nan() && libm::fabsf(*o) <= OBSERVATION_LIMIT)
+            && self.observation().iter().all(|o| !o.is_nan() && libm::fabsf(*o) <= OBSERVATION_LIMIT)
     }
 
     fn diverged_if_unbounded(&self) -> Result<(), EnvError> {
@@ -445,7 +528,7 @@ impl QuarterCarEnv {
 
     /// Starts a new episode (reseeding the stream first when `seed` is given) and returns its
     /// first observation, or the divergence of its warm-up.
-    pub fn reset(&mut self, seed: Option<u64>) -> Result<[f32; OBSERVATION_SIZE], EnvError> {
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<[f32; MAX_OBSERVATION_SIZE], EnvError> {
         if let Some(s) = seed {
             self.rng = Xoshiro256PlusPlus::new(s, self.index);
         }
@@ -483,7 +566,8 @@ impl QuarterCarEnv {
         self.term_sums = [0.0; REWARD_TERMS];
         self.metrics = RideMetrics::default();
         self.measurement = self.sim.measurement();
-        self.observation = observe(&self.measurement);
+        self.previous_current_a = 0.0;
+        self.observation = observe(&self.measurement, self.previous_current_a);
         self.diverged_if_unbounded()?;
         Ok(self.observation)
     }
@@ -503,7 +587,8 @@ impl QuarterCarEnv {
         }
         self.metrics.push(&rec.outputs, rec.damper_force_n, rec.effective_current_a);
         self.measurement = self.sim.measurement();
-        self.observation = observe(&self.measurement);
+        self.previous_current_a = current;
+        self.observation = observe(&self.measurement, current);
         self.diverged_if_unbounded()?;
         Ok(StepOutcome {
             observation: self.observation,
@@ -531,9 +616,9 @@ impl QuarterCarEnv {
         &self.setup
     }
 
-    /// The latest observation.
-    pub fn observation(&self) -> [f32; OBSERVATION_SIZE] {
-        self.observation
+    /// The latest observation (the env's [`ObservationKind::len`] components).
+    pub fn observation(&self) -> &[f32] {
+        &self.observation[..self.params.observation.len()]
     }
 
     /// The parameters.
@@ -548,7 +633,8 @@ impl QuarterCarEnv {
 }
 
 /// Output slices of a batch step, one row per env (`observations` and `final_observations`
-/// hold `OBSERVATION_SIZE` values per env, `terms` `REWARD_TERMS`).
+/// hold the envs' [`ObservationKind::len`] values per env, the same for every env of a
+/// batch; `terms` `REWARD_TERMS`).
 pub struct BatchOutput<'a> {
     /// Observations after the step (the next episode's first one where an episode ended).
     pub observations: &'a mut [f32],
@@ -571,7 +657,7 @@ pub struct BatchOutput<'a> {
 /// Steps every env with its action and resets those whose episode ended in the same call
 /// (Gymnasium's "same-step" autoreset). Stops at the first diverged env.
 pub fn step_batch(envs: &mut [QuarterCarEnv], actions: &[usize], out: BatchOutput<'_>) -> Result<(), EnvError> {
-    const O: usize = OBSERVATION_SIZE;
+    let o = envs.first().map_or(OBSERVATION_SIZE, |e| e.params.observation.len());
     for (i, (env, &action)) in envs.iter_mut().zip(actions).enumerate() {
         let r = env.step(action)?;
         out.rewards[i] = r.reward;
@@ -580,14 +666,14 @@ pub fn step_batch(envs: &mut [QuarterCarEnv], actions: &[usize], out: BatchOutpu
         out.truncated[i] = r.truncated;
         out.currents_a[i] = r.current_a;
         let obs = if r.terminated || r.truncated {
-            out.final_observations[i * O..(i + 1) * O].copy_from_slice(&r.observation);
+            out.final_observations[i * o..(i + 1) * o].copy_from_slice(&r.observation[..o]);
             out.summaries[i] = Some(env.summary());
             env.reset(None)?
         } else {
             out.summaries[i] = None;
             r.observation
         };
-        out.observations[i * O..(i + 1) * O].copy_from_slice(&obs);
+        out.observations[i * o..(i + 1) * o].copy_from_slice(&obs[..o]);
     }
     Ok(())
 }

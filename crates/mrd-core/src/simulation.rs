@@ -63,11 +63,13 @@ impl<D: Damper, C: Controller, R: RoadProfile> Simulation<D, C, R> {
     pub fn measurement(&self) -> Measurement {
         let force = self.damper.force_n(self.state.deflection_rate_mps());
         let out = self.car.outputs(&self.state, force, self.road_now_m);
+        let rate = self.car.derivative(&self.state, force, self.road_now_m);
         Measurement {
             body_acc_mps2: out.body_acc_mps2,
             body_vel_mps: self.state.body_vel_mps,
             wheel_vel_mps: self.state.wheel_vel_mps,
             deflection_m: out.suspension_deflection_m,
+            wheel_acc_mps2: rate.wheel_vel_mps,
         }
     }
 

@@ -42,7 +42,7 @@ fn env_reproduces_golden_trajectory() {
         assert_eq!(action, (k * 5 + 3) % 7, "action sequence of row {k}");
         let f = |i: usize| -> f64 { cells[i].parse().unwrap() };
         let r = env.step(action).unwrap();
-        for (j, o) in r.observation.iter().enumerate() {
+        for (j, o) in r.observation.iter().take(4).enumerate() {
             assert_eq!((*o as f64).to_bits(), f(2 + j).to_bits(), "row {k} obs{j}");
         }
         assert_eq!(r.reward.to_bits(), f(6).to_bits(), "row {k} reward");

@@ -6,7 +6,7 @@ use crate::config::{parse, parse_env, road_class};
 use crate::errors::{param_error, value_error};
 use mrd_core::closed_loop::{periods_in, ClosedLoopError, ClosedLoopRun};
 use mrd_core::damper::MrDamper;
-use mrd_core::env::{CurrentLevels, OBSERVATION_SIZE};
+use mrd_core::env::{CurrentLevels, MAX_OBSERVATION_SIZE};
 use mrd_core::road::IsoRoadParams;
 use numpy::{PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::PyRuntimeError;
@@ -72,27 +72,27 @@ impl ClosedLoop {
         Ok(Self { last: vec![[0.0; STEP_SIGNALS]; runs.len()], runs, levels: env.levels, warmup_steps })
     }
 
-    /// `(K, 4)` float32 scaled observations of every run now.
+    /// `(K, 6)` float32 scaled observables of every run now, in the order of
+    /// `observation_names()`: a policy observing `n` of them takes the first `n` columns.
     fn observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let out = PyArray2::<f32>::zeros(py, [self.runs.len(), OBSERVATION_SIZE], false);
+        let out = PyArray2::<f32>::zeros(py, [self.runs.len(), MAX_OBSERVATION_SIZE], false);
         {
             let mut w = out.readwrite();
-            for (row, run) in w.as_slice_mut()?.chunks_exact_mut(OBSERVATION_SIZE).zip(&self.runs) {
+            for (row, run) in w.as_slice_mut()?.chunks_exact_mut(MAX_OBSERVATION_SIZE).zip(&self.runs) {
                 row.copy_from_slice(&run.observation());
             }
         }
         Ok(out)
     }
 
-    /// `(K, 4)` float64 raw measurements of every run now: `[z̈_s m/s², ż_s m/s, ż_u m/s,
-    /// z_s − z_u m]` (what `observations()` scales).
+    /// `(K, 6)` float64 raw observables of every run now (what `observations()` scales), in
+    /// the order and units of `observation_names()`.
     fn measurements<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let out = PyArray2::<f64>::zeros(py, [self.runs.len(), OBSERVATION_SIZE], false);
+        let out = PyArray2::<f64>::zeros(py, [self.runs.len(), MAX_OBSERVATION_SIZE], false);
         {
             let mut w = out.readwrite();
-            for (row, run) in w.as_slice_mut()?.chunks_exact_mut(OBSERVATION_SIZE).zip(&self.runs) {
-                let m = run.measurement();
-                row.copy_from_slice(&[m.body_acc_mps2, m.body_vel_mps, m.wheel_vel_mps, m.deflection_m]);
+            for (row, run) in w.as_slice_mut()?.chunks_exact_mut(MAX_OBSERVATION_SIZE).zip(&self.runs) {
+                row.copy_from_slice(&run.observables());
             }
         }
         Ok(out)

@@ -5,7 +5,7 @@ use crate::errors::{param_error, value_error};
 use mrd_core::closed_loop::DEFAULT_WARMUP_S;
 use mrd_core::control::{BaselineGains, ClippedLqr, HookGains};
 use mrd_core::damper::MrDamperParams;
-use mrd_core::env::{CurrentLevels, EnvParams, RewardParams, RoadClassSet};
+use mrd_core::env::{CurrentLevels, EnvParams, ObservationKind, RewardParams, RoadClassSet};
 use mrd_core::integrate::{IntegratorParams, Scheme};
 use mrd_core::lqr::LqrWeights;
 use mrd_core::preview::PreviewParams;
@@ -80,6 +80,14 @@ fn string(sec: &Bound<'_, PyDict>, name: &str, key: &str) -> PyResult<String> {
         return Err(value_error(format!("[{name}] {key}: expected a string, got {}", item.get_type().name()?)));
     }
     item.extract::<String>()
+}
+
+/// The observation kind called `name` (`[env] observation`).
+fn observation_kind(name: &str) -> PyResult<ObservationKind> {
+    ObservationKind::from_name(name).ok_or_else(|| {
+        let names: Vec<&str> = ObservationKind::ALL.iter().map(|k| k.name()).collect();
+        value_error(format!("[env] observation: unknown kind {name:?} (use one of {})", names.join(", ")))
+    })
 }
 
 /// The road class named by `letter` (one of A–H).
@@ -275,6 +283,7 @@ pub fn parse_env(config: &Bound<'_, PyDict>) -> PyResult<EnvParams> {
         warmup_steps,
         randomization: number(&e, "env", "randomization")?,
         levels,
+        observation: observation_kind(&string(&e, "env", "observation")?)?,
         reward,
     };
     // Car, damper, road and reward were validated above; what is left belongs to [env].
@@ -360,6 +369,7 @@ pub fn default_config(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     s.set_item("road_classes", classes)?;
     s.set_item("randomization", env.randomization)?;
     s.set_item("current_levels_a", env.levels.levels().to_vec())?;
+    s.set_item("observation", env.observation.name())?;
     out.set_item("env", s)?;
 
     let r = env.reward;

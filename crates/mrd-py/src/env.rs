@@ -4,8 +4,8 @@
 use crate::config::parse_env;
 use crate::errors::{param_error, value_error};
 use mrd_core::env::{
-    step_batch, BatchOutput, EnvBuildError, EnvError, EnvParams, EpisodeSetup, EpisodeSummary, QuarterCarEnv,
-    OBSERVATION_LIMIT, OBSERVATION_SCALE, OBSERVATION_SIZE, REWARD_TERMS,
+    step_batch, BatchOutput, EnvBuildError, EnvError, EnvParams, EpisodeSetup, EpisodeSummary, ObservationKind,
+    QuarterCarEnv, OBSERVATION_LIMIT, OBSERVATION_NAMES, OBSERVATION_SCALE, OBSERVATION_SIZE, REWARD_TERMS,
 };
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::PyRuntimeError;
@@ -18,7 +18,7 @@ use pyo3::types::{PyBytes, PyDict};
 const MIN_ENVS_FOR_THREADS: usize = 128;
 
 /// Version of the byte layout `EnvBatch.get_state` writes; bumped whenever a state type changes.
-const STATE_FORMAT_VERSION: u32 = 1;
+const STATE_FORMAT_VERSION: u32 = 2;
 /// Largest state blob `set_state` accepts (a 4 096-env batch needs about 3 MB).
 const STATE_LIMIT_BYTES: u64 = 64 << 20;
 
@@ -131,7 +131,8 @@ impl Env {
     /// Starts an episode; returns its first observation.
     #[pyo3(signature = (seed = None))]
     fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyArray1<f32>>> {
-        Ok(PyArray1::from_slice(py, &self.env.reset(seed).map_err(diverged)?))
+        let o = self.env.params().observation.len();
+        Ok(PyArray1::from_slice(py, &self.env.reset(seed).map_err(diverged)?[..o]))
     }
 
     /// `(observation, reward, terminated, truncated, terms, current_a)`.
@@ -147,7 +148,7 @@ impl Env {
         }
         let r = self.env.step(action as usize).map_err(diverged)?;
         Ok((
-            PyArray1::from_slice(py, &r.observation),
+            PyArray1::from_slice(py, self.env.observation()),
             r.reward,
             r.terminated,
             r.truncated,
@@ -165,6 +166,12 @@ impl Env {
     #[getter]
     fn current_levels_a(&self) -> Vec<f64> {
         self.env.params().levels.levels().to_vec()
+    }
+
+    /// The latest observation (`[env] observation` components).
+    #[getter]
+    fn observation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, self.env.observation())
     }
 
     /// Control periods per episode.
@@ -244,12 +251,13 @@ impl EnvBatch {
         } else {
             None
         };
-        let obs = PyArray2::<f32>::zeros(py, [num_envs, OBSERVATION_SIZE], false);
+        let o = params.observation.len();
+        let obs = PyArray2::<f32>::zeros(py, [num_envs, o], false);
         {
             let mut w = obs.readwrite();
             let s = w.as_slice_mut()?;
-            for (row, env) in s.chunks_exact_mut(OBSERVATION_SIZE).zip(&envs) {
-                row.copy_from_slice(&env.observation());
+            for (row, env) in s.chunks_exact_mut(o).zip(&envs) {
+                row.copy_from_slice(env.observation());
             }
         }
         Ok(Self {
@@ -265,7 +273,7 @@ impl EnvBatch {
             terminated: PyArray1::from_vec(py, vec![false; num_envs]).unbind(),
             truncated: PyArray1::from_vec(py, vec![false; num_envs]).unbind(),
             currents_a: PyArray1::zeros(py, num_envs, false).unbind(),
-            final_observations: PyArray2::zeros(py, [num_envs, OBSERVATION_SIZE], false).unbind(),
+            final_observations: PyArray2::zeros(py, [num_envs, o], false).unbind(),
         })
     }
 
@@ -276,9 +284,10 @@ impl EnvBatch {
         let mut w = obs.readwrite();
         let s = w.as_slice_mut()?;
         let envs = &mut self.envs;
+        let o = self.params.observation.len();
         py.detach(|| {
-            for (row, env) in s.chunks_exact_mut(OBSERVATION_SIZE).zip(envs.iter_mut()) {
-                row.copy_from_slice(&env.reset(seed)?);
+            for (row, env) in s.chunks_exact_mut(o).zip(envs.iter_mut()) {
+                row.copy_from_slice(&env.reset(seed)?[..o]);
             }
             Ok(())
         })
@@ -325,8 +334,8 @@ impl EnvBatch {
         self.envs = envs;
         let obs = self.observations.bind(py);
         let mut w = obs.readwrite();
-        for (row, env) in w.as_slice_mut()?.chunks_exact_mut(OBSERVATION_SIZE).zip(&self.envs) {
-            row.copy_from_slice(&env.observation());
+        for (row, env) in w.as_slice_mut()?.chunks_exact_mut(self.params.observation.len()).zip(&self.envs) {
+            row.copy_from_slice(env.observation());
         }
         self.summaries.iter_mut().for_each(|x| *x = None);
         Ok(())
@@ -464,7 +473,7 @@ fn step_parallel(
     actions: &[usize],
     out: BatchOutput<'_>,
 ) -> Result<(), EnvError> {
-    const O: usize = OBSERVATION_SIZE;
+    let o_len = envs.first().map_or(OBSERVATION_SIZE, |e| e.params().observation.len());
     const T: usize = REWARD_TERMS;
     let chunk = envs.len().div_ceil(threads);
     let mut results: Vec<Result<(), EnvError>> = Vec::with_capacity(threads);
@@ -473,13 +482,13 @@ fn step_parallel(
         let parts = envs
             .chunks_mut(chunk)
             .zip(actions.chunks(chunk))
-            .zip(out.observations.chunks_mut(chunk * O))
+            .zip(out.observations.chunks_mut(chunk * o_len))
             .zip(out.rewards.chunks_mut(chunk))
             .zip(out.terms.chunks_mut(chunk * T))
             .zip(out.terminated.chunks_mut(chunk))
             .zip(out.truncated.chunks_mut(chunk))
             .zip(out.currents_a.chunks_mut(chunk))
-            .zip(out.final_observations.chunks_mut(chunk * O))
+            .zip(out.final_observations.chunks_mut(chunk * o_len))
             .zip(out.summaries.chunks_mut(chunk))
             .zip(results.iter_mut());
         for ((((((((((e, a), o), r), t), te), tr), c), f), s), res) in parts {
@@ -508,10 +517,23 @@ pub fn substeps_for_period(control_period_s: f64) -> u32 {
     mrd_core::integrate::substeps_for_period(control_period_s)
 }
 
-/// Observation divisors `[z̈_s, ż_s, ż_u, z_s − z_u]` (the only definition is in `mrd-core`).
+/// Observation divisors in the order of `observation_names()` (the only definition is in
+/// `mrd-core`).
 #[pyfunction]
 pub fn observation_scale() -> Vec<f64> {
     OBSERVATION_SCALE.to_vec()
+}
+
+/// Names (with raw units) of every observable, in the order of every observation vector.
+#[pyfunction]
+pub fn observation_names() -> Vec<&'static str> {
+    OBSERVATION_NAMES.to_vec()
+}
+
+/// `(name, components)` of every `[env] observation` kind, shortest first.
+#[pyfunction]
+pub fn observation_kinds() -> Vec<(&'static str, usize)> {
+    ObservationKind::ALL.iter().map(|k| (k.name(), k.len())).collect()
 }
 
 /// Bound of every observation component (a larger state is reported as diverged).

@@ -33,6 +33,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<env::Env>()?;
     m.add_class::<env::EnvBatch>()?;
     m.add_function(wrap_pyfunction!(env::observation_scale, m)?)?;
+    m.add_function(wrap_pyfunction!(env::observation_names, m)?)?;
+    m.add_function(wrap_pyfunction!(env::observation_kinds, m)?)?;
     m.add_function(wrap_pyfunction!(env::substeps_for_period, m)?)?;
     m.add_function(wrap_pyfunction!(env::observation_limit, m)?)?;
     m.add_function(wrap_pyfunction!(env::reward_term_names, m)?)?;

@@ -12,6 +12,7 @@
 use crate::inference::Scratch;
 use crate::weights::{Policy, MAX_INPUTS};
 use mrd_core::control::Measurement;
+use mrd_core::env::{observables, MAX_OBSERVATION_SIZE};
 
 /// Why a decision took the fallback level.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -116,12 +117,17 @@ pub struct PolicyController<'p> {
     x: [f32; MAX_INPUTS],
     decisions: u64,
     fallbacks: u64,
+    /// Current of the last decision, A (0 before the first): the `previous_current_a`
+    /// observable when the controller drives a plant through [`Controller::current_a`].
+    ///
+    /// [`Controller::current_a`]: mrd_core::control::Controller::current_a
+    last_current_a: f64,
 }
 
 impl<'p> PolicyController<'p> {
     /// A controller of `policy` with zeroed counters.
     pub fn new(policy: &'p Policy) -> Self {
-        Self { policy, scratch: Scratch::new(), x: [0.0; MAX_INPUTS], decisions: 0, fallbacks: 0 }
+        Self { policy, scratch: Scratch::new(), x: [0.0; MAX_INPUTS], decisions: 0, fallbacks: 0, last_current_a: 0.0 }
     }
 
     /// The policy.
@@ -142,7 +148,14 @@ impl<'p> PolicyController<'p> {
                 (level, Some(reason))
             }
         };
-        Decision { level, current_a: p.levels_a().get(level).copied().unwrap_or(0.0), fallback }
+        let current_a = p.levels_a().get(level).copied().unwrap_or(0.0);
+        self.last_current_a = current_a;
+        Decision { level, current_a, fallback }
+    }
+
+    /// Current of the last decision, A (0 before the first).
+    pub fn last_current_a(&self) -> f64 {
+        self.last_current_a
     }
 
     fn level_for(&mut self, raw: &[f64]) -> Result<usize, FallbackReason> {
@@ -176,14 +189,16 @@ impl<'p> PolicyController<'p> {
     }
 }
 
-/// The raw observation of a measurement, in the order of `mrd_core::env::observe`:
-/// `[z̈_s (m/s²), ż_s (m/s), ż_u (m/s), z_s − z_u (m)]`.
-pub fn raw_observation(m: &Measurement) -> [f64; 4] {
-    [m.body_acc_mps2, m.body_vel_mps, m.wheel_vel_mps, m.deflection_m]
+/// Every raw observable of a measurement and the previous commanded current, in the order of
+/// `mrd_core::env::OBSERVATION_NAMES`; a policy of `n` inputs reads the first `n`.
+pub fn raw_observation(m: &Measurement, previous_current_a: f64) -> [f64; MAX_OBSERVATION_SIZE] {
+    observables(m, previous_current_a)
 }
 
 impl mrd_core::control::Controller for PolicyController<'_> {
     fn current_a(&mut self, measurement: &Measurement) -> f64 {
-        self.decide(&raw_observation(measurement)).current_a
+        let raw = raw_observation(measurement, self.last_current_a);
+        let n = self.policy.n_inputs().min(MAX_OBSERVATION_SIZE);
+        self.decide(raw.get(..n).unwrap_or(&raw)).current_a
     }
 }

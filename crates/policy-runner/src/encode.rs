@@ -202,12 +202,12 @@ impl SplitMix64 {
 /// The control period test files declare, s (mrd-core's default 1 ms).
 pub const DEFAULT_CONTROL_PERIOD_S: f64 = 0.001;
 
-/// The scaling of the env (`mrd_core::env::OBSERVATION_SCALE`) for 4 inputs, 1 otherwise.
+/// The scaling of the env (`mrd_core::env::OBSERVATION_SCALE`) for the input count of an
+/// observation kind, 1 otherwise.
 fn default_scale(n_inputs: usize) -> Vec<f64> {
-    if n_inputs == mrd_core::env::OBSERVATION_SIZE {
-        mrd_core::env::OBSERVATION_SCALE.to_vec()
-    } else {
-        std::vec![1.0; n_inputs]
+    match mrd_core::env::ObservationKind::from_len(n_inputs) {
+        Some(_) => mrd_core::env::OBSERVATION_SCALE[..n_inputs].to_vec(),
+        None => std::vec![1.0; n_inputs],
     }
 }
 

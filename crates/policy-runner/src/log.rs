@@ -1,7 +1,9 @@
 //! The closed-loop log (CSV, `docs/weights-format.md`), parsed line by line without
 //! allocation: [`LogColumns::parse_header`] finds the columns by name, then
-//! [`LogColumns::parse_row`] turns a data line into the four raw observations and the optional
-//! time, action and current.
+//! [`LogColumns::parse_row`] turns a data line into the raw observables and the optional
+//! time, action and current. The paper's four observation columns are required; the
+//! `previous_current_a` and `wheel_acc_mps2` columns of the longer observation kinds are
+//! read when present.
 //!
 //! Lines are classified by [`line_kind`]: `#` comments and blank lines are skipped by callers;
 //! the first other line is the header. A trailing `\r` is ignored, fields are trimmed of
@@ -9,13 +11,16 @@
 //! free-text `run` column can hold commas. Unknown columns are ignored. An optional column that
 //! is present but empty in a row reads as absent.
 
+use mrd_core::env::{MAX_OBSERVATION_SIZE, OBSERVATION_NAMES, OBSERVATION_SIZE};
+
 /// Longest line a reader accepts, bytes (without its `\n`): a reader streams the log one line
 /// at a time in a buffer of this size, so its memory does not grow with the file.
 pub const MAX_LINE_BYTES: usize = 65_536;
 
-/// The four observation columns, in the order of `mrd_core::env::observe`.
-pub const OBSERVATION_COLUMNS: [&str; 4] =
-    ["body_acc_mps2", "body_vel_mps", "wheel_vel_mps", "suspension_deflection_m"];
+/// The observation columns, in the order of `mrd_core::env::observe` (its names).
+pub const OBSERVATION_COLUMNS: [&str; MAX_OBSERVATION_SIZE] = OBSERVATION_NAMES;
+/// How many of [`OBSERVATION_COLUMNS`] every log must have (the paper's observation).
+pub const REQUIRED_OBSERVATION_COLUMNS: usize = OBSERVATION_SIZE;
 /// Time of the decision, s (optional).
 pub const TIME_COLUMN: &str = "time_s";
 /// Level chosen by the recorded controller (optional).
@@ -227,7 +232,8 @@ impl<'a> Iterator for Fields<'a> {
 /// Where the columns the reader uses are (0-based) and how many fields a row has.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct LogColumns {
-    observation: [usize; 4],
+    /// Column of each observable; the first [`REQUIRED_OBSERVATION_COLUMNS`] are always there.
+    observation: [Option<usize>; MAX_OBSERVATION_SIZE],
     time_s: Option<usize>,
     action: Option<usize>,
     current_a: Option<usize>,
@@ -237,9 +243,10 @@ pub struct LogColumns {
 /// One data row.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LogRow {
-    /// Raw observation `[z̈_s (m/s²), ż_s (m/s), ż_u (m/s), z_s − z_u (m)]` (may be NaN/inf:
-    /// the controller decides what to do with it).
-    pub raw: [f64; 4],
+    /// Raw observables in the order of [`OBSERVATION_COLUMNS`] (may be NaN/inf: the controller
+    /// decides what to do with them); those of columns the log lacks are 0 (see
+    /// [`LogColumns::observation_count`]).
+    pub raw: [f64; MAX_OBSERVATION_SIZE],
     /// `time_s`, when the column exists and the field is not empty.
     pub time_s: Option<f64>,
     /// `action`, likewise.
@@ -261,7 +268,7 @@ impl LogColumns {
     /// is ignored).
     pub fn parse_header(header: &str) -> Result<Self, LogError> {
         let header = header.strip_prefix('\u{feff}').unwrap_or(header);
-        let mut observation = [None; 4];
+        let mut observation = [None; MAX_OBSERVATION_SIZE];
         let (mut time_s, mut action, mut current_a) = (None, None, None);
         let mut count = 0usize;
         for (idx, field) in Fields::new(header).enumerate() {
@@ -288,11 +295,21 @@ impl LogColumns {
                 *slot = Some(idx);
             }
         }
-        let mut found = [0usize; 4];
-        for ((dst, src), name) in found.iter_mut().zip(observation).zip(OBSERVATION_COLUMNS) {
-            *dst = src.ok_or(LogError { column: None, name: Some(name), kind: LogErrorKind::MissingColumn })?;
+        for (src, name) in observation.iter().zip(OBSERVATION_COLUMNS).take(REQUIRED_OBSERVATION_COLUMNS) {
+            src.ok_or(LogError { column: None, name: Some(name), kind: LogErrorKind::MissingColumn })?;
         }
-        Ok(Self { observation: found, time_s, action, current_a, count })
+        Ok(Self { observation, time_s, action, current_a, count })
+    }
+
+    /// How many leading [`OBSERVATION_COLUMNS`] the log has (at least
+    /// [`REQUIRED_OBSERVATION_COLUMNS`]): a policy of up to this many inputs can replay it.
+    pub fn observation_count(&self) -> usize {
+        self.observation.iter().take_while(|c| c.is_some()).count()
+    }
+
+    /// The first observation column the log lacks, if any.
+    pub fn first_missing_observation(&self) -> Option<&'static str> {
+        OBSERVATION_COLUMNS.get(self.observation_count()).copied()
     }
 
     /// Fields per row.
@@ -312,7 +329,7 @@ impl LogColumns {
 
     /// The values of the data line `line`.
     pub fn parse_row(&self, line: &str) -> Result<LogRow, LogError> {
-        let mut row = LogRow { raw: [0.0; 4], time_s: None, action: None, current_a: None };
+        let mut row = LogRow { raw: [0.0; MAX_OBSERVATION_SIZE], time_s: None, action: None, current_a: None };
         let mut n = 0usize;
         for (idx, field) in Fields::new(line).enumerate() {
             let text = field.map_err(|kind| LogError { column: Some(idx + 1), name: None, kind })?;
@@ -320,7 +337,7 @@ impl LogColumns {
             if idx >= self.count {
                 continue;
             }
-            if let Some(k) = self.observation.iter().position(|&c| c == idx) {
+            if let Some(k) = self.observation.iter().position(|&c| c == Some(idx)) {
                 let name = OBSERVATION_COLUMNS.get(k).copied().unwrap_or("");
                 if text.is_empty() {
                     return Err(LogError { column: Some(idx + 1), name: Some(name), kind: LogErrorKind::Empty });
@@ -346,7 +363,7 @@ impl LogColumns {
             // Name the first missing (or first extra) column.
             let idx = n.min(self.count);
             let name =
-                self.observation.iter().position(|&c| c == idx).and_then(|k| OBSERVATION_COLUMNS.get(k)).copied();
+                self.observation.iter().position(|&c| c == Some(idx)).and_then(|k| OBSERVATION_COLUMNS.get(k)).copied();
             return Err(LogError {
                 column: Some(idx + 1),
                 name,
@@ -371,7 +388,20 @@ mod tests {
         assert!(cols.has_action() && cols.has_time());
         assert_eq!(cols.count(), 9);
         let row = cols.parse_row("0.001,\"C, seed 1\",1.5,-0.25,0.5,1e-3,3,1.5,12\r").unwrap();
-        assert_eq!(row.raw, [1.5, -0.25, 0.5, 1e-3]);
+        assert_eq!(row.raw, [1.5, -0.25, 0.5, 1e-3, 0.0, 0.0]);
+        assert_eq!(cols.observation_count(), 4);
+        assert_eq!(cols.first_missing_observation(), Some("previous_current_a"));
+        let six = LogColumns::parse_header(
+            "wheel_acc_mps2,body_acc_mps2,body_vel_mps,wheel_vel_mps,suspension_deflection_m,previous_current_a",
+        )
+        .unwrap();
+        assert_eq!(six.observation_count(), 6);
+        assert_eq!(six.parse_row("7,1,2,3,4,1.5").unwrap().raw, [1.0, 2.0, 3.0, 4.0, 1.5, 7.0]);
+        // Without previous_current_a, wheel_acc_mps2 alone does not lengthen the prefix.
+        let gap =
+            LogColumns::parse_header("wheel_acc_mps2,body_acc_mps2,body_vel_mps,wheel_vel_mps,suspension_deflection_m")
+                .unwrap();
+        assert_eq!(gap.observation_count(), 4);
         assert_eq!(row.time_s, Some(0.001));
         assert_eq!(row.action, Some(3));
         assert_eq!(row.current_a, Some(1.5));

@@ -59,6 +59,8 @@ pub struct PolicyStep {
     pub time_s: f64,
     /// What the policy saw (raw).
     pub measurement: Measurement,
+    /// The current commanded in the period before, A (the `previous_current_a` observable).
+    pub previous_current_a: f64,
     /// What it decided.
     pub decision: Decision,
     /// What the period produced.
@@ -115,10 +117,13 @@ pub fn run_policy<E>(
         let index = run.steps_taken();
         let measurement = run.measurement();
         let time_s = run.time_s();
-        let decision = controller.decide(&raw_observation(&measurement));
+        let previous_current_a = run.previous_current_a();
+        let raw = raw_observation(&measurement, previous_current_a);
+        let n = controller.policy().n_inputs().min(raw.len());
+        let decision = controller.decide(raw.get(..n).unwrap_or(&raw));
         let recorded = index >= run.warmup_steps();
         let record = run.step_with_current(decision.current_a).map_err(PolicyRunError::ClosedLoop)?;
-        on_step(&PolicyStep { index, time_s, measurement, decision, record, recorded })
+        on_step(&PolicyStep { index, time_s, measurement, previous_current_a, decision, record, recorded })
             .map_err(PolicyRunError::Callback)?;
     }
     Ok(PolicyRunSummary {

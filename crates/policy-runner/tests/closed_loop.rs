@@ -10,7 +10,7 @@ use mrd_core::quarter_car::QuarterCarParams;
 use mrd_core::road::{IsoRoad, IsoRoadParams, RoadClass};
 use mrd_core::simulation::Simulation;
 use policy_runner::encode::{constant_policy, encode_weights, random_policy};
-use policy_runner::log::LogColumns;
+use policy_runner::log::{LogColumns, OBSERVATION_COLUMNS};
 use policy_runner::simulate::{closed_loop_run, integrator_for_period, run_policy};
 use policy_runner::weights::WeightType;
 use policy_runner::{Policy, PolicyController};
@@ -118,29 +118,39 @@ fn falling_back_commands_the_fallback_current() {
 
 #[test]
 fn a_logged_run_replays_to_the_same_decisions() {
-    let policy = load(&encode_weights(&random_policy(&[4, 64, 64, 64, 7], WeightType::Int8, 21)));
-    let mut run = ClosedLoopRun::with_defaults(RoadClass::D, 20.0, 5).unwrap();
-    let mut c = PolicyController::new(&policy);
-    let mut lines = vec!["time_s,body_acc_mps2,body_vel_mps,wheel_vel_mps,suspension_deflection_m,action".to_owned()];
-    let mut levels = Vec::new();
-    let s = run_policy(&mut c, &mut run, 1_000, |st| {
-        let m = &st.measurement;
-        lines.push(format!(
-            "{:.16e},{:.16e},{:.16e},{:.16e},{:.16e},{}",
-            st.time_s, m.body_acc_mps2, m.body_vel_mps, m.wheel_vel_mps, m.deflection_m, st.decision.level
-        ));
-        levels.push(st.decision.level);
-        Ok::<(), ()>(())
-    })
-    .unwrap();
-    assert_eq!(levels.len() as u64, s.decisions);
-    // The policy does not pick one level throughout (the test would prove little otherwise).
-    assert!(levels.iter().any(|&l| l != levels[0]));
-    let cols = LogColumns::parse_header(&lines[0]).unwrap();
-    let mut replay = PolicyController::new(&policy);
-    for (line, &level) in lines[1..].iter().zip(&levels) {
-        let row = cols.parse_row(line).unwrap();
-        assert_eq!(row.action, Some(level as u32));
-        assert_eq!(replay.decide(&row.raw).level, level);
+    for n in [4, 5, 6] {
+        let policy = load(&encode_weights(&random_policy(&[n, 64, 64, 64, 7], WeightType::Int8, 21)));
+        let mut run = ClosedLoopRun::with_defaults(RoadClass::D, 20.0, 5).unwrap();
+        let mut c = PolicyController::new(&policy);
+        let mut lines = vec![format!("time_s,{},action", OBSERVATION_COLUMNS.join(","))];
+        let mut levels = Vec::new();
+        let s = run_policy(&mut c, &mut run, 1_000, |st| {
+            let m = &st.measurement;
+            lines.push(format!(
+                "{:.16e},{:.16e},{:.16e},{:.16e},{:.16e},{:.16e},{:.16e},{}",
+                st.time_s,
+                m.body_acc_mps2,
+                m.body_vel_mps,
+                m.wheel_vel_mps,
+                m.deflection_m,
+                st.previous_current_a,
+                m.wheel_acc_mps2,
+                st.decision.level
+            ));
+            levels.push(st.decision.level);
+            Ok::<(), ()>(())
+        })
+        .unwrap();
+        assert_eq!(levels.len() as u64, s.decisions);
+        // The policy does not pick one level throughout (the test would prove little otherwise).
+        assert!(levels.iter().any(|&l| l != levels[0]), "{n} inputs");
+        let cols = LogColumns::parse_header(&lines[0]).unwrap();
+        assert_eq!(cols.observation_count(), 6);
+        let mut replay = PolicyController::new(&policy);
+        for (line, &level) in lines[1..].iter().zip(&levels) {
+            let row = cols.parse_row(line).unwrap();
+            assert_eq!(row.action, Some(level as u32));
+            assert_eq!(replay.decide(&row.raw[..n]).level, level, "{n} inputs");
+        }
     }
 }

@@ -1,8 +1,8 @@
 //! The forward pass against straightforward references, and the fail-safe decision.
 
 use mrd_core::control::{Controller, Measurement};
-use mrd_core::env::{observe, OBSERVATION_LIMIT, OBSERVATION_SCALE};
-use policy_runner::controller::{argmax, check_and_scale};
+use mrd_core::env::{observe, ObservationKind, OBSERVATION_LIMIT, OBSERVATION_SCALE};
+use policy_runner::controller::{argmax, check_and_scale, raw_observation};
 use policy_runner::encode::{constant_policy, encode_weights, random_policy, LayerWeights, PolicySpec, SplitMix64};
 use policy_runner::weights::{Activation, WeightType};
 use policy_runner::{FallbackReason, Policy, PolicyController, Scratch};
@@ -131,20 +131,29 @@ fn quantised_models_track_the_f32_model() {
 
 #[test]
 fn scaling_is_exactly_the_envs_observe() {
-    let p = load(&random_policy(&[4, 8, 7], WeightType::F32, 1));
-    assert_eq!(p.obs_scale(), &OBSERVATION_SCALE);
-    let mut rng = SplitMix64::new(5);
-    for _ in 0..10_000 {
-        let m = Measurement {
-            body_acc_mps2: rng.uniform(-20.0, 20.0),
-            body_vel_mps: rng.uniform(-1.0, 1.0),
-            wheel_vel_mps: rng.uniform(-3.0, 3.0),
-            deflection_m: rng.uniform(-0.1, 0.1),
-        };
-        let raw = [m.body_acc_mps2, m.body_vel_mps, m.wheel_vel_mps, m.deflection_m];
-        let mut x = [0.0f32; 4];
-        check_and_scale(&raw, p.obs_scale(), p.obs_limit(), &mut x).unwrap();
-        assert_eq!(x.map(f32::to_bits), observe(&m).map(f32::to_bits));
+    for kind in ObservationKind::ALL {
+        let n = kind.len();
+        let p = load(&random_policy(&[n, 8, 7], WeightType::F32, 1));
+        assert_eq!(p.obs_scale(), &OBSERVATION_SCALE[..n]);
+        let mut rng = SplitMix64::new(5);
+        for _ in 0..10_000 {
+            let m = Measurement {
+                body_acc_mps2: rng.uniform(-20.0, 20.0),
+                body_vel_mps: rng.uniform(-1.0, 1.0),
+                wheel_vel_mps: rng.uniform(-3.0, 3.0),
+                deflection_m: rng.uniform(-0.1, 0.1),
+                wheel_acc_mps2: rng.uniform(-80.0, 80.0),
+            };
+            let previous_current_a = rng.uniform(0.0, 3.0);
+            let raw = raw_observation(&m, previous_current_a);
+            let mut x = [0.0f32; 6];
+            check_and_scale(&raw[..n], p.obs_scale(), p.obs_limit(), &mut x[..n]).unwrap();
+            let want = observe(&m, previous_current_a);
+            assert_eq!(
+                x[..n].iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                want[..n].iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+            );
+        }
     }
 }
 

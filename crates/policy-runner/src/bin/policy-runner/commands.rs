@@ -4,7 +4,7 @@ use crate::output::{check_output, read_bounded, short, sig17, AtomicFile, JsonOb
 use crate::CliError;
 use mrd_core::closed_loop::{periods_in, ClosedLoopError};
 use mrd_core::damper::MrDamperParams;
-use mrd_core::env::{OBSERVATION_SCALE, OBSERVATION_SIZE};
+use mrd_core::env::{ObservationKind, OBSERVATION_SCALE};
 use mrd_core::metrics::{SAMPLES_NAME, SUMMARY_NAMES};
 use mrd_core::road::RoadClass;
 use policy_runner::log::{line_kind, LineKind, LogColumns, MAX_LINE_BYTES, OBSERVATION_COLUMNS};
@@ -25,11 +25,13 @@ fn load_policy(path: &Path) -> Result<(Box<Policy>, usize), CliError> {
 }
 
 fn require_observation_inputs(policy: &Policy, path: &Path, mode: &str) -> Result<(), CliError> {
-    if policy.n_inputs() != OBSERVATION_SIZE {
+    if ObservationKind::from_len(policy.n_inputs()).is_none() {
+        let kinds: Vec<String> = ObservationKind::ALL.iter().map(|k| format!("{} ({})", k.name(), k.len())).collect();
         return Err(CliError::BadWeights(format!(
-            "{}: the policy has {} inputs; {mode} provides the {OBSERVATION_SIZE} of the closed-loop observation ({})",
+            "{}: the policy has {} inputs; {mode} provides the observation kinds {} (the leading columns of {})",
             path.display(),
             policy.n_inputs(),
+            kinds.join(", "),
             OBSERVATION_COLUMNS.join(", ")
         )));
     }
@@ -99,11 +101,21 @@ pub fn replay(weights: &Path, log: &Path, out: Option<&Path>, json: bool) -> Res
         }
         let at = |e: policy_runner::log::LogError| CliError::BadInput(format!("{}:{line_no}: {e}", log.display()));
         let Some(cols) = columns else {
-            columns = Some(LogColumns::parse_header(line).map_err(at)?);
+            let cols = LogColumns::parse_header(line).map_err(at)?;
+            if cols.observation_count() < policy.n_inputs() {
+                return Err(CliError::BadInput(format!(
+                    "{}:{line_no}: column {} missing from the header: the policy observes the first {} of {}",
+                    log.display(),
+                    cols.first_missing_observation().unwrap_or("?"),
+                    policy.n_inputs(),
+                    OBSERVATION_COLUMNS.join(", ")
+                )));
+            }
+            columns = Some(cols);
             continue;
         };
         let row = cols.parse_row(line).map_err(at)?;
-        let d = controller.decide(&row.raw);
+        let d = controller.decide(row.raw.get(..policy.n_inputs()).unwrap_or(&row.raw));
         if let Some(a) = row.action {
             compared += 1;
             if a as usize == d.level {
@@ -129,7 +141,7 @@ pub fn replay(weights: &Path, log: &Path, out: Option<&Path>, json: bool) -> Res
         return Err(CliError::BadInput(format!(
             "{}: no header line (need the columns {})",
             log.display(),
-            OBSERVATION_COLUMNS.join(", ")
+            OBSERVATION_COLUMNS[..policy.n_inputs().min(OBSERVATION_COLUMNS.len())].join(", ")
         )));
     }
     if let Some(f) = file {
@@ -217,12 +229,12 @@ pub fn simulate(a: &SimulateArgs<'_>) -> Result<(), CliError> {
             a.duration_s
         )));
     }
-    if policy.obs_scale() != OBSERVATION_SCALE {
+    if Some(policy.obs_scale()) != OBSERVATION_SCALE.get(..policy.n_inputs()) {
         warn!(
             "warning: {}: obs_scale {:?} differs from the env's {:?}; the policy sees other inputs than in training",
             a.weights.display(),
             policy.obs_scale(),
-            OBSERVATION_SCALE
+            OBSERVATION_SCALE.get(..policy.n_inputs())
         );
     }
     let max_current = MrDamperParams::default().max_current_a;
@@ -233,7 +245,7 @@ pub fn simulate(a: &SimulateArgs<'_>) -> Result<(), CliError> {
         Some(p) => {
             let mut f = AtomicFile::create(p)?;
             f.write("# policy-runner --simulate: one row per decision (warm-up included); floats with 17 significant digits\n")?;
-            f.write("time_s,run,body_acc_mps2,body_vel_mps,wheel_vel_mps,suspension_deflection_m,action,current_a,force_n\n")?;
+            f.write(&format!("time_s,run,{},action,current_a,force_n\n", OBSERVATION_COLUMNS.join(",")))?;
             Some(f)
         }
         None => None,
@@ -246,12 +258,14 @@ pub fn simulate(a: &SimulateArgs<'_>) -> Result<(), CliError> {
             let m = &s.measurement;
             line.clear();
             line.push_str(&format!(
-                "{},{label},{},{},{},{},{},{},{}\n",
+                "{},{label},{},{},{},{},{},{},{},{},{}\n",
                 sig17(s.time_s),
                 sig17(m.body_acc_mps2),
                 sig17(m.body_vel_mps),
                 sig17(m.wheel_vel_mps),
                 sig17(m.deflection_m),
+                sig17(s.previous_current_a),
+                sig17(m.wheel_acc_mps2),
                 s.decision.level,
                 sig17(s.decision.current_a),
                 sig17(s.record.damper_force_n),
