@@ -22,8 +22,8 @@ __all__ = [
     "model_force",
     "mrfo_identify",
     "objective_scales",
-    "observation_limit",
     "observation_kinds",
+    "observation_limit",
     "observation_names",
     "observation_scale",
     "preview_bound",
@@ -34,6 +34,7 @@ __all__ = [
     "simulate",
     "spencer_sinusoid",
     "substeps_for_period",
+    "teacher_names",
     "validate_config",
 ]
 
@@ -112,6 +113,9 @@ def observation_scale() -> list[float]:
 
 def observation_names() -> list[str]:
     """Every observable (raw unit in the name), in the order of every observation vector."""
+
+def teacher_names() -> list[str]:
+    """The full-state laws :meth:`EnvBatch.teacher_levels` accepts."""
 
 def observation_kinds() -> list[tuple[str, int]]:
     """``(name, components)`` of every ``[env] observation`` kind, shortest first."""
@@ -230,6 +234,8 @@ class EnvBatch:
         """Reset every env into ``observations``."""
     def step(self, actions: npt.NDArray[np.integer[Any]]) -> int:
         """Step every env in place; returns how many episodes ended."""
+    def teacher_levels(self, teacher: str) -> npt.NDArray[np.int64]:
+        """Per env, the level nearest to the current ``teacher`` would command now."""
     def episode_summaries(self) -> list[tuple[int, dict[str, Any]]]:
         """``(env_index, summary)`` of the episodes that ended in the last step."""
     def get_state(self) -> bytes:

@@ -82,6 +82,7 @@ FIELD_DOCS: dict[str, dict[str, str]] = {
         "body_acc_scale_mps2": "a_bar, m/s^2 (passive RMS on the training road)",
         "deflection_scale_m": "x_bar, m (chosen by mrd sweep, docs/results.md)",
         "tire_load_scale_n": "F_bar, N (chosen by mrd sweep, docs/results.md)",
+        "form": 'penalty of each normalised term: "absolute" |y| (the paper) or "squared" y^2 (mean squares, as RMS)',
     },
 }
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import dataclasses
+import json
 import random
 import shutil
 import signal
@@ -45,7 +46,7 @@ EPISODE_KEYS = (
 
 
 #: Files of a training run in its directory (``tb/`` aside).
-RUN_FILES = ("config.toml", "checkpoint.zip", "model.zip", "episodes.csv", "training_curve.png")
+RUN_FILES = ("config.toml", "checkpoint.zip", "model.zip", "episodes.csv", "training_curve.png", "warm_start.json")
 #: Most envs of one batch (``num_envs``).
 MAX_NUM_ENVS = 1024
 #: Most decisions of one rollout (``num_envs * n_steps``): the rollout buffer's size.
@@ -126,6 +127,17 @@ class TrainConfig:
     1 (the default) saves after every update, so SIGKILL or a power cut loses at most one
     update (``num_envs * n_steps`` steps); a larger value saves after the first update that
     reaches it. SIGINT and SIGTERM always save the last completed update."""
+    warm_start: str = ""
+    """Teacher of an imitation warm start before PPO (chosen; ``mrd.imitation``): "" for none, or
+    a full-state law of ``_core.teacher_names()`` ("lqr-clipped", "skyhook-passive") with the
+    config's ``[control]`` gains. A resumed run does not redo it."""
+    warm_start_decisions: int = 400_000
+    """Decisions the warm start takes (half DAgger, half the critic's rollout), on top of
+    ``timesteps``; ``warm_start.json`` records them."""
+    warm_start_rounds: int = 4
+    """DAgger rounds of the warm start."""
+    warm_start_epochs: int = 5
+    """Passes over the labels after each DAgger round (the critic gets four times as many)."""
 
     def validate(self) -> TrainConfig:
         if not isinstance(self.agent, str) or self.agent not in AGENT_RANDOMIZATION:
@@ -138,7 +150,21 @@ class TrainConfig:
             or not (0 <= self.ent_coef and np.isfinite(self.ent_coef))
         ):
             raise ConfigError(f"[train] ent_coef: expected a number >= 0, got {self.ent_coef!r}")
-        for name in ("timesteps", "num_envs", "n_steps", "batch_size", "n_epochs", "torch_threads", "checkpoint_every"):
+        teachers = ("", *_core.teacher_names())
+        if not isinstance(self.warm_start, str) or self.warm_start not in teachers:
+            raise ConfigError(f"[train] warm_start: expected one of {teachers}, got {self.warm_start!r}")
+        for name in (
+            "timesteps",
+            "num_envs",
+            "n_steps",
+            "batch_size",
+            "n_epochs",
+            "torch_threads",
+            "checkpoint_every",
+            "warm_start_decisions",
+            "warm_start_rounds",
+            "warm_start_epochs",
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"[train] {name}: expected a positive integer, got {v!r}")
@@ -427,6 +453,21 @@ def _train(
             device="cpu",
             verbose=0,
         )
+
+    if not resume and tc.warm_start:
+        from mrd.imitation import warm_start
+
+        report = warm_start(
+            model,
+            env,
+            tc.warm_start,
+            tc.warm_start_decisions,
+            tc.warm_start_rounds,
+            tc.warm_start_epochs,
+            tc.seed,
+            progress,
+        )
+        atomic_write_text(out / "warm_start.json", json.dumps(report.as_dict(), indent=2) + "\n")
 
     def resume_state() -> dict[str, Any]:
         return {

@@ -5,7 +5,7 @@
 //! batched Python front end, the exported controller and the tests all share them. No heap
 //! allocation: a batch is a slice of [`QuarterCarEnv`] stepped by [`step_batch`].
 
-use crate::control::{ConstantCurrent, Measurement};
+use crate::control::{ConstantCurrent, Controller, Measurement};
 use crate::damper::{MrDamper, MrDamperParams};
 use crate::error::{in_range, positive, ParamError, ParamErrorKind};
 use crate::integrate::IntegratorParams;
@@ -176,6 +176,17 @@ impl CurrentLevels {
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }
+
+    /// The index of the level nearest to `current_a` (ties and NaN to the lower level).
+    pub fn nearest(&self, current_a: f64) -> usize {
+        let mut best = 0;
+        for (k, &level) in self.levels().iter().enumerate() {
+            if libm::fabs(level - current_a) < libm::fabs(self.levels_a[best] - current_a) {
+                best = k;
+            }
+        }
+        best
+    }
 }
 
 /// Reward `r = C − (K1 |a_s|/ā + K2 |x_d|/x̄ + K3 |F_t|/F̄)` (MODEL.md §4).
@@ -196,6 +207,46 @@ pub struct RewardParams {
     pub deflection_scale_m: f64,
     /// F̄, N.
     pub tire_load_scale_n: f64,
+    /// How each normalised output is penalised: `|y|` (the paper) or `y²`.
+    pub form: RewardForm,
+}
+
+/// The penalty of a reward term on its normalised output `y` (`[reward] form`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum RewardForm {
+    /// `|y|`, the paper's: the return is a mean absolute value of each output.
+    #[default]
+    Absolute,
+    /// `y²`: the return is a mean square, so maximising it minimises the RMS values the
+    /// evaluation reports (and the quadratic cost an LQR minimises).
+    Squared,
+}
+
+impl RewardForm {
+    /// Every form.
+    pub const ALL: [RewardForm; 2] = [RewardForm::Absolute, RewardForm::Squared];
+
+    /// The config name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            RewardForm::Absolute => "absolute",
+            RewardForm::Squared => "squared",
+        }
+    }
+
+    /// The form called `name`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|f| f.name() == name)
+    }
+
+    #[inline]
+    fn penalty(self, y: f64) -> f64 {
+        match self {
+            RewardForm::Absolute => libm::fabs(y),
+            RewardForm::Squared => y * y,
+        }
+    }
 }
 
 impl Default for RewardParams {
@@ -215,6 +266,7 @@ impl Default for RewardParams {
             body_acc_scale_mps2: 1.400,
             deflection_scale_m: 0.020,
             tire_load_scale_n: 1000.0,
+            form: RewardForm::Absolute,
         }
     }
 }
@@ -232,15 +284,25 @@ impl RewardParams {
         Ok(self)
     }
 
-    /// The four terms `[C, −K1|a|/ā, −K2|x|/x̄, −K3|F|/F̄]` at `outputs`.
+    /// The four terms `[C, −K1 p(a/ā), −K2 p(x/x̄), −K3 p(F/F̄)]` at `outputs`, with the
+    /// penalty `p` of [`RewardParams::form`] (`|y|` for the paper's form).
     #[inline]
     pub fn terms(&self, o: &Outputs) -> [f64; REWARD_TERMS] {
-        [
-            self.constant,
-            -self.body_acc_weight * libm::fabs(o.body_acc_mps2) / self.body_acc_scale_mps2,
-            -self.deflection_weight * libm::fabs(o.suspension_deflection_m) / self.deflection_scale_m,
-            -self.tire_load_weight * libm::fabs(o.dynamic_tire_load_n) / self.tire_load_scale_n,
-        ]
+        match self.form {
+            // The paper's form keeps its original expression, so its rewards stay bit-identical.
+            RewardForm::Absolute => [
+                self.constant,
+                -self.body_acc_weight * libm::fabs(o.body_acc_mps2) / self.body_acc_scale_mps2,
+                -self.deflection_weight * libm::fabs(o.suspension_deflection_m) / self.deflection_scale_m,
+                -self.tire_load_weight * libm::fabs(o.dynamic_tire_load_n) / self.tire_load_scale_n,
+            ],
+            form => [
+                self.constant,
+                -self.body_acc_weight * form.penalty(o.body_acc_mps2 / self.body_acc_scale_mps2),
+                -self.deflection_weight * form.penalty(o.suspension_deflection_m / self.deflection_scale_m),
+                -self.tire_load_weight * form.penalty(o.dynamic_tire_load_n / self.tire_load_scale_n),
+            ],
+        }
     }
 }
 
@@ -600,6 +662,14 @@ impl QuarterCarEnv {
         })
     }
 
+    /// The level nearest to the current `teacher` commands in the present state, given the
+    /// measurement and the whole plant state (the label of imitation learning: a full-state
+    /// law such as the clipped LQR is the teacher, the agent learns from its observation).
+    pub fn teacher_level<C: Controller>(&self, teacher: &mut C) -> usize {
+        let current_a = teacher.current_full_state_a(&self.measurement, &self.sim.plant_state());
+        self.params.levels.nearest(current_a)
+    }
+
     /// Summary of the episode so far.
     pub fn summary(&self) -> EpisodeSummary {
         EpisodeSummary {
@@ -684,6 +754,19 @@ mod tests {
 
     fn params() -> EnvParams {
         EnvParams { episode_steps: 50, warmup_steps: 10, ..EnvParams::default_for(MrDamperParams::default()).unwrap() }
+    }
+
+    #[test]
+    fn nearest_level_and_teacher_label() {
+        let levels = CurrentLevels::evenly_spaced(3.0, 6).unwrap();
+        assert_eq!(levels.nearest(-1.0), 0);
+        assert_eq!(levels.nearest(0.26), 1);
+        assert_eq!(levels.nearest(0.25), 0);
+        assert_eq!(levels.nearest(2.9), 6);
+        assert_eq!(levels.nearest(f64::NAN), 0);
+        let env = QuarterCarEnv::new(params(), 3, 0).unwrap();
+        assert_eq!(env.teacher_level(&mut ConstantCurrent { current_a: 1.4 }), 3);
+        assert_eq!(env.teacher_level(&mut ConstantCurrent { current_a: 9.0 }), 6);
     }
 
     #[test]

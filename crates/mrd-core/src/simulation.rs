@@ -73,10 +73,15 @@ impl<D: Damper, C: Controller, R: RoadProfile> Simulation<D, C, R> {
         }
     }
 
+    /// The whole plant state now (what a full-state-feedback law sees).
+    pub fn plant_state(&self) -> PlantState {
+        PlantState { car: self.state, road_m: self.road_now_m }
+    }
+
     /// One control period with the controller's current.
     pub fn step(&mut self) -> StepRecord {
         let measurement = self.measurement();
-        let plant = PlantState { car: self.state, road_m: self.road_now_m };
+        let plant = self.plant_state();
         let current = self.controller.current_full_state_a(&measurement, &plant);
         self.step_with_current(measurement, current)
     }

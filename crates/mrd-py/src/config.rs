@@ -5,7 +5,7 @@ use crate::errors::{param_error, value_error};
 use mrd_core::closed_loop::DEFAULT_WARMUP_S;
 use mrd_core::control::{BaselineGains, ClippedLqr, HookGains};
 use mrd_core::damper::MrDamperParams;
-use mrd_core::env::{CurrentLevels, EnvParams, ObservationKind, RewardParams, RoadClassSet};
+use mrd_core::env::{CurrentLevels, EnvParams, ObservationKind, RewardForm, RewardParams, RoadClassSet};
 use mrd_core::integrate::{IntegratorParams, Scheme};
 use mrd_core::lqr::LqrWeights;
 use mrd_core::preview::PreviewParams;
@@ -80,6 +80,14 @@ fn string(sec: &Bound<'_, PyDict>, name: &str, key: &str) -> PyResult<String> {
         return Err(value_error(format!("[{name}] {key}: expected a string, got {}", item.get_type().name()?)));
     }
     item.extract::<String>()
+}
+
+/// The reward form called `name` (`[reward] form`).
+fn reward_form(name: &str) -> PyResult<RewardForm> {
+    RewardForm::from_name(name).ok_or_else(|| {
+        let names: Vec<&str> = RewardForm::ALL.iter().map(|f| f.name()).collect();
+        value_error(format!("[reward] form: unknown form {name:?} (use one of {})", names.join(", ")))
+    })
 }
 
 /// The observation kind called `name` (`[env] observation`).
@@ -220,6 +228,7 @@ pub fn parse(config: &Bound<'_, PyDict>) -> PyResult<Config> {
         body_acc_scale_mps2: n("body_acc_scale_mps2")?,
         deflection_scale_m: n("deflection_scale_m")?,
         tire_load_scale_n: n("tire_load_scale_n")?,
+        form: reward_form(&string(&r, "reward", "form")?)?,
     }
     .validate()
     .map_err(|e| param_error("reward", e))?;
@@ -381,6 +390,7 @@ pub fn default_config(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     s.set_item("body_acc_scale_mps2", r.body_acc_scale_mps2)?;
     s.set_item("deflection_scale_m", r.deflection_scale_m)?;
     s.set_item("tire_load_scale_n", r.tire_load_scale_n)?;
+    s.set_item("form", r.form.name())?;
     out.set_item("reward", s)?;
     Ok(out)
 }

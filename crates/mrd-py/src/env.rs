@@ -1,8 +1,10 @@
 //! `Env` (one environment) and `EnvBatch` (N environments stepped in Rust per call, writing
 //! into NumPy arrays allocated once, GIL released, same-step autoreset).
 
-use crate::config::parse_env;
+use crate::config::{parse, parse_env};
 use crate::errors::{param_error, value_error};
+use mrd_core::control::{ClippedLqr, SkyhookPassive};
+use mrd_core::damper::MrDamperParams;
 use mrd_core::env::{
     step_batch, BatchOutput, EnvBuildError, EnvError, EnvParams, EpisodeSetup, EpisodeSummary, ObservationKind,
     QuarterCarEnv, OBSERVATION_LIMIT, OBSERVATION_NAMES, OBSERVATION_SCALE, OBSERVATION_SIZE, REWARD_TERMS,
@@ -203,7 +205,19 @@ pub struct EnvBatch {
     truncated: Py<PyArray1<bool>>,
     currents_a: Py<PyArray1<f64>>,
     final_observations: Py<PyArray2<f32>>,
+    /// The teachers of `teacher_levels`, with the config's `[control]` gains.
+    teachers: Teachers,
 }
+
+/// The full-state laws `EnvBatch.teacher_levels` can ask, through the MR damper.
+#[derive(Debug, Clone, Copy)]
+struct Teachers {
+    lqr_clipped: ClippedLqr<MrDamperParams>,
+    skyhook_passive: SkyhookPassive<MrDamperParams>,
+}
+
+/// Names of the teachers of `EnvBatch.teacher_levels`.
+pub const TEACHERS: [&str; 2] = ["lqr-clipped", "skyhook-passive"];
 
 impl EnvBatch {
     fn threads_for_step(&self) -> usize {
@@ -232,6 +246,15 @@ impl EnvBatch {
             return Err(value_error(format!("num_envs: must be in 1..=1048576, got {num_envs}")));
         }
         let params = parse_env(config)?;
+        let cfg = parse(config)?;
+        let teachers = Teachers {
+            lqr_clipped: ClippedLqr { gain: cfg.lqr_gain, map: cfg.damper },
+            skyhook_passive: SkyhookPassive {
+                skyhook_nspm: cfg.gains.skyhook_nspm,
+                passive_part_nspm: cfg.baseline.passive_part_nspm,
+                map: cfg.damper,
+            },
+        };
         let envs = (0..num_envs)
             .map(|i| QuarterCarEnv::new(params, seed, i as u64))
             .collect::<Result<Vec<_>, _>>()
@@ -274,7 +297,27 @@ impl EnvBatch {
             truncated: PyArray1::from_vec(py, vec![false; num_envs]).unbind(),
             currents_a: PyArray1::zeros(py, num_envs, false).unbind(),
             final_observations: PyArray2::zeros(py, [num_envs, o], false).unbind(),
+            teachers,
         })
+    }
+
+    /// `(num_envs,)` int64: per env, the level nearest to the current `teacher` (one of
+    /// `teacher_names()`, with the config's `[control]` gains, through the MR damper) would
+    /// command in the present state; it sees the whole plant state. The labels of imitation
+    /// learning (`[train] warm_start`).
+    fn teacher_levels<'py>(&self, py: Python<'py>, teacher: &str) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        let levels: Vec<i64> = match teacher {
+            "lqr-clipped" => {
+                self.envs.iter().map(|e| e.teacher_level(&mut self.teachers.lqr_clipped.clone()) as i64).collect()
+            }
+            "skyhook-passive" => {
+                self.envs.iter().map(|e| e.teacher_level(&mut self.teachers.skyhook_passive.clone()) as i64).collect()
+            }
+            other => {
+                return Err(value_error(format!("teacher: unknown law {other:?} (use one of {})", TEACHERS.join(", "))))
+            }
+        };
+        Ok(PyArray1::from_vec(py, levels))
     }
 
     /// Resets every env (reseeding the batch when `seed` is given) into `observations`.
@@ -528,6 +571,12 @@ pub fn observation_scale() -> Vec<f64> {
 #[pyfunction]
 pub fn observation_names() -> Vec<&'static str> {
     OBSERVATION_NAMES.to_vec()
+}
+
+/// Names of the laws `EnvBatch.teacher_levels` accepts.
+#[pyfunction]
+pub fn teacher_names() -> Vec<&'static str> {
+    TEACHERS.to_vec()
 }
 
 /// `(name, components)` of every `[env] observation` kind, shortest first.

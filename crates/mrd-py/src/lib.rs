@@ -35,6 +35,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(env::observation_scale, m)?)?;
     m.add_function(wrap_pyfunction!(env::observation_names, m)?)?;
     m.add_function(wrap_pyfunction!(env::observation_kinds, m)?)?;
+    m.add_function(wrap_pyfunction!(env::teacher_names, m)?)?;
     m.add_function(wrap_pyfunction!(env::substeps_for_period, m)?)?;
     m.add_function(wrap_pyfunction!(env::observation_limit, m)?)?;
     m.add_function(wrap_pyfunction!(env::reward_term_names, m)?)?;

@@ -1,0 +1,213 @@
+"""Imitation warm start of a PPO agent (``[train] warm_start``): DAgger from a full-state teacher.
+
+PPO from scratch stays far from the tuned clipped-optimal LQR on its own reward
+(docs/results.md). A warm start gives PPO that law as its starting point:
+
+1. **DAgger** (Ross, Gordon & Bagnell 2011) over ``rounds`` rounds. In round ``k`` each env acts
+   with the teacher with probability ``0.5**k`` per decision and with the student (the PPO
+   actor's most likely level) otherwise; every visited state is labelled with the level nearest
+   to the teacher's current (:meth:`mrd._core.EnvBatch.teacher_levels`: the teacher sees the
+   whole plant state, the student only its observation). After each round the actor is fitted
+   to all labels so far by cross-entropy.
+2. **Critic fit**: the student then drives the envs, and the value network is fitted to the
+   discounted returns of the states that have at least :data:`RETURN_HORIZON` decisions of
+   their episode after them (so the truncated tail weighs ``gamma**RETURN_HORIZON`` at most).
+3. PPO then trains as usual from these networks.
+
+The teacher law and its gains are the config's (``[control]``), through the MR damper. Every
+decision of the warm start is counted in ``warm_start.json`` next to the run, so budgets stay
+comparable. Everything is seeded by ``[train] seed``: the same seed gives the same networks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from mrd.config import ConfigError
+
+#: Decisions of its episode a state must have after it for its discounted return to be a value
+#: target (gamma = 0.99: the unseen tail weighs at most 0.99**500 = 0.7 %).
+RETURN_HORIZON = 500
+#: Minibatch size and Adam learning rate of the actor and critic fits.
+FIT_BATCH = 1024
+FIT_LEARNING_RATE = 1e-3
+
+
+@dataclass
+class WarmStartReport:
+    """What a warm start did (written to ``warm_start.json``)."""
+
+    teacher: str
+    decisions: int = 0
+    #: Per DAgger round: labels so far, and the fraction the actor reproduces after its fit.
+    rounds: list[dict[str, float]] = field(default_factory=list)
+    #: Student's agreement with the teacher on the critic's rollout (states it visits itself).
+    student_agreement: float = 0.0
+    critic_targets: int = 0
+    #: RMS error of the fitted critic on its targets (None when there were none).
+    critic_rmse: float | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "teacher": self.teacher,
+            "decisions": self.decisions,
+            "rounds": self.rounds,
+            "student_agreement": self.student_agreement,
+            "critic_targets": self.critic_targets,
+            "critic_rmse": self.critic_rmse,
+        }
+
+
+def _actor_logits(policy: Any, obs: Any) -> Any:
+    features = policy.extract_features(obs, policy.pi_features_extractor)
+    return policy.action_net(policy.mlp_extractor.forward_actor(features))
+
+
+def _values(policy: Any, obs: Any) -> Any:
+    features = policy.extract_features(obs, policy.vf_features_extractor)
+    return policy.value_net(policy.mlp_extractor.forward_critic(features)).squeeze(-1)
+
+
+def _student_levels(policy: Any, obs: npt.NDArray[np.float32]) -> npt.NDArray[np.int64]:
+    import torch
+
+    with torch.no_grad():
+        logits = _actor_logits(policy, torch.as_tensor(obs))
+    out: npt.NDArray[np.int64] = logits.argmax(dim=1).numpy().astype(np.int64)
+    return out
+
+
+def _fit(
+    params: list[Any],
+    loss_of: Any,
+    n: int,
+    epochs: int,
+    rng: np.random.Generator,
+) -> None:
+    import torch
+
+    opt = torch.optim.Adam(params, lr=FIT_LEARNING_RATE)
+    for _ in range(epochs):
+        order = rng.permutation(n)
+        for start in range(0, n, FIT_BATCH):
+            idx = torch.as_tensor(order[start : start + FIT_BATCH])
+            opt.zero_grad()
+            loss = loss_of(idx)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(params, 1.0)
+            opt.step()
+
+
+def warm_start(
+    model: Any,
+    env: Any,
+    teacher: str,
+    decisions: int,
+    rounds: int,
+    epochs: int,
+    seed: int,
+    progress: bool = False,
+) -> WarmStartReport:
+    """DAgger from ``teacher`` then a critic fit, on ``model`` (an SB3 PPO) in ``env`` (its
+    :class:`mrd.sb3.RustVecEnv`), with ``decisions`` decisions in all (half for DAgger, half
+    for the critic's rollout). Leaves ``env`` reset for PPO."""
+    import torch
+    from tqdm import tqdm
+
+    from mrd import _core
+
+    if teacher not in _core.teacher_names():
+        raise ConfigError(f"[train] warm_start: unknown teacher {teacher!r} (use one of {_core.teacher_names()})")
+    if rounds < 1 or epochs < 1:
+        raise ConfigError("[train] warm_start_rounds and warm_start_epochs must be >= 1")
+    n_envs = int(env.num_envs)
+    per_round = max(1, decisions // 2 // rounds // n_envs)
+    critic_steps = max(RETURN_HORIZON * 2, decisions // 2 // n_envs)
+    rng = np.random.default_rng(seed)
+    policy = model.policy
+    report = WarmStartReport(teacher)
+    obs_rows: list[npt.NDArray[np.float32]] = []
+    label_rows: list[npt.NDArray[np.int64]] = []
+    total = rounds * per_round + critic_steps
+    bar = tqdm(total=total * n_envs, unit="step", desc=f"warm start from {teacher}", disable=not progress)
+    obs = env.reset()
+    policy.set_training_mode(False)
+    for k in range(rounds):
+        beta = 0.5**k
+        for _ in range(per_round):
+            labels = env.batch.teacher_levels(teacher)
+            obs_rows.append(obs.copy())
+            label_rows.append(labels)
+            act = labels if k == 0 else np.where(rng.random(n_envs) < beta, labels, _student_levels(policy, obs))
+            obs, _, _, _ = env.step(act)
+            bar.update(n_envs)
+        x = torch.as_tensor(np.concatenate(obs_rows))
+        y = torch.as_tensor(np.concatenate(label_rows))
+        policy.set_training_mode(True)
+        actor_params = [
+            *policy.mlp_extractor.policy_net.parameters(),
+            *policy.action_net.parameters(),
+        ]
+
+        def actor_loss(idx: Any, x: Any = x, y: Any = y) -> Any:
+            return torch.nn.functional.cross_entropy(_actor_logits(policy, x[idx]), y[idx])
+
+        _fit(actor_params, actor_loss, len(y), epochs, rng)
+        policy.set_training_mode(False)
+        agree = float((_student_levels(policy, x.numpy()) == y.numpy()).mean())
+        report.rounds.append({"labels": float(len(y)), "fit_agreement": agree})
+    # The critic: the student's own rollout, discounted returns within each episode.
+    gamma = float(model.gamma)
+    obs_seq = np.empty((critic_steps, n_envs, obs.shape[1]), dtype=np.float32)
+    rew_seq = np.empty((critic_steps, n_envs))
+    done_seq = np.empty((critic_steps, n_envs), dtype=bool)
+    agree_n = 0
+    for t in range(critic_steps):
+        act = _student_levels(policy, obs)
+        agree_n += int((act == env.batch.teacher_levels(teacher)).sum())
+        obs_seq[t] = obs
+        obs, rew, done, _ = env.step(act)
+        rew_seq[t] = rew
+        done_seq[t] = done
+        bar.update(n_envs)
+    bar.close()
+    report.student_agreement = agree_n / (critic_steps * n_envs)
+    ret = np.zeros((critic_steps, n_envs))
+    left = np.zeros((critic_steps, n_envs), dtype=np.int64)  # decisions of the episode from t on
+    acc = np.zeros(n_envs)
+    count = np.zeros(n_envs, dtype=np.int64)
+    seen_end = np.zeros(n_envs, dtype=bool)
+    for t in range(critic_steps - 1, -1, -1):
+        acc = np.where(done_seq[t], 0.0, acc)
+        count = np.where(done_seq[t], 0, count)
+        seen_end |= done_seq[t]
+        acc = rew_seq[t] + gamma * acc
+        count = count + 1
+        ret[t] = acc
+        # A state whose episode end lies beyond the window has an unknown tail: count it as
+        # long-enough only by the decisions actually seen.
+        left[t] = count
+    usable = left >= RETURN_HORIZON
+    xs = torch.as_tensor(obs_seq[usable])
+    ys = torch.as_tensor(ret[usable], dtype=torch.float32)
+    report.critic_targets = int(usable.sum())
+    if report.critic_targets:
+        policy.set_training_mode(True)
+        critic_params = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
+        _fit(
+            critic_params,
+            lambda idx: torch.nn.functional.mse_loss(_values(policy, xs[idx]), ys[idx]),
+            len(ys),
+            epochs * 4,
+            rng,
+        )
+        policy.set_training_mode(False)
+        with torch.no_grad():
+            report.critic_rmse = float(torch.sqrt(torch.mean((_values(policy, xs) - ys) ** 2)))
+    report.decisions = total * n_envs
+    env.reset()
+    return report
