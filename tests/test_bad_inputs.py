@@ -140,14 +140,14 @@ def test_4_train_refuses_a_directory_holding_a_run(tmp_path, mrd) -> None:
     code, _, err = _train(mrd, out, "--agent", "B", "--force", "--timesteps", "0")
     assert code == 2  # --timesteps 0 is refused before anything is deleted
     assert (out / "config.toml").is_file()
-    from mrd.train import RUN_FILES, load_train_config, train
+    from mrd.train import FINISHED_RUN_FILES, load_train_config, train
 
     tc, env_cfg = load_train_config(out.parent / "tiny.toml", agent="B", timesteps=128, num_envs=2)
     seen = []
     train(out, tc, env_cfg, progress=False, force=True, on_checkpoint=lambda step, _rows: seen.append(step))
     assert seen[0] == 0  # the old checkpoint was deleted, the new run starts at step 0
     assert load_train_config(out / "config.toml")[0].agent == "B"
-    assert all((out / n).is_file() for n in RUN_FILES)
+    assert all((out / n).is_file() for n in FINISHED_RUN_FILES)
 
 
 def _params(path: Path) -> tuple[int, dict[str, np.ndarray]]:

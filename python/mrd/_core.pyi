@@ -234,6 +234,8 @@ class EnvBatch:
         """Reset every env into ``observations``."""
     def step(self, actions: npt.NDArray[np.integer[Any]]) -> int:
         """Step every env in place; returns how many episodes ended."""
+    def set_teachers(self, config: dict[str, dict[str, Any]]) -> None:
+        """Take the teachers' gains (``[control]``) and damper from ``config``."""
     def teacher_levels(self, teacher: str) -> npt.NDArray[np.int64]:
         """Per env, the level nearest to the current ``teacher`` would command now."""
     def episode_summaries(self) -> list[tuple[int, dict[str, Any]]]:

@@ -14,7 +14,10 @@ PPO from scratch stays far from the tuned clipped-optimal LQR on its own reward
    their episode after them (so the truncated tail weighs ``gamma**RETURN_HORIZON`` at most).
 3. PPO then trains as usual from these networks.
 
-The teacher law and its gains are the config's (``[control]``), through the MR damper. Every
+The teacher law acts through the MR damper, with the config's ``[control]`` gains or, with
+``tune``, the gains :func:`mrd.tuning.tune_baselines` finds best for the run's own reward (road
+seeds 101-102 of C and D, disjoint from every evaluation seed): the strongest causal law at
+the agent's objective is where PPO starts. Every
 decision of the warm start is counted in ``warm_start.json`` next to the run, so budgets stay
 comparable. Everything is seeded by ``[train] seed``: the same seed gives the same networks.
 """
@@ -27,7 +30,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mrd.config import ConfigError
+from mrd.config import Config, ConfigError
 
 #: Decisions of its episode a state must have after it for its discounted return to be a value
 #: target (gamma = 0.99: the unseen tail weighs at most 0.99**500 = 0.7 %).
@@ -42,6 +45,8 @@ class WarmStartReport:
     """What a warm start did (written to ``warm_start.json``)."""
 
     teacher: str
+    #: The teacher's ``[control]`` gains.
+    teacher_gains: dict[str, float] = field(default_factory=dict)
     decisions: int = 0
     #: Per DAgger round: labels so far, and the fraction the actor reproduces after its fit.
     rounds: list[dict[str, float]] = field(default_factory=list)
@@ -54,6 +59,7 @@ class WarmStartReport:
     def as_dict(self) -> dict[str, Any]:
         return {
             "teacher": self.teacher,
+            "teacher_gains": self.teacher_gains,
             "decisions": self.decisions,
             "rounds": self.rounds,
             "student_agreement": self.student_agreement,
@@ -102,6 +108,11 @@ def _fit(
             opt.step()
 
 
+#: Road classes and seeds the teacher is tuned on (``tune``).
+TUNING_ROADS = "CD"
+TUNING_SEEDS = (101, 102)
+
+
 def warm_start(
     model: Any,
     env: Any,
@@ -111,10 +122,12 @@ def warm_start(
     epochs: int,
     seed: int,
     progress: bool = False,
+    tune: Config | None = None,
 ) -> WarmStartReport:
     """DAgger from ``teacher`` then a critic fit, on ``model`` (an SB3 PPO) in ``env`` (its
     :class:`mrd.sb3.RustVecEnv`), with ``decisions`` decisions in all (half for DAgger, half
-    for the critic's rollout). Leaves ``env`` reset for PPO."""
+    for the critic's rollout). With ``tune`` (the run's config), the teacher's gains are first
+    tuned for that config's reward. Leaves ``env`` reset for PPO."""
     import torch
     from tqdm import tqdm
 
@@ -124,12 +137,18 @@ def warm_start(
         raise ConfigError(f"[train] warm_start: unknown teacher {teacher!r} (use one of {_core.teacher_names()})")
     if rounds < 1 or epochs < 1:
         raise ConfigError("[train] warm_start_rounds and warm_start_epochs must be >= 1")
+    report = WarmStartReport(teacher)
+    if tune is not None:
+        from mrd.tuning import tune_baselines
+
+        tuning = tune_baselines(laws=(teacher,), roads=TUNING_ROADS, seeds=TUNING_SEEDS, config=tune, progress=progress)
+        env.batch.set_teachers(tuning.config_for(teacher, "reward", tune))
+        report.teacher_gains = dict(tuning.best["reward"][teacher])
     n_envs = int(env.num_envs)
     per_round = max(1, decisions // 2 // rounds // n_envs)
     critic_steps = max(RETURN_HORIZON * 2, decisions // 2 // n_envs)
     rng = np.random.default_rng(seed)
     policy = model.policy
-    report = WarmStartReport(teacher)
     obs_rows: list[npt.NDArray[np.float32]] = []
     label_rows: list[npt.NDArray[np.int64]] = []
     total = rounds * per_round + critic_steps

@@ -47,6 +47,8 @@ EPISODE_KEYS = (
 
 #: Files of a training run in its directory (``tb/`` aside).
 RUN_FILES = ("config.toml", "checkpoint.zip", "model.zip", "episodes.csv", "training_curve.png", "warm_start.json")
+#: The run files every finished run has (``warm_start.json`` only a warm-started one).
+FINISHED_RUN_FILES = RUN_FILES[:5]
 #: Most envs of one batch (``num_envs``).
 MAX_NUM_ENVS = 1024
 #: Most decisions of one rollout (``num_envs * n_steps``): the rollout buffer's size.
@@ -138,6 +140,9 @@ class TrainConfig:
     """DAgger rounds of the warm start."""
     warm_start_epochs: int = 5
     """Passes over the labels after each DAgger round (the critic gets four times as many)."""
+    warm_start_tune: bool = True
+    """Tune the teacher's gains for the run's reward first (``mrd.tuning``, road seeds 101-102 of
+    C and D); false keeps the config's ``[control]`` gains."""
 
     def validate(self) -> TrainConfig:
         if not isinstance(self.agent, str) or self.agent not in AGENT_RANDOMIZATION:
@@ -150,6 +155,8 @@ class TrainConfig:
             or not (0 <= self.ent_coef and np.isfinite(self.ent_coef))
         ):
             raise ConfigError(f"[train] ent_coef: expected a number >= 0, got {self.ent_coef!r}")
+        if not isinstance(self.warm_start_tune, bool):
+            raise ConfigError(f"[train] warm_start_tune: expected true or false, got {self.warm_start_tune!r}")
         teachers = ("", *_core.teacher_names())
         if not isinstance(self.warm_start, str) or self.warm_start not in teachers:
             raise ConfigError(f"[train] warm_start: expected one of {teachers}, got {self.warm_start!r}")
@@ -257,7 +264,10 @@ def run_toml(tc: TrainConfig, env_cfg: Config) -> str:
     lines = ["[train]"]
     for f in dataclasses.fields(tc):
         v = getattr(tc, f.name)
-        lines.append(f"{f.name} = {v!r}" if not isinstance(v, str) else f'{f.name} = "{v}"')
+        if isinstance(v, bool):
+            lines.append(f"{f.name} = {'true' if v else 'false'}")
+        else:
+            lines.append(f"{f.name} = {v!r}" if not isinstance(v, str) else f'{f.name} = "{v}"')
     return "\n".join(lines) + "\n\n" + to_toml(env_cfg)
 
 
@@ -466,6 +476,7 @@ def _train(
             tc.warm_start_epochs,
             tc.seed,
             progress,
+            tune=env_cfg if tc.warm_start_tune else None,
         )
         atomic_write_text(out / "warm_start.json", json.dumps(report.as_dict(), indent=2) + "\n")
 

@@ -216,6 +216,21 @@ struct Teachers {
     skyhook_passive: SkyhookPassive<MrDamperParams>,
 }
 
+impl Teachers {
+    /// The teachers with the `[control]` gains and the damper of `config`.
+    fn from_config(config: &Bound<'_, PyDict>) -> PyResult<Self> {
+        let cfg = parse(config)?;
+        Ok(Self {
+            lqr_clipped: ClippedLqr { gain: cfg.lqr_gain, map: cfg.damper },
+            skyhook_passive: SkyhookPassive {
+                skyhook_nspm: cfg.gains.skyhook_nspm,
+                passive_part_nspm: cfg.baseline.passive_part_nspm,
+                map: cfg.damper,
+            },
+        })
+    }
+}
+
 /// Names of the teachers of `EnvBatch.teacher_levels`.
 pub const TEACHERS: [&str; 2] = ["lqr-clipped", "skyhook-passive"];
 
@@ -246,15 +261,7 @@ impl EnvBatch {
             return Err(value_error(format!("num_envs: must be in 1..=1048576, got {num_envs}")));
         }
         let params = parse_env(config)?;
-        let cfg = parse(config)?;
-        let teachers = Teachers {
-            lqr_clipped: ClippedLqr { gain: cfg.lqr_gain, map: cfg.damper },
-            skyhook_passive: SkyhookPassive {
-                skyhook_nspm: cfg.gains.skyhook_nspm,
-                passive_part_nspm: cfg.baseline.passive_part_nspm,
-                map: cfg.damper,
-            },
-        };
+        let teachers = Teachers::from_config(config)?;
         let envs = (0..num_envs)
             .map(|i| QuarterCarEnv::new(params, seed, i as u64))
             .collect::<Result<Vec<_>, _>>()
@@ -301,11 +308,19 @@ impl EnvBatch {
         })
     }
 
+    /// Replaces the teachers' gains (and damper) by those of `config` (`[control]`, `[damper]`),
+    /// leaving the envs untouched: a warm start can tune its teacher after the batch is built.
+    fn set_teachers(&mut self, config: &Bound<'_, PyDict>) -> PyResult<()> {
+        self.teachers = Teachers::from_config(config)?;
+        Ok(())
+    }
+
     /// `(num_envs,)` int64: per env, the level nearest to the current `teacher` (one of
     /// `teacher_names()`, with the config's `[control]` gains, through the MR damper) would
     /// command in the present state; it sees the whole plant state. The labels of imitation
     /// learning (`[train] warm_start`).
     fn teacher_levels<'py>(&self, py: Python<'py>, teacher: &str) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        // (the laws are stateless; each env asks a copy)
         let levels: Vec<i64> = match teacher {
             "lqr-clipped" => {
                 self.envs.iter().map(|e| e.teacher_level(&mut self.teachers.lqr_clipped.clone()) as i64).collect()
