@@ -4,6 +4,7 @@
 #![doc = include_str!("../README.md")]
 
 pub mod closed_loop;
+pub mod comfort;
 pub mod control;
 pub mod damper;
 pub mod env;
@@ -14,8 +15,10 @@ pub mod lqr;
 pub mod metrics;
 pub mod preview;
 pub mod quarter_car;
+pub mod ride_quality;
 pub mod rng;
 pub mod road;
+pub mod road_holding;
 pub mod simulation;
 
 pub use error::{ParamError, ParamErrorKind};
