@@ -12,6 +12,7 @@ __all__ = [
     "EnvBatch",
     "RoadGenerator",
     "__version__",
+    "comfort_reaction",
     "controllers",
     "damper_force",
     "damper_summary",
@@ -29,6 +30,7 @@ __all__ = [
     "preview_bound",
     "preview_weightings",
     "reward_term_names",
+    "ride_quality_limits",
     "rig_fitness",
     "road_profile",
     "simulate",
@@ -36,6 +38,7 @@ __all__ = [
     "substeps_for_period",
     "teacher_names",
     "validate_config",
+    "wk_gain",
 ]
 
 __version__: str
@@ -55,6 +58,15 @@ def simulate(
     road_samples_m: npt.NDArray[np.float64] | None = None,
 ) -> dict[str, Any]:
     """One closed-loop run: ``{"metrics": {...}}`` plus ``"history"`` arrays when recorded."""
+
+def comfort_reaction(a_w_mps2: float) -> str:
+    """The ISO 2631-1 Annex C comfort reaction(s) whose range holds ``a_w_mps2``."""
+
+def wk_gain(sample_period_s: float, frequencies_hz: list[float]) -> list[float]:
+    """|W_k| of the discrete ISO 2631-1 weighting filter at each frequency."""
+
+def ride_quality_limits() -> dict[str, float]:
+    """The constants behind the comfort and road-holding metrics."""
 
 def controllers() -> list[tuple[str, str]]:
     """(name, description) of every baseline controller."""

@@ -89,7 +89,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         objs = [r.to_json() | ({"road_csv": args.road_csv} if args.road_csv else {}) for r in results]
         print(json.dumps(objs[0] if len(objs) == 1 else objs, indent=2))
     else:
+        from mrd.ride_quality import ride_quality_text
+
         _print_table(results)
+        print()
+        print(ride_quality_text(results))
     if args.plot is not None:
         from mrd.plotting import plot_histories
 

@@ -37,6 +37,9 @@ class SimulationResult:
     config: Config
     metrics: dict[str, float]
     history: dict[str, npt.NDArray[np.float64]] = field(default_factory=dict)
+    #: Why metrics are missing (a run too short for the ISO 2631-1 comfort metrics, a control
+    #: period too long for the W_k weighting); empty when every metric is there.
+    notes: list[str] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         """The JSON object ``mrd simulate --json`` prints."""
@@ -48,6 +51,7 @@ class SimulationResult:
             "seed": self.seed,
             "config": self.config,
             "metrics": self.metrics,
+            "notes": self.notes,
         }
 
 
@@ -96,6 +100,7 @@ def _result(name: str, road: str, duration_s: float, seed: int, cfg: Config, out
         config=cfg,
         metrics=dict(out["metrics"]),
         history=dict(out.get("history", {})),
+        notes=[str(n) for n in out.get("notes", [])],
     )
 
 

@@ -14,6 +14,7 @@ use crate::error::ParamError;
 use crate::integrate::IntegratorParams;
 use crate::metrics::RideMetrics;
 use crate::quarter_car::QuarterCarParams;
+use crate::ride_quality::RideQuality;
 use crate::road::{IsoRoad, IsoRoadParams, RoadClass};
 use crate::simulation::{Simulation, StepRecord};
 
@@ -72,6 +73,8 @@ impl std::error::Error for ClosedLoopError {}
 pub struct ClosedLoopRun {
     sim: ClosedLoopSim,
     metrics: RideMetrics,
+    /// Comfort and margins, when asked for ([`ClosedLoopRun::enable_ride_quality`]).
+    quality: Option<RideQuality>,
     warmup_steps: u64,
     steps_taken: u64,
     /// The measurement of the current state (what the next step starts from).
@@ -98,11 +101,22 @@ impl ClosedLoopRun {
         Self {
             sim,
             metrics: RideMetrics::default(),
+            quality: None,
             warmup_steps,
             steps_taken: 0,
             measurement,
             previous_current_a: 0.0,
         }
+    }
+
+    /// Also accumulate the ISO 2631-1 comfort metrics and the road-holding margins
+    /// ([`RideQuality`], working space `working_space_m`) from now on; the filter runs through
+    /// the rest of the warm-up. Fails (and changes nothing) when the control period is too long
+    /// for the W_k weighting. Call it before the first step.
+    pub fn enable_ride_quality(&mut self, working_space_m: f64) -> Result<(), ParamError> {
+        let period = self.sim.integrator().control_period_s;
+        self.quality = Some(RideQuality::new(self.sim.car(), period, working_space_m)?);
+        Ok(())
     }
 
     /// A run with every default of the core (`QuarterCarParams::default()`,
@@ -147,6 +161,11 @@ impl ClosedLoopRun {
         }
         if self.steps_taken >= self.warmup_steps {
             self.metrics.push(&r.outputs, r.damper_force_n, r.effective_current_a);
+            if let Some(q) = &mut self.quality {
+                q.push(&r.outputs);
+            }
+        } else if let Some(q) = &mut self.quality {
+            q.observe_unrecorded(&r.outputs);
         }
         self.steps_taken += 1;
         self.measurement = self.sim.measurement();
@@ -165,6 +184,11 @@ impl ClosedLoopRun {
     /// Metrics of the recorded steps so far.
     pub fn metrics(&self) -> &RideMetrics {
         &self.metrics
+    }
+
+    /// Comfort and margins of the recorded steps so far, when asked for.
+    pub fn ride_quality(&self) -> Option<&RideQuality> {
+        self.quality.as_ref()
     }
 
     /// Unrecorded warm-up steps at the start.

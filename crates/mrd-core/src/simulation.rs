@@ -128,6 +128,14 @@ impl<D: Damper, C: Controller, R: RoadProfile> Simulation<D, C, R> {
         self.state.is_bounded(DIVERGENCE_LIMIT) && self.damper.internal_state().is_finite()
     }
 
+    /// The car's parameters.
+    pub fn car(&self) -> &QuarterCarParams {
+        &self.car
+    }
+    /// The integrator's settings (control period, substeps).
+    pub fn integrator(&self) -> &IntegratorParams {
+        &self.integrator
+    }
     /// Car state.
     pub fn state(&self) -> &CarState {
         &self.state

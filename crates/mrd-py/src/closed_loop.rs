@@ -8,6 +8,7 @@ use mrd_core::closed_loop::{periods_in, ClosedLoopError, ClosedLoopRun};
 use mrd_core::damper::MrDamper;
 use mrd_core::env::{CurrentLevels, MAX_OBSERVATION_SIZE};
 use mrd_core::road::IsoRoadParams;
+use mrd_core::road_holding::DEFAULT_WORKING_SPACE_M;
 use numpy::{PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
@@ -24,6 +25,9 @@ pub struct ClosedLoop {
     /// Per run, the step just taken: `STEP_SIGNALS` (body acc., deflection, dynamic tire
     /// load, damper force, commanded current).
     last: Vec<[f64; STEP_SIGNALS]>,
+    /// Why the runs have no comfort and road-holding metrics (a control period too long for
+    /// the W_k weighting), if so.
+    quality_error: Option<String>,
 }
 
 /// Signals per run of `last_step()`.
@@ -54,6 +58,7 @@ impl ClosedLoop {
             }
         }
         let mut runs = Vec::with_capacity(seeds.len());
+        let mut quality_error = None;
         for (k, (letter, &seed)) in road_classes.iter().zip(&seeds).enumerate() {
             let class = road_class(letter, "road class")?;
             let road = IsoRoadParams::new(class, cfg.road.speed_mps, period).map_err(|e| param_error("road", e))?;
@@ -67,9 +72,13 @@ impl ClosedLoop {
                 car.tire_stiffness_npm *= f[3];
                 car = car.validate().map_err(|e| param_error(&format!("car_scales[{k}]"), e))?;
             }
-            runs.push(ClosedLoopRun::new(car, cfg.integrator, damper, road, seed, warmup_steps));
+            let mut run = ClosedLoopRun::new(car, cfg.integrator, damper, road, seed, warmup_steps);
+            if let Err(e) = run.enable_ride_quality(DEFAULT_WORKING_SPACE_M) {
+                quality_error = Some(crate::simulate::ride_quality_error(e));
+            }
+            runs.push(run);
         }
-        Ok(Self { last: vec![[0.0; STEP_SIGNALS]; runs.len()], runs, levels: env.levels, warmup_steps })
+        Ok(Self { last: vec![[0.0; STEP_SIGNALS]; runs.len()], runs, levels: env.levels, warmup_steps, quality_error })
     }
 
     /// `(K, 6)` float32 scaled observables of every run now, in the order of
@@ -166,7 +175,16 @@ impl ClosedLoop {
 
     /// Metrics of every run so far (same keys as `simulate`).
     fn metrics<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
-        self.runs.iter().map(|r| crate::simulate::metrics_dict(py, r.metrics())).collect()
+        self.runs
+            .iter()
+            .map(|r| {
+                let quality = match (r.ride_quality(), &self.quality_error) {
+                    (Some(q), _) => Ok(*q),
+                    (None, why) => Err(why.clone().unwrap_or_default()),
+                };
+                crate::simulate::metrics_dict(py, r.metrics(), &quality).map(|(d, _)| d)
+            })
+            .collect()
     }
 
     /// Recorded steps per run so far.

@@ -2,6 +2,7 @@
 //! converts arguments, calls the core with the GIL released, and converts results back.
 
 mod closed_loop;
+mod comfort;
 mod config;
 mod damper;
 mod env;
@@ -29,6 +30,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(damper::damper_force, m)?)?;
     m.add_function(wrap_pyfunction!(damper::damper_summary, m)?)?;
     m.add_class::<closed_loop::ClosedLoop>()?;
+    m.add_function(wrap_pyfunction!(comfort::comfort_reaction, m)?)?;
+    m.add_function(wrap_pyfunction!(comfort::wk_gain, m)?)?;
+    m.add_function(wrap_pyfunction!(comfort::ride_quality_limits, m)?)?;
     m.add_class::<road::RoadGenerator>()?;
     m.add_class::<env::Env>()?;
     m.add_class::<env::EnvBatch>()?;

@@ -68,29 +68,33 @@ pub fn preview_bound<'py>(
         )));
     }
     let mut history = record.then(History::default);
-    type Outcome = (Result<(), f64>, mrd_core::metrics::RideMetrics, f64, u64);
-    let (outcome, metrics, mean_reward, work) = py.detach(|| -> PyResult<Outcome> {
+    type Quality = Result<mrd_core::ride_quality::RideQuality, String>;
+    type Outcome = (Result<(), f64>, mrd_core::metrics::RideMetrics, Quality, f64, u64);
+    let (outcome, metrics, quality, mean_reward, work) = py.detach(|| -> PyResult<Outcome> {
         // Samples for the run and the look-ahead at its end, as `simulate`'s IsoRoad yields them.
         let mut road = IsoRoad::seeded(cfg.road, seed);
         let samples: Vec<f64> = (0..samples_needed).map(|_| road.next_m()).collect();
         let damper = MrDamper::new(cfg.damper).map_err(|e| param_error("damper", e))?;
         let mut run = PreviewRun::new(cfg.car, cfg.integrator, damper, levels, weights, cfg.preview, &samples)
             .map_err(|e| param_error("control", e))?;
-        let mut rec = Recorder::new(cfg.reward, history.as_mut());
+        let mut rec = Recorder::new(&cfg, history.as_mut());
         for k in 0..warmup_steps + steps {
             let r = run.step();
             if !run.is_finite() {
-                return Ok((Err(run.simulation().time_s()), rec.metrics, 0.0, run.rollout_periods()));
+                return Ok((Err(run.simulation().time_s()), rec.metrics, rec.quality, 0.0, run.rollout_periods()));
             }
             if k >= warmup_steps {
                 let s = run.simulation().state();
                 rec.push(&r, s.body_vel_mps, s.wheel_vel_mps);
+            } else {
+                rec.observe_unrecorded(&r);
             }
         }
-        Ok((Ok(()), rec.metrics, rec.mean_reward(), run.rollout_periods()))
+        let mean_reward = rec.mean_reward();
+        Ok((Ok(()), rec.metrics, rec.quality, mean_reward, run.rollout_periods()))
     })?;
     outcome.map_err(|t| diverged("preview_bound", t))?;
-    let out = result_dict(py, &metrics, mean_reward, history)?;
+    let out = result_dict(py, &metrics, &quality, mean_reward, history)?;
     let search = PyDict::new(py);
     search.set_item("horizon_periods", blocks.horizon_periods())?;
     search.set_item("replan_periods", blocks.replan_periods())?;

@@ -9,6 +9,8 @@ use mrd_core::control::{
 use mrd_core::damper::{Damper, LinearDamper, MrDamper, VariableLinearDamper};
 use mrd_core::env::{reward_from_terms, RewardParams};
 use mrd_core::metrics::{RideMetrics, SAMPLES_NAME, SUMMARY_NAMES};
+use mrd_core::ride_quality::{RideQuality, COMFORT_NAMES, MARGIN_NAMES};
+use mrd_core::road_holding::DEFAULT_WORKING_SPACE_M;
 use mrd_core::road::{IsoRoad, RoadProfile, SampledRoad};
 use mrd_core::simulation::{Simulation, StepRecord};
 use numpy::{PyArray1, PyReadonlyArray1};
@@ -99,22 +101,53 @@ impl History {
     }
 }
 
-/// What a run accumulates: metrics, the env's reward, and histories when asked.
+/// The ISO 2631-1 comfort and road-holding accumulators of a run with `cfg`, or why there are
+/// none (a control period too long for the W_k weighting).
+pub fn ride_quality_for(cfg: &Config) -> Result<RideQuality, String> {
+    RideQuality::new(&cfg.car, cfg.integrator.control_period_s, DEFAULT_WORKING_SPACE_M).map_err(ride_quality_error)
+}
+
+/// The note that says why a run has no comfort and road-holding metrics.
+pub fn ride_quality_error(e: mrd_core::ParamError) -> String {
+    format!("the ISO 2631-1 comfort and road-holding metrics are not computed: [sim] {e} for the W_k weighting")
+}
+
+/// What a run accumulates: metrics, comfort and margins, the env's reward, and histories when
+/// asked.
 pub struct Recorder<'h> {
     pub metrics: RideMetrics,
+    /// Comfort and margins, or why they are not computed.
+    pub quality: Result<RideQuality, String>,
     reward: RewardParams,
     reward_sum: f64,
     history: Option<&'h mut History>,
 }
 
 impl<'h> Recorder<'h> {
-    pub fn new(reward: RewardParams, history: Option<&'h mut History>) -> Self {
-        Self { metrics: RideMetrics::default(), reward, reward_sum: 0.0, history }
+    pub fn new(cfg: &Config, history: Option<&'h mut History>) -> Self {
+        Self {
+            metrics: RideMetrics::default(),
+            quality: ride_quality_for(cfg),
+            reward: cfg.reward,
+            reward_sum: 0.0,
+            history,
+        }
+    }
+
+    /// A warm-up step: only the comfort weighting filter sees it.
+    #[inline]
+    pub fn observe_unrecorded(&mut self, r: &StepRecord) {
+        if let Ok(q) = &mut self.quality {
+            q.observe_unrecorded(&r.outputs);
+        }
     }
 
     /// Records one step (`body_vel_mps`, `wheel_vel_mps`: the state at its end).
     pub fn push(&mut self, r: &StepRecord, body_vel_mps: f64, wheel_vel_mps: f64) {
         self.metrics.push(&r.outputs, r.damper_force_n, r.effective_current_a);
+        if let Ok(q) = &mut self.quality {
+            q.push(&r.outputs);
+        }
         self.reward_sum += reward_from_terms(&self.reward.terms(&r.outputs));
         if let Some(h) = self.history.as_deref_mut() {
             h.push(r, body_vel_mps, wheel_vel_mps);
@@ -140,7 +173,8 @@ fn drive<D: Damper, C: Controller, R: RoadProfile>(
     rec: &mut Recorder<'_>,
 ) -> Result<(), f64> {
     for _ in 0..warmup_steps {
-        sim.step();
+        let r = sim.step();
+        rec.observe_unrecorded(&r);
     }
     for _ in 0..steps {
         let r = sim.step();
@@ -249,14 +283,37 @@ pub fn steps_for(duration_s: f64, period_s: f64, what: &str, min_steps: u64) -> 
 /// in the metrics of `simulate` and `preview_bound`.
 pub const MEAN_REWARD_NAME: &str = "mean_reward";
 
-/// Metrics of a run as a dict (keys from `mrd_core::metrics::SUMMARY_NAMES`, then `samples`).
-pub fn metrics_dict<'py>(py: Python<'py>, m: &RideMetrics) -> PyResult<Bound<'py, PyDict>> {
+/// Metrics of a run as a dict (keys from `mrd_core::metrics::SUMMARY_NAMES`, then `samples`,
+/// then the `mrd_core::ride_quality` margins and comfort values that `quality` has), and the
+/// notes that say which ones are missing and why.
+pub fn metrics_dict<'py>(
+    py: Python<'py>,
+    m: &RideMetrics,
+    quality: &Result<RideQuality, String>,
+) -> PyResult<(Bound<'py, PyDict>, Vec<String>)> {
     let d = PyDict::new(py);
     for (name, value) in SUMMARY_NAMES.iter().zip(m.summary()) {
         d.set_item(*name, value)?;
     }
     d.set_item(SAMPLES_NAME, m.samples())?;
-    Ok(d)
+    let mut notes = Vec::new();
+    match quality {
+        Ok(q) => {
+            for (name, value) in MARGIN_NAMES.iter().zip(q.margin_summary()) {
+                d.set_item(*name, value)?;
+            }
+            match q.comfort_summary() {
+                Ok(values) => {
+                    for (name, value) in COMFORT_NAMES.iter().zip(values) {
+                        d.set_item(*name, value)?;
+                    }
+                }
+                Err(short) => notes.push(format!("{}: {short}", COMFORT_NAMES.join(", "))),
+            }
+        }
+        Err(why) => notes.push(why.clone()),
+    }
+    Ok((d, notes))
 }
 
 /// Runs `controller` for `warmup_s` (from `[sim]`) plus `duration_s` on the `[road]` of
@@ -302,30 +359,34 @@ pub fn simulate<'py>(
     }
     let controller = controller.to_owned();
     let mut history = record.then(History::default);
-    let (outcome, metrics, mean_reward) = py.detach(|| -> PyResult<(Result<(), f64>, RideMetrics, f64)> {
+    type Outcome = (Result<(), f64>, RideMetrics, Result<RideQuality, String>, f64);
+    let (outcome, metrics, quality, mean_reward) = py.detach(|| -> PyResult<Outcome> {
         let road = match &samples {
             Some(s) => AnyRoad::Sampled(SampledRoad::new(s).map_err(|e| param_error("road", e))?),
             None => AnyRoad::Iso(IsoRoad::seeded(cfg.road, seed)),
         };
-        let mut rec = Recorder::new(cfg.reward, history.as_mut());
+        let mut rec = Recorder::new(&cfg, history.as_mut());
         let outcome = run_named(&cfg, &controller, road, warmup_steps, steps, &mut rec)?;
-        Ok((outcome, rec.metrics, rec.mean_reward()))
+        let mean_reward = rec.mean_reward();
+        Ok((outcome, rec.metrics, rec.quality, mean_reward))
     })?;
     outcome.map_err(|t| diverged(&format!("simulate({controller})"), t))?;
-    result_dict(py, &metrics, mean_reward, history)
+    result_dict(py, &metrics, &quality, mean_reward, history)
 }
 
-/// `{"metrics": {..., "mean_reward"}}` plus `"history"` arrays when recorded.
+/// `{"metrics": {..., "mean_reward"}, "notes": [...]}` plus `"history"` arrays when recorded.
 pub fn result_dict<'py>(
     py: Python<'py>,
     metrics: &RideMetrics,
+    quality: &Result<RideQuality, String>,
     mean_reward: f64,
     history: Option<History>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new(py);
-    let m = metrics_dict(py, metrics)?;
+    let (m, notes) = metrics_dict(py, metrics, quality)?;
     m.set_item(MEAN_REWARD_NAME, mean_reward)?;
     out.set_item("metrics", m)?;
+    out.set_item("notes", notes)?;
     if let Some(h) = history {
         let hd = PyDict::new(py);
         for (name, data) in HISTORY_CHANNELS.iter().zip(h.channels) {
