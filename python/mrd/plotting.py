@@ -394,3 +394,8 @@ def plot_pareto(pareto: dict[str, Any], path: str | Path, title: str = "") -> No
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7, loc="best")
     _save(fig, path)
+
+
+def save_figure(fig: Figure, path: str | Path) -> None:
+    """Lay out ``fig``, save it atomically at ``path`` and close it."""
+    _save(fig, path)
