@@ -64,7 +64,7 @@ def test_welch_matches_scipy() -> None:
     rng = np.random.default_rng(1)
     x = rng.normal(size=20_000)
     y = np.convolve(x, [0.5, 0.3, 0.2], mode="same") + 0.1 * rng.normal(size=x.size)
-    f, pxx, pyy, pxy = welch(x, y, 100.0, 1024)
+    f, pxx, _, pxy = welch(x, y, 100.0, 1024)
     f2, pxy2 = signal.csd(x, y, fs=100.0, nperseg=1024, window="hann", detrend="constant")
     _, pxx2 = signal.welch(x, fs=100.0, nperseg=1024, window="hann", detrend="constant")
     assert np.allclose(f, f2)

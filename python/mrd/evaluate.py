@@ -310,19 +310,25 @@ def agent_name(model_path: str | Path, index: int) -> str:
     return f"agent_{index + 1}"
 
 
+#: Comfort metrics whose change against passive Table 5 reports (besides the RMS values).
+CHANGE_METRICS = ("rms_weighted_body_acc_mps2", "vdv_body_mps175", "mtvv_body_mps2")
+
+
 def _entry(per_seed: list[dict[str, float]], passive: list[dict[str, float]] | None) -> dict[str, Any]:
-    """One controller on one road: means (top level), spread and change against passive."""
-    keys = list(per_seed[0])
+    """One controller on one road: means (top level), spread and change against passive (the
+    RMS values, and the comfort values of :data:`CHANGE_METRICS` when every run has them)."""
+    keys = [k for k in per_seed[0] if all(k in m for m in per_seed)]
     e: dict[str, Any] = {k: float(np.mean([m[k] for m in per_seed])) for k in keys}
-    e["std"] = {k: float(np.std([m[k] for m in per_seed])) for k in RMS_METRICS}
+    changed = [
+        *RMS_METRICS,
+        *(k for k in CHANGE_METRICS if k in keys and (passive is None or all(k in m for m in passive))),
+    ]
+    e["std"] = {k: float(np.std([m[k] for m in per_seed])) for k in changed}
     if passive is not None:
-        e["change_vs_passive_pct"] = {
-            k: float(100 * (e[k] / np.mean([m[k] for m in passive]) - 1)) for k in RMS_METRICS
-        }
+        e["change_vs_passive_pct"] = {k: float(100 * (e[k] / np.mean([m[k] for m in passive]) - 1)) for k in changed}
         # Spread of the per-seed ratio (common roads make it tighter than the raw spread).
         e["change_vs_passive_pct_std"] = {
-            k: float(np.std([100 * (a[k] / b[k] - 1) for a, b in zip(per_seed, passive, strict=True)]))
-            for k in RMS_METRICS
+            k: float(np.std([100 * (a[k] / b[k] - 1) for a, b in zip(per_seed, passive, strict=True)])) for k in changed
         }
     e["per_seed"] = per_seed
     return e
@@ -359,6 +365,8 @@ class Evaluation:
     baseline_gains: dict[str, dict[str, Any]] = field(default_factory=dict)
     #: CPU seconds of the bound per ``road/weighting`` (all seeds together).
     bound_cpu_s: dict[str, float] = field(default_factory=dict)
+    #: ``{road: {controller: Spectra}}`` of the first seed (``evaluate(frequency=True)``).
+    spectra: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def table(self) -> dict[str, Any]:
         """The JSON object: ``{"roads": {road: {controller: {...}}}, ...}``; ``skyhook`` is the
@@ -396,6 +404,10 @@ class Evaluation:
             }
             out["baseline_gains"] = self.baseline_gains
             out["bound_cpu_s"] = self.bound_cpu_s
+        if self.spectra:
+            from mrd.frequency import frequency_json
+
+            out["frequency"] = {road: frequency_json(per) for road, per in self.spectra.items()}
         return out
 
 
@@ -412,6 +424,7 @@ def evaluate(
     baselines: dict[str, Baseline] | None = None,
     bound_weightings: Sequence[str] = (),
     names: Sequence[str] | None = None,
+    frequency: bool = False,
 ) -> Evaluation:
     """Table 4/5 data: passive, every Skyhook law (with ``skyhook_gains_nspm``, e.g. from
     :func:`mrd.tuning.tune_skyhook`) and each model on ``roads`` x ``seeds``, with
@@ -419,7 +432,13 @@ def evaluate(
     is recorded for the figures; ``log_out`` writes the closed-loop log of the last model on
     the first seed of every road. ``baselines`` (see :func:`pareto_baselines`) adds the Pareto
     comparison of issue 11, and ``bound_weightings`` the preview-optimal bound on every road and
-    seed; ``table()["pareto"]`` then holds both. ``names`` overrides :func:`agent_name`."""
+    seed; ``table()["pareto"]`` then holds both. ``names`` overrides :func:`agent_name`.
+    ``frequency`` records the first seed of every road for passive, the Skyhook laws and the
+    agents and adds their frequency analysis (:mod:`mrd.frequency`, ``table()["frequency"]``)."""
+    if frequency:
+        from mrd.frequency import check_duration
+
+        check_duration(duration_s)
     cfg = evaluation_config(models, config)
     gains = dict(skyhook_gains_nspm or {})
     seeds = list(seeds)
@@ -434,7 +453,7 @@ def evaluate(
         name = table_laws[ctrl]
         per_seed[road][name] = []
         for s in seeds:
-            rec = road == history_road and s == seeds[0]
+            rec = (road == history_road or frequency) and s == seeds[0]
             r = simulate(ctrl, road_class=road, duration_s=duration_s, seed=s, config=c, record=rec)
             per_seed[road][name].append(r.metrics)
             if rec:
@@ -475,23 +494,35 @@ def evaluate(
         check_levels(path, cfg)
         predict = torch_predictor(path, len(cfg["env"]["current_levels_a"]))
         record = [(history_road, seeds[0])]
-        if log_out is not None and i == len(models) - 1:
+        if frequency or (log_out is not None and i == len(models) - 1):
             record += [(r, seeds[0]) for r in roads if r != history_road]
         runs = run_policy(predict, list(roads), seeds, duration_s, cfg, progress, record, desc=name)
         for road in roads:
             per_seed[road][name] = runs.metrics[road]
-        h = runs.histories.get((history_road, seeds[0]))
-        if h is not None:
-            ev.histories.setdefault(name, {})[history_road] = _as_result(name, history_road, seeds[0], h, cfg)
+        for road in roads if frequency else [history_road]:
+            h = runs.histories.get((road, seeds[0]))
+            if h is not None:
+                ev.histories.setdefault(name, {})[road] = _as_result(name, road, seeds[0], h, cfg)
         if log_out is not None and i == len(models) - 1:
             write_log(log_out, name, runs.histories)
+    if frequency:
+        from mrd.frequency import analyse
+
+        for road in roads:
+            ev.spectra[road] = analyse({c: per[road] for c, per in ev.histories.items() if road in per})
     return ev
 
 
 def _as_result(name: str, road: str, seed: int, h: dict[str, npt.NDArray[Any]], cfg: Config) -> SimulationResult:
-    """A recorded agent run in the shape of a baseline's, for the shared plots."""
+    """A recorded agent run in the shape of a baseline's, for the shared plots and the frequency
+    analysis (with the road it drove, regenerated from its seed)."""
+    from mrd.frequency import seeded_road_m
+
+    period = float(cfg["sim"]["control_period_s"])
     history = {k: h[k] for k in ("t_s", *STEP_SIGNALS)}
-    history["t_s"] = h["t_s"] + float(cfg["sim"]["control_period_s"])  # end of each step, as simulate
+    history["t_s"] = h["t_s"] + period  # end of each step, as simulate
+    first = round(float(h["t_s"][0]) / period) if h["t_s"].size else 0
+    history["road_m"] = seeded_road_m(cfg, road, seed, first, int(h["t_s"].size))
     return SimulationResult(name, road, float(cfg["road"]["speed_mps"]), float(h["t_s"].size), seed, cfg, {}, history)
 
 
@@ -618,32 +649,85 @@ def robustness(
     return result
 
 
+def _quality_cells(e: dict[str, Any]) -> list[str]:
+    """Table 4's comfort and margin cells of entry ``e`` ("—" where a run lacked them)."""
+    from mrd.ride_quality import comfort_band
+
+    def cell(k: str, fmt: str, scale: float = 1.0) -> str:
+        return format(e[k] * scale, fmt) if k in e else "—"
+
+    a_w = cell("rms_weighted_body_acc_mps2", ".3f")
+    if "rms_weighted_body_acc_mps2" in e:
+        a_w += f" ({comfort_band(e['rms_weighted_body_acc_mps2'])})"
+    return [
+        a_w,
+        cell("vdv_body_mps175", ".3g"),
+        cell("mtvv_body_mps2", ".3f"),
+        cell("crest_factor_body", ".2f"),
+        cell("lift_off_probability", ".2f", 100.0),
+        cell("tire_load_p99_over_static", ".3f"),
+        cell("deflection_within_80pct_fraction", ".1f", 100.0),
+    ]
+
+
+#: Table 4's comfort and margin column heads (ISO 2631-1:1997 and the road-holding margins).
+QUALITY_HEADS = (
+    "a_w [m/s²] (ISO 2631-1 Annex C)",
+    "VDV [m/s^1.75]",
+    "MTVV [m/s²]",
+    "crest factor",
+    "lift-off [% of time]",
+    "p99 |F_t|/F_static",
+    "|x_d| ≤ 80 % work. space [% of time]",
+)
+
+
 def tables_text(table: dict[str, Any]) -> str:
-    """Table 4 (RMS values, mean ± std over seeds) and Table 5 (% change against passive)."""
+    """Table 4 (RMS values, mean ± std over seeds, with the ISO 2631-1 comfort values and the
+    road-holding margins, means over seeds) and Table 5 (% change against passive, with a_w,
+    VDV and MTVV)."""
     scale = {"rms_body_acc_mps2": 1.0, "rms_suspension_deflection_m": 1e3, "rms_dynamic_tire_load_n": 1.0}
     head = "| road | controller | RMS body acc. [m/s²] | RMS deflection [mm] | RMS dyn. tire load [N] |"
+    head4 = head + " " + " | ".join(QUALITY_HEADS) + " |"
     lines = [
-        "Table 4: RMS over the recorded time (mean ± std over road seeds)",
+        "Table 4: RMS over the recorded time (mean ± std over road seeds); ISO 2631-1 comfort and road-holding "
+        "margins (means over road seeds; — where the runs were too short)",
         "",
-        head,
-        "| --- | --- | ---: | ---: | ---: |",
+        head4,
+        "| --- | --- |" + " ---: |" * (3 + len(QUALITY_HEADS)),
     ]
+    missing = False
     for road, per in table["roads"].items():
         for c, e in per.items():
             label = f"{c} ({e['law']})" if "law" in e else c
             cells = [f"{e[k] * s:.4g} ± {e['std'][k] * s:.2g}" for k, s in scale.items()]
-            lines.append(f"| {road} | {label} | " + " | ".join(cells) + " |")
+            missing |= "rms_weighted_body_acc_mps2" not in e
+            lines.append(f"| {road} | {label} | " + " | ".join(cells + _quality_cells(e)) + " |")
+    if missing:
+        from mrd.ride_quality import LIMITS
+
+        lines += [
+            "",
+            f"— : the ISO 2631-1 comfort metrics need at least {LIMITS['min_comfort_duration_s']:g} s of recorded "
+            "time per run (two periods of the 0.4 Hz band limit of W_k); these runs recorded "
+            f"{table['duration_s']:g} s.",
+        ]
     lines += ["", "Table 5: change against passive, % (mean over seeds ± std of the per-seed change)", ""]
+    comfort_heads = {"rms_weighted_body_acc_mps2": "a_w", "vdv_body_mps175": "VDV", "mtvv_body_mps2": "MTVV"}
     lines += [
-        head.replace(" [m/s²]", "").replace(" [mm]", "").replace(" [N]", ""),
-        "| --- | --- | ---: | ---: | ---: |",
+        head.replace(" [m/s²]", "").replace(" [mm]", "").replace(" [N]", "")
+        + " "
+        + " | ".join(comfort_heads.values())
+        + " |",
+        "| --- | --- |" + " ---: |" * (3 + len(comfort_heads)),
     ]
     for road, per in table["roads"].items():
         for c, e in per.items():
             if c == "passive":
                 continue
             label = f"{c} ({e['law']})" if "law" in e else c
-            cells = [f"{e['change_vs_passive_pct'][k]:+.1f} ± {e['change_vs_passive_pct_std'][k]:.1f}" for k in scale]
+            ch, sd = e["change_vs_passive_pct"], e["change_vs_passive_pct_std"]
+            cells = [f"{ch[k]:+.1f} ± {sd[k]:.1f}" if k in ch else "—" for k in (*scale, *comfort_heads)]
             lines.append(f"| {road} | {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

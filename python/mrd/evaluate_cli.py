@@ -14,9 +14,12 @@ from mrd.evaluate import BOUND_WEIGHTINGS
 from mrd.io import MAX_CONFIG_BYTES, MAX_MODEL_BYTES, check_output_dir, check_outputs, json_ready
 
 
-def plot_files(road: str) -> tuple[str, ...]:
-    """Every file ``--plot DIR`` may write when the figures show ``road``."""
+def plot_files(road: str, frequency_roads: str = "") -> tuple[str, ...]:
+    """Every file ``--plot DIR`` may write when the figures show ``road`` (and, with
+    ``--frequency``, the spectra of ``frequency_roads``)."""
+    spectra = tuple(f"{stem}_{r}.png" for r in frequency_roads for stem in ("psd", "band_change"))
     return (
+        *spectra,
         f"fig8_responses_{road}.png",
         f"fig9_damper_force_{road}.png",
         f"fig10_current_{road}.png",
@@ -51,6 +54,10 @@ outputs:
                fig11_agents_C.png (two models), table5_change_vs_passive.png,
                robustness_boxplots.png (with --robustness), pareto.png (body acc vs
                tire load and vs deflection, with the bound's front)
+  --frequency  per road (seed 1): Welch PSDs of body acc., deflection and dynamic tire load,
+               their transmissibility from the road velocity, and the change against
+               passive per third-octave band 0.315-25 Hz (table; with --plot DIR also
+               psd_<road>.png and band_change_<road>.png). Needs --duration >= 32 s.
   --log-out F  closed-loop log of the last model on seed 1 of every road (time, raw
                observation, action, current, force; docs/weights-format.md) for policy-runner
 
@@ -132,6 +139,11 @@ def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
     ev.add_argument(
         "--log-out", default=None, metavar="FILE.csv", help="closed-loop log of the last model (never an input)"
     )
+    ev.add_argument(
+        "--frequency",
+        action="store_true",
+        help="also PSDs, transmissibilities and third-octave band changes against passive (needs --duration >= 32)",
+    )
     ev.add_argument("--json", action="store_true", help="print the result as JSON")
     ev.add_argument("--quiet", action="store_true", help="no progress bars")
     ev.set_defaults(func=cmd_evaluate)
@@ -153,7 +165,16 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     check_outputs([("--log-out", args.log_out)], inputs)
     if args.plot is not None:
         road = "C" if "C" in args.roads else args.roads[0]
-        check_output_dir("--plot", args.plot, plot_files(road), [*inputs, ("--log-out", args.log_out)])
+        check_output_dir(
+            "--plot",
+            args.plot,
+            plot_files(road, args.roads if args.frequency else ""),
+            [*inputs, ("--log-out", args.log_out)],
+        )
+    if args.frequency:
+        from mrd.frequency import check_duration
+
+        check_duration(args.duration, "--duration")
     if len(args.robustness_road) != 1:
         raise ConfigError("--robustness-road: give one road class")
     from mrd.evaluate import evaluation_config
@@ -179,6 +200,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         log_out=args.log_out,
         baselines=baselines,
         bound_weightings=args.bound,
+        frequency=args.frequency,
     )
     if args.robustness:
         robustness(
@@ -206,6 +228,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             from mrd.plotting import plot_pareto
 
             plot_pareto(table["pareto"], Path(args.plot) / "pareto.png")
+        if ev.spectra:
+            from mrd.frequency import plot_frequency
+
+            for road, per in ev.spectra.items():
+                plot_frequency(per, road, float(cfg["road"]["speed_mps"]), 1, args.plot)
     if args.json:
         json.dump(json_ready(table), sys.stdout, indent=2)
         print()
@@ -214,6 +241,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         if "pareto" in table:
             print()
             print(pareto_text(table))
+        if "frequency" in table:
+            from mrd.frequency import band_table_text
+
+            for road, freq in table["frequency"].items():
+                print()
+                print(band_table_text(freq, road))
         if ev.robustness is not None:
             rob = ev.robustness
             head = f"{rob['n_plants']} plants within ±20 %, class {rob['road']}, Skyhook = {rob['skyhook_law']}"

@@ -54,7 +54,7 @@ def band_edges_hz() -> Array:
     return np.stack([exact * 2 ** (-1 / 6), exact * 2 ** (1 / 6)], axis=1)
 
 
-def welch(x: Array, y: Array, fs: float, segment: int) -> tuple[Array, Array, Array, Array]:
+def welch(x: Array, y: Array, fs: float, segment: int) -> tuple[Array, Array, Array, npt.NDArray[np.complex128]]:
     """One-sided Welch estimates ``(f, P_xx, P_yy, P_xy)`` of two equally long signals (periodic
     Hann window, 50 % overlap, each segment's mean removed; ``P_xy = E[conj(X) Y]``)."""
     if x.shape != y.shape or x.ndim != 1:
@@ -73,8 +73,8 @@ def welch(x: Array, y: Array, fs: float, segment: int) -> tuple[Array, Array, Ar
     pxy = (np.conj(fx) * fy).mean(axis=0) * scale
     one_sided = np.ones(pxx.size)
     one_sided[1 : -1 if segment % 2 == 0 else None] = 2.0
-    f = np.fft.rfftfreq(segment, 1.0 / fs)
-    return f, pxx * one_sided, pyy * one_sided, pxy * one_sided
+    f = np.fft.rfftfreq(segment, 1.0 / fs).astype(np.float64)
+    return f, (pxx * one_sided).astype(np.float64), (pyy * one_sided).astype(np.float64), pxy * one_sided
 
 
 @dataclass
@@ -167,8 +167,8 @@ def band_changes(analysis: Mapping[str, Spectra], reference: str = "passive") ->
             continue
         out[name] = {}
         for key in OUTPUTS:
-            base = ref.band_rms(key)
-            out[name][key] = [float(100 * (a / b - 1)) if b > 0 else 0.0 for a, b in zip(s.band_rms(key), base)]
+            pairs = zip(s.band_rms(key), ref.band_rms(key), strict=True)
+            out[name][key] = [float(100 * (a / b - 1)) if b > 0 else 0.0 for a, b in pairs]
     return out
 
 
@@ -195,7 +195,7 @@ def band_table_text(freq: Mapping[str, Any], road: str, key: str = "body_acc_mps
     """Markdown table of the band-RMS change against passive of output ``key`` on ``road``."""
     changes = freq.get("change_vs_passive_pct", {})
     centres = freq["band_centres_hz"]
-    label, unit, _ = OUTPUTS[key]
+    label = OUTPUTS[key][0]
     head = "| controller | " + " | ".join(f"{c:g}" for c in centres) + " |"
     lines = [
         f"Change of the {label} RMS per third-octave band against passive, % (class {road}; columns: band centre, Hz)",
@@ -213,17 +213,17 @@ def plot_frequency(
 ) -> list[Path]:
     """``psd_<road>.png`` (PSDs over transmissibilities, each output a column) and
     ``band_change_<road>.png`` (band-RMS change against passive, bars) into ``out_dir``."""
-    from mrd.plotting import plt, save_figure
+    from mrd.plotting import plot_axes, save_figure
 
     out = Path(out_dir)
     title = f"ISO 8608 class {road}, {speed_mps:g} m/s, road seed {seed}"
-    fig, axes = plt.subplots(2, len(OUTPUTS), figsize=(15, 8), squeeze=False)
+    fig, axes = plot_axes(2, len(OUTPUTS), (15.0, 8.0))
     for j, (key, (label, unit, _)) in enumerate(OUTPUTS.items()):
         for name, s in analysis.items():
             axes[0][j].loglog(s.frequency_hz, s.psd[key], label=name, lw=1)
             axes[1][j].loglog(s.frequency_hz, s.transmissibility[key], label=name, lw=1)
         axes[0][j].set_title(f"PSD of {label}")
-        axes[0][j].set_ylabel(f"PSD [{unit}²/Hz]")
+        axes[0][j].set_ylabel(f"PSD [({unit})²/Hz]")
         axes[1][j].set_title(f"transmissibility road velocity → {label}")
         axes[1][j].set_ylabel(f"|H| [{unit}/(m/s)]")
         for ax in (axes[0][j], axes[1][j]):
@@ -235,7 +235,7 @@ def plot_frequency(
     save_figure(fig, paths[0])
     changes = band_changes(analysis) if "passive" in analysis else {}
     if changes:
-        fig, axes2 = plt.subplots(len(OUTPUTS), 1, figsize=(14, 10), squeeze=False)
+        fig, axes2 = plot_axes(len(OUTPUTS), 1, (14.0, 10.0))
         x = np.arange(len(BAND_CENTRES_HZ))
         width = 0.8 / max(1, len(changes))
         for i, (key, (label, _, _)) in enumerate(OUTPUTS.items()):

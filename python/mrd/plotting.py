@@ -399,3 +399,8 @@ def plot_pareto(pareto: dict[str, Any], path: str | Path, title: str = "") -> No
 def save_figure(fig: Figure, path: str | Path) -> None:
     """Lay out ``fig``, save it atomically at ``path`` and close it."""
     _save(fig, path)
+
+
+def plot_axes(rows: int, cols: int, size_in: tuple[float, float]) -> tuple[Figure, Any]:
+    """A new figure of ``size_in`` inches with a ``rows`` x ``cols`` array of axes (always 2-D)."""
+    return plt.subplots(rows, cols, figsize=size_in, squeeze=False)

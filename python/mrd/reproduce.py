@@ -13,6 +13,7 @@ import json
 import shutil
 import subprocess
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,8 @@ from typing import Any
 from tqdm import tqdm
 
 from mrd.config import Config, ConfigError, default_config
+from mrd.frequency import MIN_DURATION_S as FREQUENCY_MIN_DURATION_S
+from mrd.frequency import plot_frequency
 from mrd.io import atomic_write_text, json_ready
 from mrd.plotting import plot_comparison, plot_histories, plot_skyhook_tuning
 from mrd.simulate import CONTROLLERS, RMS_METRICS, SimulationResult, simulate
@@ -275,6 +278,7 @@ def reproduce(
         baselines=baselines,
         bound_weightings=b.bound_weightings,
         names=list(AGENTS),
+        frequency=b.eval_duration_s >= FREQUENCY_MIN_DURATION_S,
     )
     robustness(
         ev,
@@ -293,6 +297,11 @@ def reproduce(
     evaluation["baseline_tuning"] = base_tuning.to_json()
     plot_comparison(evaluation["roads"], out / "table5_change_vs_passive.png")
     plot_pareto(evaluation["pareto"], out / "pareto.png", f"{b.eval_seeds} road seeds x {b.eval_duration_s:g} s")
+    frequency_figures = [
+        p.name
+        for road, per in ev.spectra.items()
+        for p in plot_frequency(per, road, float(ev_cfg["road"]["speed_mps"]), 1, out)
+    ]
 
     deployment: dict[str, Any] = {}
     try:
@@ -330,7 +339,14 @@ def reproduce(
     }
     results = dict(json_ready(results))  # NaN (a CI over one seed) as null: strict JSON
     atomic_write_text(out / "results.json", json.dumps(results, indent=2, allow_nan=False) + "\n")
-    report = _report(results, cfg, tables_text(evaluation), [f.name for f in figures], pareto_text(evaluation))
+    report = _report(
+        results,
+        cfg,
+        tables_text(evaluation),
+        [f.name for f in figures],
+        pareto_text(evaluation),
+        frequency_markdown(evaluation, frequency_figures),
+    )
     atomic_write_text(out / "report.md", report)
     return results
 
@@ -484,7 +500,39 @@ def targets_markdown(rows: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def _report(results: dict[str, Any], cfg: Config, tables: str, figures: list[str], pareto: str = "") -> str:
+def frequency_markdown(evaluation: dict[str, Any], figures: list[str]) -> list[str]:
+    """The report's frequency-response section: band tables and figures, or why there are none."""
+    from mrd.frequency import band_table_text
+
+    lines = ["## Frequency responses (issue 14)", ""]
+    freq = evaluation.get("frequency")
+    if not freq:
+        return [
+            *lines,
+            f"Not computed: the frequency analysis needs at least {FREQUENCY_MIN_DURATION_S:g} s per run; this "
+            f"budget records {evaluation['duration_s']:g} s.",
+            "",
+        ]
+    lines += [
+        "Road seed 1 of each class, every controller of Tables 4-5: Welch PSDs, H1 transmissibilities from the "
+        "road velocity, and the change of each output's RMS per third-octave band against passive "
+        "(`results.json` → `evaluation.frequency` has all three outputs).",
+        "",
+    ]
+    for road, f in freq.items():
+        lines += [band_table_text(f, road), ""]
+    lines += [f"![{f}]({f})" for f in figures]
+    return [*lines, ""]
+
+
+def _report(
+    results: dict[str, Any],
+    cfg: Config,
+    tables: str,
+    figures: list[str],
+    pareto: str = "",
+    frequency: Sequence[str] = (),
+) -> str:
     ident = results["identification"]
     tuning = results["skyhook_tuning"]
     ev = results["evaluation"]
@@ -582,6 +630,7 @@ def _report(results: dict[str, Any], cfg: Config, tables: str, figures: list[str
             "",
             *[f"![{f}]({f})" for f in figures],
             "",
+            *frequency,
             "## Pareto comparison and the preview-optimal bound (issue 11)",
             "",
             f"`agent_a2` is Agent A trained with the second weighting `[reward]` {SECOND_WEIGHTING}. Every law is "
