@@ -56,8 +56,9 @@ def simulate(
     seed: int,
     record: bool = False,
     road_samples_m: npt.NDArray[np.float64] | None = None,
+    ride_quality: bool = True,
 ) -> dict[str, Any]:
-    """One closed-loop run: ``{"metrics": {...}}`` plus ``"history"`` arrays when recorded."""
+    """One closed-loop run: ``{"metrics": {...}, "notes": [...]}`` plus ``"history"`` arrays when recorded."""
 
 def comfort_reaction(a_w_mps2: float) -> str:
     """The ISO 2631-1 Annex C comfort reaction(s) whose range holds ``a_w_mps2``."""

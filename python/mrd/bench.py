@@ -8,12 +8,15 @@ import time
 from datetime import date
 from typing import Any
 
+from mrd import _core
 from mrd.config import Config, default_config
 from mrd.simulate import RMS_METRICS, simulate
 
 #: The issue's targets.
 TARGET_REALTIME_FACTOR = 2000.0
 TARGET_MAX_REL_ERROR = 0.005
+#: Largest extra cost of the comfort and road-holding metrics in a simulate run (issue 14).
+TARGET_RIDE_QUALITY_OVERHEAD = 0.10
 
 
 def bench_sim(
@@ -29,11 +32,19 @@ def bench_sim(
     cfg = default_config() if config is None else config
     simulate(controller, road_class=road_class, duration_s=1.0, config=cfg)  # warm caches
     per_run = []
+    per_run_plain = []
+    cfg_run = simulate(controller, road_class=road_class, duration_s=1.0, config=cfg).config
     for k in range(repeats):
         t0 = time.process_time()
         simulate(controller, road_class=road_class, duration_s=duration_s, seed=k + 1, config=cfg)
         per_run.append((time.process_time() - t0) / (duration_s + cfg["sim"]["warmup_s"]))
+        # The same run without the ISO 2631-1 comfort and road-holding metrics, interleaved so
+        # both see the same machine load.
+        t0 = time.process_time()
+        _core.simulate(cfg_run, controller, duration_s, k + 1, False, None, False)
+        per_run_plain.append((time.process_time() - t0) / (duration_s + cfg["sim"]["warmup_s"]))
     best = min(per_run)
+    best_plain = min(per_run_plain)
 
     ref_cfg = {k: dict(v) for k, v in cfg.items()}
     ref_cfg["sim"].update(integrator="rk4", substeps=round(cfg["sim"]["control_period_s"] / 1e-6))
@@ -57,6 +68,13 @@ def bench_sim(
         "simulated_s_per_run": duration_s + cfg["sim"]["warmup_s"],
         "cpu_s_per_sim_s": best,
         "cpu_s_per_sim_s_all_runs": per_run,
+        "ride_quality": {
+            "what": "the same runs without the ISO 2631-1 comfort and road-holding metrics",
+            "cpu_s_per_sim_s_without": best_plain,
+            "cpu_s_per_sim_s_without_all_runs": per_run_plain,
+            "overhead": best / best_plain - 1.0,
+            "target_max_overhead": TARGET_RIDE_QUALITY_OVERHEAD,
+        },
         "realtime_factor": 1.0 / best,
         "target_realtime_factor": TARGET_REALTIME_FACTOR,
         "accuracy": {
@@ -67,7 +85,9 @@ def bench_sim(
             "speedup_vs_reference": t_ref / t_def,
             "target_max_rel_error": TARGET_MAX_REL_ERROR,
         },
-        "meets_targets": (1.0 / best) >= TARGET_REALTIME_FACTOR and max_err <= TARGET_MAX_REL_ERROR,
+        "meets_targets": (1.0 / best) >= TARGET_REALTIME_FACTOR
+        and max_err <= TARGET_MAX_REL_ERROR
+        and best / best_plain - 1.0 <= TARGET_RIDE_QUALITY_OVERHEAD,
     }
 
 

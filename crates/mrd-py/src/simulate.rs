@@ -318,9 +318,12 @@ pub fn metrics_dict<'py>(
 
 /// Runs `controller` for `warmup_s` (from `[sim]`) plus `duration_s` on the `[road]` of
 /// `config` (or on `road_samples_m`, one sample per control period) and returns
-/// `{"metrics": {...}}`, plus `"history"` arrays when `record` is true.
+/// `{"metrics": {...}, "notes": [...]}`, plus `"history"` arrays when `record` is true.
+/// `ride_quality = false` leaves out the comfort and road-holding metrics (for `mrd bench sim`,
+/// which measures what they cost).
 #[pyfunction]
-#[pyo3(signature = (config, controller, duration_s, seed, record = false, road_samples_m = None))]
+#[pyo3(signature = (config, controller, duration_s, seed, record = false, road_samples_m = None, ride_quality = true))]
+#[allow(clippy::too_many_arguments)]
 pub fn simulate<'py>(
     py: Python<'py>,
     config: &Bound<'py, PyDict>,
@@ -329,6 +332,7 @@ pub fn simulate<'py>(
     seed: u64,
     record: bool,
     road_samples_m: Option<PyReadonlyArray1<'py, f64>>,
+    ride_quality: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let cfg = parse(config)?;
     let period = cfg.integrator.control_period_s;
@@ -366,6 +370,9 @@ pub fn simulate<'py>(
             None => AnyRoad::Iso(IsoRoad::seeded(cfg.road, seed)),
         };
         let mut rec = Recorder::new(&cfg, history.as_mut());
+        if !ride_quality {
+            rec.quality = Err("the comfort and road-holding metrics were not asked for".to_owned());
+        }
         let outcome = run_named(&cfg, &controller, road, warmup_steps, steps, &mut rec)?;
         let mean_reward = rec.mean_reward();
         Ok((outcome, rec.metrics, rec.quality, mean_reward))
