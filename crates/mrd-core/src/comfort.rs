@@ -487,7 +487,8 @@ mod tests {
         let quiet = (10.0 / period) as usize;
         let burst = (1.0 / period) as usize;
         for k in 0..quiet + burst + quiet {
-            let x = if (quiet..quiet + burst).contains(&k) { amp * libm::sin(TWO_PI * f * k as f64 * period) } else { 0.0 };
+            let x =
+                if (quiet..quiet + burst).contains(&k) { amp * libm::sin(TWO_PI * f * k as f64 * period) } else { 0.0 };
             c.push(x);
         }
         let s = c.summary().unwrap();
