@@ -122,3 +122,26 @@ def test_annex_c_band_and_bad_values() -> None:
         comfort_band(float("nan"))
     with pytest.raises(ValueError, match="frequencies_hz"):
         _core.wk_gain(1e-3, [600.0])
+
+
+def test_tables_show_the_new_columns_and_say_why_they_are_empty() -> None:
+    from mrd.evaluate import _entry, tables_text
+
+    long = [simulate(c, road_class="C", duration_s=6.0, seed=s).metrics for c in ("passive",) for s in (1, 2)]
+    sky = [simulate("skyhook", road_class="C", duration_s=6.0, seed=s).metrics for s in (1, 2)]
+    table = {"roads": {"C": {"passive": _entry(long, None), "skyhook": _entry(sky, long)}}, "duration_s": 6.0}
+    text = tables_text(table)
+    assert "a_w [m/s²] (ISO 2631-1 Annex C)" in text and "lift-off [% of time]" in text
+    assert "| a_w | VDV | MTVV |" in text and "| — |" not in text and "need at least" not in text
+    assert all(row.count("|") == 13 for row in text.splitlines()[2:6] if row.startswith("| C"))
+    short = [simulate("passive", road_class="C", duration_s=1.0, seed=s).metrics for s in (1, 2)]
+    text = tables_text({"roads": {"C": {"passive": _entry(short, None)}}, "duration_s": 1.0})
+    assert "| — |" in text and "need at least 5 s" in text
+
+
+def test_evaluate_frequency_refuses_short_runs(cli) -> None:
+    from conftest import MODEL
+
+    r = cli("evaluate", "--model", str(MODEL), "--frequency", "--duration", "10", "--quiet", check=False)
+    assert r.returncode == 2
+    assert "--duration: the frequency analysis needs at least 32 s" in r.stderr

@@ -677,8 +677,8 @@ QUALITY_HEADS = (
     "MTVV [m/s²]",
     "crest factor",
     "lift-off [% of time]",
-    "p99 |F_t|/F_static",
-    "|x_d| ≤ 80 % work. space [% of time]",
+    "p99 of abs(F_t)/F_static",
+    "deflection within 80 % of working space [% of time]",
 )
 
 
