@@ -36,8 +36,13 @@ class NumpyQuarterCarBatch:
         self.substeps = int(config["sim"]["substeps"])
         self.levels = np.asarray(config["env"]["current_levels_a"], dtype=np.float64)
         self.warmup = round(float(config["env"]["warmup_s"]) / self.period)
-        self.reward = {k: float(v) for k, v in config["reward"].items()}
-        self.scale = np.array([5.0, 0.25, 1.0, 0.025])
+        self.reward = {k: float(v) for k, v in config["reward"].items() if k != "form"}
+        self.squared = config["reward"]["form"] == "squared"
+        kinds = {"paper": 4, "paper+current": 5, "paper+current+wheel_acc": 6}
+        self.n_obs = kinds[config["env"]["observation"]]
+        # [z̈_s, ż_s, ż_u, z_s - z_u, previous current, z̈_u]: the divisors of docs/model.md.
+        self.scale = np.array([5.0, 0.25, 1.0, 0.025, 3.0, 20.0])[: self.n_obs]
+        self.previous = np.zeros(0)
         self.zu = np.sqrt(self.d["a_hysteresis"] / (self.d["beta_per_m2"] + self.d["gamma_per_m2"]))
         self.rows = np.arange(self.n)
 
@@ -117,8 +122,10 @@ class NumpyQuarterCarBatch:
         return acc, zs - zu, self.kt * (zu - road), force
 
     def observation(self) -> np.ndarray:
-        acc, defl, _, _ = self._outputs()
-        raw = np.stack([acc, self.s[1], self.s[3], defl], axis=1)
+        acc, defl, tire, _ = self._outputs()
+        # m_s z̈_s + m_u z̈_u = -k_t (z_u - z_r): the wheel accelerometer, from Newton's law.
+        wheel_acc = (-tire - self.ms * acc) / self.mu
+        raw = np.stack([acc, self.s[1], self.s[3], defl, self.previous, wheel_acc], axis=1)[:, : self.n_obs]
         return (raw / self.scale).astype(np.float32)
 
     # -- env API ----------------------------------------------------------------------------
@@ -130,18 +137,24 @@ class NumpyQuarterCarBatch:
         self._set_current(np.zeros(self.n))
         for _ in range(self.warmup):
             self._period(np.zeros(self.n))
+        self.previous = np.zeros(self.n)
         return self.observation()
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         self._period(self.levels[actions])
+        self.previous = self.levels[actions]
         acc, defl, tire, _ = self._outputs()
         w = self.reward
+
+        def penalty(y: np.ndarray, scale: float) -> np.ndarray:
+            return (y / scale) ** 2 if self.squared else np.abs(y) / scale
+
         terms = np.stack(
             [
                 np.full(self.n, w["constant"]),
-                -w["body_acc_weight"] * np.abs(acc) / w["body_acc_scale_mps2"],
-                -w["deflection_weight"] * np.abs(defl) / w["deflection_scale_m"],
-                -w["tire_load_weight"] * np.abs(tire) / w["tire_load_scale_n"],
+                -w["body_acc_weight"] * penalty(acc, w["body_acc_scale_mps2"]),
+                -w["deflection_weight"] * penalty(defl, w["deflection_scale_m"]),
+                -w["tire_load_weight"] * penalty(tire, w["tire_load_scale_n"]),
             ],
             axis=1,
         )

@@ -49,6 +49,13 @@ def log(tmp_path_factory):
     return path
 
 
+def _core_metrics(metrics: dict) -> dict:
+    """The metrics the runner reports too: mrd-core's summary and the sample count."""
+    keys = {"rms_body_acc_mps2", "rms_suspension_deflection_m", "rms_dynamic_tire_load_n", "peak_body_acc_mps2"}
+    keys |= {"peak_suspension_deflection_m", "peak_dynamic_tire_load_n", "rms_damper_force_n", "mean_current_a"}
+    return {k: v for k, v in metrics.items() if k in keys | {"samples"}}
+
+
 def _log_states(path: Path) -> tuple[np.ndarray, np.ndarray]:
     import csv
 
@@ -118,7 +125,9 @@ def test_runner_closed_loop_equals_evaluate_and_int8_stays_close(exported) -> No
         )
 
     got = simulate_c("weights.bin")
-    assert got["metrics"] == want  # identical action sequence, identical physics
+    # Identical action sequence, identical physics (the runner reports the core metrics; the
+    # ISO 2631-1 and road-holding keys come from the Python evaluation only).
+    assert got["metrics"] == _core_metrics(want)
     i8 = simulate_c("weights-int8.bin")
     rel = i8["metrics"]["rms_body_acc_mps2"] / want["rms_body_acc_mps2"] - 1
     assert abs(rel) <= 0.02
@@ -165,7 +174,7 @@ def test_runner_closed_loop_equals_evaluate_at_the_agents_5_ms_period(tmp_path) 
         "--seed",
         "2",
     )
-    assert got["control_period_s"] == 0.005 and got["metrics"] == want
+    assert got["control_period_s"] == 0.005 and got["metrics"] == _core_metrics(want)
 
 
 def test_an_agent_observing_current_and_wheel_acc_deploys_bit_exactly(tmp_path) -> None:
@@ -189,7 +198,7 @@ def test_an_agent_observing_current_and_wheel_acc_deploys_bit_exactly(tmp_path) 
     want = run_policy(torch_predictor(model), "D", (2,), 4.0, cfg).metrics["D"][0]
     weights = str(tmp_path / "export" / "weights.bin")
     got = _runner("--weights", weights, "--simulate", "--road", "D", "--duration", "4", "--seed", "2")
-    assert got["metrics"] == want
+    assert got["metrics"] == _core_metrics(want)
     log = tmp_path / "log.csv"
     evaluate([model], roads="C", seeds=[1], duration_s=5.0, progress=False, log_out=log, config=cfg)
     replay = _runner("--weights", weights, "--log", str(log))

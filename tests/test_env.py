@@ -166,15 +166,15 @@ def test_gymnasium_make_passes_env_checker_without_warnings() -> None:
         check_env(env.unwrapped)
     assert [str(w.message) for w in caught] == []
     obs, _ = env.reset(seed=1)
-    assert obs.dtype == np.float32 and obs.shape == (4,)
+    assert obs.dtype == np.float32 and obs.shape == (6,)  # the default paper+current+wheel_acc
     assert env.action_space.n == 7
 
 
 def test_vector_env_spaces_and_metadata() -> None:
     venv = QuarterCarVectorEnv(3)
-    assert venv.single_observation_space.shape == (4,)
+    assert venv.single_observation_space.shape == (6,)
     assert venv.single_action_space.n == 7
-    assert venv.observation_space.shape == (3, 4)
+    assert venv.observation_space.shape == (3, 6)
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
     assert venv.current_levels_a == [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
     assert len(OBSERVATION_SCALE) == 6
@@ -212,7 +212,9 @@ def test_observation_kinds_are_prefixes_of_one_vector() -> None:
         tire_n = -(m_s * float(o[0, 0]) * OBSERVATION_SCALE[0] + m_u * float(o[0, 5]) * OBSERVATION_SCALE[5])
         term = float(info["reward_terms"][0, tire_term])
         assert term != 0.0
-        assert -k3 * abs(tire_n) / f_bar == pytest.approx(term, rel=1e-4)
+        y = tire_n / f_bar
+        penalty = abs(y) if cfg["reward"]["form"] == "absolute" else y * y
+        assert -k3 * penalty == pytest.approx(term, rel=1e-4)
 
 
 def test_unknown_observation_kind_is_refused() -> None:
@@ -259,9 +261,12 @@ def test_golden_trajectory_reproduced_exactly() -> None:
         warmup_s=int(header["warmup_steps"]) * 1e-3,
         randomization=float(header["randomization"]),
         road_classes=header["road_classes"],
+        observation="paper",
     )
     cfg["reward"].update(
-        deflection_scale_m=float(header["deflection_scale_m"]), tire_load_scale_n=float(header["tire_load_scale_n"])
+        deflection_scale_m=float(header["deflection_scale_m"]),
+        tire_load_scale_n=float(header["tire_load_scale_n"]),
+        form="absolute",
     )
     seed = int(header["seed"])
     env = _core.Env(cfg, seed, int(header["index"]))

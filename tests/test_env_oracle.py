@@ -3,14 +3,19 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from mrd import _core, default_config, road_profile
 from numpy_oracle import NumpyQuarterCarBatch
 
 
-def test_rust_env_matches_numpy_oracle() -> None:
+@pytest.mark.parametrize(("observation", "form"), [("paper", "absolute"), ("paper+current+wheel_acc", "squared")])
+def test_rust_env_matches_numpy_oracle(observation: str, form: str) -> None:
     n, horizon = 8, 400
     cfg = default_config()
-    cfg["env"].update(episode_duration_s=1.0, warmup_s=0.1, randomization=0.2, road_classes="BCD")
+    cfg["env"].update(
+        episode_duration_s=1.0, warmup_s=0.1, randomization=0.2, road_classes="BCD", observation=observation
+    )
+    cfg["reward"]["form"] = form
     batch = _core.EnvBatch(cfg, n, 17)
     setups = batch.setups()
     period = cfg["sim"]["control_period_s"]

@@ -65,7 +65,7 @@ def run_dir(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("run")
     tc, cfg = load_train_config(None, num_envs=4, n_steps=64, batch_size=64, timesteps=1024, control_period_s=PERIOD)
-    cfg["env"].update(episode_duration_s=0.2, warmup_s=0.05, current_levels_a=LEVELS)
+    cfg["env"].update(episode_duration_s=0.2, warmup_s=0.05, current_levels_a=LEVELS, observation="paper")
     validate(cfg)
     assert cfg["sim"]["control_period_s"] == PERIOD
     (out / "config.toml").write_text(run_toml(tc, cfg))

@@ -14,7 +14,7 @@ def test_vecenv_contract() -> None:
     env = RustVecEnv(3, episode_duration_s=0.02, warmup_s=0.0)
     assert env.seed(5) == [5, 5, 5]
     obs = env.reset()
-    assert obs.shape == (3, 4) and obs.dtype == np.float32
+    assert obs.shape == (3, 6) and obs.dtype == np.float32
     assert len(env.reset_infos) == 3
     done_seen = False
     for _ in range(20):
@@ -24,7 +24,7 @@ def test_vecenv_contract() -> None:
             done_seen = True
             for info in infos:
                 assert info["TimeLimit.truncated"] is True
-                assert info["terminal_observation"].shape == (4,)
+                assert info["terminal_observation"].shape == (6,)
                 assert info["episode"]["l"] == 20
                 s = info["episode_summary"]
                 assert {"rms_body_acc_mps2", "rms_suspension_deflection_m", "rms_dynamic_tire_load_n"} <= set(s)

@@ -515,7 +515,12 @@ def _export_onnx(
             scaled = (torch.from_numpy(states).to(torch.float64) / actor.get_buffer("obs_scale")).to(torch.float32)
             sb3_level = model.policy._predict(scaled, deterministic=True)
         torch_logits = t_logits.numpy().astype(np.float32)
-        sb3_agree = float((sb3_level.numpy() == t_level.numpy()).mean())
+        sb3_differ = sb3_level.numpy() != t_level.numpy()
+        sb3_agree = float(1.0 - sb3_differ.mean())
+        # SB3 computes the same logits in another order of operations, so only at a tie (top
+        # two logits within TIE_TOLERANCE) may its pick differ.
+        top2 = np.sort(torch_logits, axis=1)[:, -2:]
+        sb3_outside_ties = int((sb3_differ & ((top2[:, 1] - top2[:, 0]) >= TIE_TOLERANCE)).sum())
     ort_logits = onnx_logits(model_bytes, states)
     ort_level = _ort_session(model_bytes).run(["level"], {"obs_raw": states})[0]
     level_ok = bool(ort_level.dtype == np.int64 and np.array_equal(ort_level, np.argmax(ort_logits, axis=1)))
@@ -523,7 +528,7 @@ def _export_onnx(
     check["passed"] = bool(
         check["max_abs_logit_diff"] <= LOGIT_TOLERANCE
         and check["disagreements_outside_ties"] == 0
-        and sb3_agree == 1
+        and sb3_outside_ties == 0
         and level_ok
     )
     summary: dict[str, Any] = {
@@ -545,6 +550,7 @@ def _export_onnx(
         "ort_vs_torch": check,
         "ort_level_output_matches_argmax": level_ok,
         "sb3_predict_agreement": sb3_agree,
+        "sb3_disagreements_outside_ties": sb3_outside_ties,
     }
     out = Path(out_dir)
     atomic_save(out / ONNX_FILE, _writer(model_bytes))

@@ -98,8 +98,9 @@ class TrainConfig:
     """Minibatch size (paper)."""
     n_epochs: int = 5
     """Passes over each rollout (chosen)."""
-    learning_rate: float = 5e-4
-    """Adam learning rate of actor and critic (paper)."""
+    learning_rate: float = 1e-4
+    """Adam learning rate of actor and critic (chosen; the paper's 5e-4 led the warm-started
+    actor away from its teacher's front, docs/results.md)."""
     gamma: float = 0.99
     """Discount (paper)."""
     gae_lambda: float = 0.95
@@ -129,13 +130,14 @@ class TrainConfig:
     1 (the default) saves after every update, so SIGKILL or a power cut loses at most one
     update (``num_envs * n_steps`` steps); a larger value saves after the first update that
     reaches it. SIGINT and SIGTERM always save the last completed update."""
-    warm_start: str = ""
-    """Teacher of an imitation warm start before PPO (chosen; ``mrd.imitation``): "" for none, or
-    a full-state law of ``_core.teacher_names()`` ("lqr-clipped", "skyhook-passive") with the
-    config's ``[control]`` gains. A resumed run does not redo it."""
-    warm_start_decisions: int = 400_000
+    warm_start: str = "lqr-clipped"
+    """Teacher of an imitation warm start before PPO (chosen; ``mrd.imitation``): a full-state
+    law of ``_core.teacher_names()`` ("lqr-clipped", the default, or "skyhook-passive"), or ""
+    for none (PPO from scratch, as in the paper). A resumed run does not redo it."""
+    warm_start_decisions: int = 0
     """Decisions the warm start takes (half DAgger, half the critic's rollout), on top of
-    ``timesteps``; ``warm_start.json`` records them."""
+    ``timesteps``: 0 (the default) takes a tenth of ``timesteps``. The critic's rollout takes at
+    least 1 000 decisions per env; ``warm_start.json`` records them all."""
     warm_start_rounds: int = 4
     """DAgger rounds of the warm start."""
     warm_start_epochs: int = 5
@@ -155,6 +157,9 @@ class TrainConfig:
             or not (0 <= self.ent_coef and np.isfinite(self.ent_coef))
         ):
             raise ConfigError(f"[train] ent_coef: expected a number >= 0, got {self.ent_coef!r}")
+        v = self.warm_start_decisions
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ConfigError(f"[train] warm_start_decisions: expected an integer >= 0, got {v!r}")
         if not isinstance(self.warm_start_tune, bool):
             raise ConfigError(f"[train] warm_start_tune: expected true or false, got {self.warm_start_tune!r}")
         teachers = ("", *_core.teacher_names())
@@ -168,7 +173,6 @@ class TrainConfig:
             "n_epochs",
             "torch_threads",
             "checkpoint_every",
-            "warm_start_decisions",
             "warm_start_rounds",
             "warm_start_epochs",
         ):
@@ -471,7 +475,7 @@ def _train(
             model,
             env,
             tc.warm_start,
-            tc.warm_start_decisions,
+            tc.warm_start_decisions or tc.timesteps // 10,
             tc.warm_start_rounds,
             tc.warm_start_epochs,
             tc.seed,

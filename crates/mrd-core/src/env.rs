@@ -43,6 +43,10 @@ pub const OBSERVATION_SCALE: [f64; MAX_OBSERVATION_SIZE] = [5.0, 0.25, 1.0, 0.02
 /// so observations always lie in `[-OBSERVATION_LIMIT, OBSERVATION_LIMIT]`.
 pub const OBSERVATION_LIMIT: f32 = 1e6;
 
+/// The road classes episodes are drawn from by default (`[env] road_classes`): the three the
+/// evaluation reports, so no class is out of the training distribution.
+pub const TRAINING_ROAD_CLASSES: [RoadClass; 3] = [RoadClass::B, RoadClass::C, RoadClass::D];
+
 /// Most current levels a level table may hold.
 pub const MAX_CURRENT_LEVELS: usize = 16;
 
@@ -56,11 +60,13 @@ use crate::simulation::DIVERGENCE_LIMIT;
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum ObservationKind {
     /// The paper's four measurements `[z̈_s, ż_s, ż_u, z_s − z_u]`.
-    #[default]
     Paper,
     /// The paper's four and the previous commanded current.
     PaperCurrent,
-    /// The paper's four, the previous commanded current and the wheel acceleration z̈_u.
+    /// The paper's four, the previous commanded current and the wheel acceleration z̈_u (the
+    /// default: with both accelerometers the agent sees the dynamic tire load it is rewarded
+    /// on, docs/results.md).
+    #[default]
     PaperCurrentWheelAcc,
 }
 
@@ -216,10 +222,12 @@ pub struct RewardParams {
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum RewardForm {
     /// `|y|`, the paper's: the return is a mean absolute value of each output.
-    #[default]
     Absolute,
-    /// `y²`: the return is a mean square, so maximising it minimises the RMS values the
-    /// evaluation reports (and the quadratic cost an LQR minimises).
+    /// `y²` (the default): the return is a mean square, so maximising it minimises the RMS
+    /// values the evaluation reports (and the quadratic cost an LQR minimises). With `|y|`
+    /// PPO out-scored the reward-tuned clipped LQR on its return and still lost to it on all
+    /// three RMS values (docs/results.md).
+    #[default]
     Squared,
 }
 
@@ -266,7 +274,7 @@ impl Default for RewardParams {
             body_acc_scale_mps2: 1.400,
             deflection_scale_m: 0.020,
             tire_load_scale_n: 1000.0,
-            form: RewardForm::Absolute,
+            form: RewardForm::Squared,
         }
     }
 }
@@ -388,7 +396,7 @@ impl EnvParams {
             damper,
             integrator: IntegratorParams::default(),
             speed_mps: crate::road::DEFAULT_SPEED_MPS,
-            road_classes: RoadClassSet::new(&[crate::road::DEFAULT_ROAD_CLASS])?,
+            road_classes: RoadClassSet::new(&TRAINING_ROAD_CLASSES)?,
             episode_steps: 5_000,
             warmup_steps: 500,
             randomization: 0.0,
@@ -807,7 +815,7 @@ mod tests {
     fn truncates_and_batch_autoresets() {
         let p = params();
         let mut envs = [QuarterCarEnv::new(p, 5, 0).unwrap(), QuarterCarEnv::new(p, 5, 1).unwrap()];
-        let (mut obs, mut fin) = ([0f32; 8], [0f32; 8]);
+        let (mut obs, mut fin) = ([0f32; 12], [0f32; 12]);
         let (mut rew, mut terms, mut cur) = ([0.0; 2], [0.0; 8], [0.0; 2]);
         let (mut term, mut trunc) = ([false; 2], [false; 2]);
         let mut sums = [None; 2];
@@ -829,7 +837,7 @@ mod tests {
         assert_eq!(s.length, 50);
         assert_eq!(envs[0].summary().length, 0);
         assert_eq!(cur, [0.5, 3.0]);
-        assert_ne!(&obs[..4], &fin[..4]);
+        assert_ne!(&obs[..6], &fin[..6]);
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! to the bit: the cross-language regression of the environment.
 
 use mrd_core::damper::MrDamperParams;
-use mrd_core::env::{EnvParams, QuarterCarEnv, RewardParams, RoadClassSet};
+use mrd_core::env::{EnvParams, ObservationKind, QuarterCarEnv, RewardForm, RewardParams, RoadClassSet};
 use mrd_core::road::RoadClass;
 
 const GOLDEN: &str = include_str!("../../../tests/data/golden_env.csv");
@@ -28,8 +28,10 @@ fn env_reproduces_golden_trajectory() {
         reward: RewardParams {
             deflection_scale_m: header_value("deflection_scale_m").parse().unwrap(),
             tire_load_scale_n: header_value("tire_load_scale_n").parse().unwrap(),
+            form: RewardForm::Absolute,
             ..RewardParams::default()
         },
+        observation: ObservationKind::Paper,
         ..EnvParams::default_for(MrDamperParams::default()).unwrap()
     };
     let mut env = QuarterCarEnv::new(params, seed, index).unwrap();
