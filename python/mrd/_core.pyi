@@ -27,6 +27,7 @@ __all__ = [
     "observation_limit",
     "observation_names",
     "observation_scale",
+    "policy_runner",
     "preview_bound",
     "preview_weightings",
     "reward_term_names",
@@ -187,6 +188,9 @@ def spencer_sinusoid(
     step_s: float = 1e-6,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """``(t_s, x_m, v_mps, force_n)`` of the full Spencer model under a sinusoid."""
+
+def policy_runner(argv: list[str]) -> tuple[int, str, str]:
+    """Run ``policy-runner ARGV`` in process (the binary's own code): ``(exit_code, stdout, stderr)``."""
 
 @final
 class ClosedLoop:

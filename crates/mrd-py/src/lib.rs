@@ -10,6 +10,7 @@ mod errors;
 mod identify;
 mod preview;
 mod road;
+mod runner;
 mod simulate;
 
 use pyo3::prelude::*;
@@ -48,5 +49,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(identify::mrfo_identify, m)?)?;
     m.add_function(wrap_pyfunction!(identify::model_force, m)?)?;
     m.add_function(wrap_pyfunction!(identify::spencer_sinusoid, m)?)?;
+    m.add_function(wrap_pyfunction!(runner::policy_runner, m)?)?;
     Ok(())
 }

@@ -14,7 +14,8 @@
 //! | [`controller`] | the fail-safe decision, [`PolicyController`], [`Decision`] |
 //! | [`log`] | the closed-loop log CSV: header → columns, data line → observation |
 //! | [`simulate`] | the policy in mrd-core's closed loop (`ClosedLoopRun`) |
-//! | `encode`, `fuzz` | test support behind `std`: the encoder and the mutation fuzzer |
+//! | `cli` | behind `std`: the `policy-runner` command line (the binary and `mrd._core` run it) |
+//! | `encode`, `fuzz` | behind `std`: the weights encoder and the mutation fuzzer |
 //!
 //! # Memory
 //!
@@ -59,6 +60,8 @@ pub mod log;
 pub mod simulate;
 pub mod weights;
 
+#[cfg(feature = "std")]
+pub mod cli;
 #[cfg(feature = "std")]
 pub mod encode;
 #[cfg(feature = "std")]

@@ -1,8 +1,12 @@
 //! Hand-written argument parsing (no dependencies): `--flag value` or `--flag=value`.
 
-use crate::CliError;
+use super::CliError;
 use mrd_core::road::{RoadClass, DEFAULT_ROAD_CLASS, DEFAULT_SPEED_MPS};
+use std::borrow::ToOwned;
+use std::format;
 use std::path::PathBuf;
+use std::string::String;
+use std::vec::Vec;
 
 /// Default recorded duration of `--simulate`, s (as `mrd simulate`).
 pub const DEFAULT_DURATION_S: f64 = 120.0;

@@ -6,10 +6,14 @@
 //! hard links and symlinks), it is not an existing directory, symlink, device, FIFO or socket,
 //! and its name does not end in `/`. It is then written atomically ([`AtomicFile`]).
 
-use crate::CliError;
+use super::CliError;
+use std::borrow::ToOwned;
+use std::format;
 use std::fs::File;
 use std::io::{BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
+use std::string::{String, ToString};
+use std::vec::Vec;
 
 /// The resolved form of `path`: its directory resolved (symlinks, `..`) and its file name
 /// appended, so that a path that does not exist yet still compares.

@@ -1,20 +1,26 @@
 //! The three modes: log replay, closed-loop simulation, latency benchmark.
 
-use crate::output::{check_output, read_bounded, short, sig17, AtomicFile, JsonObject};
-use crate::CliError;
+use super::output::{check_output, read_bounded, short, sig17, AtomicFile, JsonObject};
+use super::{CliError, Report};
+use crate::log::{line_kind, LineKind, LogColumns, MAX_LINE_BYTES, OBSERVATION_COLUMNS};
+use crate::simulate::{closed_loop_run, integrator_for_period, run_policy, PolicyRunError};
+use crate::weights::MAX_FILE_BYTES;
+use crate::{Policy, PolicyController};
 use mrd_core::closed_loop::{periods_in, ClosedLoopError};
 use mrd_core::damper::MrDamperParams;
 use mrd_core::env::{ObservationKind, OBSERVATION_SCALE};
 use mrd_core::metrics::{SAMPLES_NAME, SUMMARY_NAMES};
 use mrd_core::road::RoadClass;
-use policy_runner::log::{line_kind, LineKind, LogColumns, MAX_LINE_BYTES, OBSERVATION_COLUMNS};
-use policy_runner::simulate::{closed_loop_run, integrator_for_period, run_policy, PolicyRunError};
-use policy_runner::weights::MAX_FILE_BYTES;
-use policy_runner::{Policy, PolicyController};
+use std::borrow::ToOwned;
+use std::boxed::Box;
+use std::format;
 use std::hint::black_box;
 use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
+use std::string::{String, ToString};
 use std::time::Instant;
+use std::vec;
+use std::vec::Vec;
 
 /// The weights file at `path`, loaded into boxed storage (exit 4 if unreadable, 3 if refused).
 fn load_policy(path: &Path) -> Result<(Box<Policy>, usize), CliError> {
@@ -51,11 +57,10 @@ fn weight_types(policy: &Policy) -> String {
 }
 
 /// `--log`: one decision per data row.
-pub fn replay(weights: &Path, log: &Path, out: Option<&Path>, json: bool) -> Result<(), CliError> {
+pub fn replay(weights: &Path, log: &Path, out: Option<&Path>, json: bool, report: &mut Report) -> Result<(), CliError> {
     if let Some(p) = out {
         check_output("--out", p, &[("--weights", weights), ("--log", log)])?;
     }
-    let mut report = String::new();
     let (policy, _) = load_policy(weights)?;
     require_observation_inputs(&policy, weights, "log replay")?;
     // Streamed line by line in constant memory: no line may exceed MAX_LINE_BYTES.
@@ -99,7 +104,7 @@ pub fn replay(weights: &Path, log: &Path, out: Option<&Path>, json: bool) -> Res
         if line_kind(line) != LineKind::Content {
             continue;
         }
-        let at = |e: policy_runner::log::LogError| CliError::BadInput(format!("{}:{line_no}: {e}", log.display()));
+        let at = |e: crate::log::LogError| CliError::BadInput(format!("{}:{line_no}: {e}", log.display()));
         let Some(cols) = columns else {
             let cols = LogColumns::parse_header(line).map_err(at)?;
             if cols.observation_count() < policy.n_inputs() {
@@ -183,7 +188,7 @@ pub fn replay(weights: &Path, log: &Path, out: Option<&Path>, json: bool) -> Res
             say!(report, "wrote {}", p.display());
         }
     }
-    crate::emit(&report)
+    Ok(())
 }
 
 /// Arguments of `--simulate`.
@@ -206,11 +211,10 @@ pub struct SimulateArgs<'a> {
 
 /// `--simulate`: the policy in mrd-core's closed loop at the file's control period, every
 /// other parameter at its default.
-pub fn simulate(a: &SimulateArgs<'_>) -> Result<(), CliError> {
+pub fn simulate(a: &SimulateArgs<'_>, report: &mut Report) -> Result<(), CliError> {
     if let Some(p) = a.log_out {
         check_output("--log-out", p, &[("--weights", a.weights)])?;
     }
-    let mut report = String::new();
     let (policy, _) = load_policy(a.weights)?;
     require_observation_inputs(&policy, a.weights, "--simulate")?;
     let period = policy.control_period_s();
@@ -231,6 +235,7 @@ pub fn simulate(a: &SimulateArgs<'_>) -> Result<(), CliError> {
     }
     if Some(policy.obs_scale()) != OBSERVATION_SCALE.get(..policy.n_inputs()) {
         warn!(
+            report,
             "warning: {}: obs_scale {:?} differs from the env's {:?}; the policy sees other inputs than in training",
             a.weights.display(),
             policy.obs_scale(),
@@ -239,7 +244,11 @@ pub fn simulate(a: &SimulateArgs<'_>) -> Result<(), CliError> {
     }
     let max_current = MrDamperParams::default().max_current_a;
     if policy.levels_a().iter().any(|&l| l > max_current) {
-        warn!("warning: {}: levels above the damper's {max_current} A are clipped by the damper", a.weights.display());
+        warn!(
+            report,
+            "warning: {}: levels above the damper's {max_current} A are clipped by the damper",
+            a.weights.display()
+        );
     }
     let mut log = match a.log_out {
         Some(p) => {
@@ -331,12 +340,11 @@ pub fn simulate(a: &SimulateArgs<'_>) -> Result<(), CliError> {
             say!(report, "wrote {}", p.display());
         }
     }
-    crate::emit(&report)
+    Ok(())
 }
 
 /// `bench`: per-decision latency, one observation per call.
-pub fn bench(weights: &Path, iterations: u64, json: bool) -> Result<(), CliError> {
-    let mut report = String::new();
+pub fn bench(weights: &Path, iterations: u64, json: bool, report: &mut Report) -> Result<(), CliError> {
     let (policy, file_bytes) = load_policy(weights)?;
     // 1024 fixed pseudo-random observations within ±2 scales (and the limits).
     let mut state = 0x2545_F491_4F6C_DD1Du64;
@@ -413,5 +421,5 @@ pub fn bench(weights: &Path, iterations: u64, json: bool) -> Result<(), CliError
             1e9 / mean
         );
     }
-    crate::emit(&report)
+    Ok(())
 }
