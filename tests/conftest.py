@@ -57,3 +57,57 @@ def runner(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
 
 
 LOG_HEADER = "time_s,body_acc_mps2,body_vel_mps,wheel_vel_mps,suspension_deflection_m,action\n"
+
+
+def _build_wheel(out: Path) -> Path:
+    """``maturin build --release`` of this checkout into ``out`` (reuses target/'s artefacts)."""
+    venv = Path(sys.prefix)
+    env = {**__import__("os").environ, "VIRTUAL_ENV": str(venv), "PYO3_PYTHON": sys.executable}
+    proc = subprocess.run(
+        [str(venv / "bin" / "maturin"), "build", "--release", "--quiet", "-i", sys.executable, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+        check=False,
+    )
+    if proc.returncode != 0:
+        raise AssertionError(f"maturin build failed ({proc.returncode}):\n{proc.stderr}")
+    (wheel,) = out.glob("mrd-*.whl")
+    return wheel
+
+
+def make_venv(path: Path, wheel: Path, hidden: tuple[str, ...] = ()) -> Path:
+    """A fresh venv at ``path`` with ``wheel`` installed (no dependencies from the network: the
+    project's installed dependencies are reused through a .pth line, after the venv's own
+    site-packages, so the wheel's ``mrd`` is the one imported). ``hidden`` top-level modules are
+    made unimportable, as if not installed. Returns the venv's bin/ directory."""
+    import site
+    import sysconfig
+
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(path)], check=True)
+    bindir = path / "bin"
+    purelib = Path(
+        subprocess.run(
+            [str(bindir / "python"), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    )
+    deps = Path(sysconfig.get_paths()["purelib"])
+    assert deps in map(Path, site.getsitepackages()), deps
+    (purelib / "zz_project_deps.pth").write_text(f"{deps}\n")
+    if hidden:
+        (purelib / "zz_hide_extras.pth").write_text(
+            "import sys; sys.modules.update({name: None for name in " + repr(list(hidden)) + "})\n"
+        )
+    pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "--python", str(bindir / "python")]
+    subprocess.run([*pip, "install", "--quiet", "--no-deps", "--no-index", str(wheel)], check=True)
+    return bindir
+
+
+@pytest.fixture(scope="session")
+def wheel(tmp_path_factory) -> Path:
+    """The wheel of this checkout (built once per session)."""
+    return _build_wheel(tmp_path_factory.mktemp("wheel"))

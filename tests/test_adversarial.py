@@ -156,7 +156,7 @@ def _build_tree(root: Path) -> None:
     (root / "road_sparse.csv").touch()
     os.truncate(root / "road_sparse.csv", 300 << 20)
 
-    rig_lines = (ROOT / "data" / "mr_damper_rig.csv").read_text().splitlines()
+    rig_lines = (ROOT / "python" / "mrd" / "data" / "mr_damper_rig.csv").read_text().splitlines()
     header, rows = rig_lines[0], rig_lines[1:]
     small = [r for r in rows if r.split(",")[0] in ("0", "10")]
     rigs = {

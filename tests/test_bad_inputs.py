@@ -90,7 +90,7 @@ def test_1_runner_never_writes_over_its_inputs(tmp_path, weights) -> None:
 
 def test_2_identify_and_evaluate_never_write_over_their_inputs(tmp_path, mrd) -> None:
     rig = tmp_path / "rig.csv"
-    shutil.copy(ROOT / "data" / "mr_damper_rig.csv", rig)
+    shutil.copy(ROOT / "python" / "mrd" / "data" / "mr_damper_rig.csv", rig)
     before = digest(rig)
     code, _, err = mrd("identify", "--data", rig, "--out", rig, "--budget", "90", "--quiet")
     assert code == 2 and "same file as --data" in err
@@ -415,8 +415,8 @@ def test_minor_utf8_byte_order_marks_are_accepted(tmp_path, mrd) -> None:
     road.write_bytes(bom + b"t_s,z_m\n0,0\n0.001,0.001\n")
     assert read_road_csv(road)[0].size == 2
     rig = tmp_path / "rig.csv"
-    rig.write_bytes(bom + (ROOT / "data" / "mr_damper_rig.csv").read_bytes())
-    assert len(read_rig_csv(rig)) == len(read_rig_csv(ROOT / "data" / "mr_damper_rig.csv"))
+    rig.write_bytes(bom + (ROOT / "python" / "mrd" / "data" / "mr_damper_rig.csv").read_bytes())
+    assert len(read_rig_csv(rig)) == len(read_rig_csv(ROOT / "python" / "mrd" / "data" / "mr_damper_rig.csv"))
     assert mrd("config", "--config", toml)[0] == 0
 
 
@@ -449,7 +449,15 @@ def test_sigterm_outside_a_write_still_stops_a_long_computation_at_once(tmp_path
     # computation (which runs no Python signal handler) must stay killable.
     args = ["--budget", "100000000", "--population", "100000", "--quiet", "--out", str(tmp_path / "d.toml")]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "mrd.cli", "identify", "--data", str(ROOT / "data" / "mr_damper_rig.csv"), *args],
+        [
+            sys.executable,
+            "-m",
+            "mrd.cli",
+            "identify",
+            "--data",
+            str(ROOT / "python" / "mrd" / "data" / "mr_damper_rig.csv"),
+            *args,
+        ],
         cwd=ROOT,
         stderr=subprocess.PIPE,
         text=True,

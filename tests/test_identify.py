@@ -11,7 +11,7 @@ import pytest
 from mrd import ConfigError, _core, damper_summary, default_config, load_config, simulate
 from mrd.identify import PARAMETER_NAMES, RigTest, fitness_n, identify, read_rig_csv
 
-DATA = Path(__file__).resolve().parents[1] / "data" / "mr_damper_rig.csv"
+DATA = Path(__file__).resolve().parents[1] / "python" / "mrd" / "data" / "mr_damper_rig.csv"
 
 
 def _model_tests(config: dict) -> list[RigTest]:

@@ -1,16 +1,47 @@
-"""`mrd reproduce`: the main job writes its report and every number."""
+"""`mrd reproduce`: the main job writes its report and every number, run from the installed
+wheel in an empty directory (no source checkout, no policy-runner binary on PATH)."""
 
 from __future__ import annotations
 
 import json
+import os
+import subprocess
 
-from mrd.reproduce import BASELINES, reproduce
+from conftest import ROOT, make_venv
+from mrd.reproduce import BASELINES, BUDGETS
 
 
-def test_reproduce_writes_report_results_and_figures(tmp_path) -> None:
-    results = reproduce(tmp_path, budget="smoke", seed=3, progress=False)
+def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> None:
+    assert "smoke" in BUDGETS
+    bindir = make_venv(tmp_path / "venv", wheel)
+    where = subprocess.run(
+        [str(bindir / "python"), "-c", "import mrd, mrd._core; print(mrd.__file__); print(mrd._core.__file__)"],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=tmp_path,
+    ).stdout.split()
+    assert all(str(tmp_path / "venv") in w and str(ROOT) not in w for w in where), where
+    work = tmp_path / "empty"
+    work.mkdir()
+    # PATH without any policy-runner: the replay runs the built-in runner (mrd._core).
+    env = {**os.environ, "PATH": f"{bindir}:/usr/bin:/bin"}
+    env.pop("PYTHONPATH", None)
+    proc = subprocess.run(
+        [str(bindir / "mrd"), "reproduce", "--budget", "smoke", "--seed", "3", "--out", "out", "--quiet"],
+        capture_output=True,
+        text=True,
+        cwd=work,
+        env=env,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    tmp_path = work / "out"
     on_disk = json.loads((tmp_path / "results.json").read_text())
-    assert on_disk == json.loads(json.dumps(results))
+    assert on_disk["deployment"]["replay_f32"]["runner"] == "built-in (mrd._core.policy_runner)"
+    assert on_disk["deployment"]["replay_int8"]["rows"] == on_disk["deployment"]["replay_f32"]["rows"] > 0
+    assert {"identification", "skyhook_tuning", "baselines", "training", "evaluation", "deployment"} <= set(on_disk)
+    assert set(on_disk["training"]) == {"agent_a", "agent_a2", "agent_b"}
     ident = on_disk["identification"]
     assert ident["equals_default_damper"] is True
     assert ident["relative_fitness"] <= 0.04

@@ -97,13 +97,19 @@ TARGET_RUST_OVER_NUMPY = 30.0
 TARGET_16_OVER_64_PER_ENV = 0.5
 
 
+#: Where the NumPy oracle lives: under tests/ of a source checkout (the one allowed second copy
+#: of the physics), never in the installed package.
+NUMPY_ORACLE_NEEDS = "a source checkout (tests/numpy_oracle.py next to python/mrd)"
+
+
 def _load_numpy_oracle() -> Any:
-    """The NumPy oracle lives under tests/ (the one allowed second copy of the physics)."""
+    """The NumPy oracle of a source checkout, or ``None`` in an installed package (the
+    comparison then says it needs a checkout)."""
     import importlib.util
     from pathlib import Path
 
     path = Path(__file__).resolve().parents[2] / "tests" / "numpy_oracle.py"
-    if not path.exists():
+    if not path.is_file():
         return None
     spec = importlib.util.spec_from_file_location("numpy_oracle", path)
     if spec is None or spec.loader is None:
@@ -200,6 +206,8 @@ def bench_env(
             ratio = (by_n[16]["rust_env_steps_per_s"] / 16) / (by_n[64]["rust_env_steps_per_s"] / 64)
             checks["per_env_rate_16_over_64"] = ratio
             checks["meets_16_over_64_half"] = ratio >= TARGET_16_OVER_64_PER_ENV
+    if baselines and oracle_mod is None:
+        checks["numpy_oracle"] = f"skipped: the NumPy oracle comparison needs {NUMPY_ORACLE_NEEDS}"
     return {
         "benchmark": "env",
         "date": date.today().isoformat(),
@@ -311,12 +319,15 @@ def bench_train(timesteps: int = 400_000, seed: int = 1) -> dict[str, Any]:
     }
 
 
-def bench_runner(model_zip: str, iterations: int = 200_000, batch: int = 256) -> dict[str, Any]:
+def bench_runner(
+    model_zip: str, iterations: int = 200_000, batch: int = 256, runner: str | None = None
+) -> dict[str, Any]:
     """Per-decision latency of ``policy-runner`` (f32 and int8, one observation per call)
     against onnxruntime from Python (one observation per call, and ``batch`` per call), and
-    the file sizes, for the model ``model_zip`` (exported into a temporary directory)."""
+    the file sizes, for the model ``model_zip`` (exported into a temporary directory). The
+    runner is the binary ``runner``, else ``policy-runner`` on PATH, else the built-in one
+    (:mod:`mrd.runner`; the same Rust code, timed in process)."""
     import json as _json
-    import subprocess
     import tempfile
     from pathlib import Path
 
@@ -324,21 +335,17 @@ def bench_runner(model_zip: str, iterations: int = 200_000, batch: int = 256) ->
     import onnxruntime as ort
 
     from mrd.export import export_all
-    from mrd.reproduce import RUNNER
+    from mrd.runner import RunnerFailed, run_runner
 
-    if not RUNNER.is_file():
-        raise RuntimeError(f"{RUNNER} is not built (make runner)")
     with tempfile.TemporaryDirectory() as tmp:
         export_all(model_zip, tmp)
         out: dict[str, Any] = {"benchmark": "runner", "date": date.today().isoformat(), "model": str(model_zip)}
         for name in ("weights.bin", "weights-int8.bin"):
-            proc = subprocess.run(
-                [str(RUNNER), "bench", "--weights", str(Path(tmp) / name), "--iterations", str(iterations), "--json"],
-                capture_output=True,
-                text=True,
-                check=True,
-            )
-            out[name] = _json.loads(proc.stdout)
+            argv = ["bench", "--weights", str(Path(tmp) / name), "--iterations", str(iterations), "--json"]
+            result = run_runner(argv, runner)
+            if result.code != 0:
+                raise RunnerFailed(f"policy-runner failed (exit {result.code}): {result.stderr.strip()}")
+            out[name] = {**_json.loads(result.stdout), "runner": result.runner}
         sess = ort.InferenceSession(str(Path(tmp) / "actor.onnx"), providers=["CPUExecutionProvider"])
         feed = sess.get_inputs()[0].name
         rng = np.random.default_rng(0)

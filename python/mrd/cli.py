@@ -17,6 +17,10 @@ from mrd.train import TrainingInterrupted
 
 _FORMATTER = argparse.RawDescriptionHelpFormatter
 #: Help of every --config option: the reader's bound is part of it.
+RUNNER_HELP = (
+    "the policy-runner binary (default: policy-runner on PATH, else the same Rust runner built into mrd; "
+    "install the binary with `cargo install --path crates/policy-runner --locked`)"
+)
 _CONFIG_HELP = f"TOML config file (at most {MAX_CONFIG_BYTES >> 20} MiB; a run's config.toml is accepted)"
 
 
@@ -305,9 +309,15 @@ def cmd_rig_data(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_identify(args: argparse.Namespace) -> int:
-    from mrd.bench import bench_identify
+    from contextlib import ExitStack
 
-    result = bench_identify(args.data, args.second, seeds=args.seeds, budget=args.budget)
+    from mrd.bench import bench_identify
+    from mrd.rigdata import SECOND_FILE, SHIPPED_FILE, shipped_rig_csv
+
+    with ExitStack() as stack:
+        data = args.data or str(stack.enter_context(shipped_rig_csv(SHIPPED_FILE)))
+        second = args.second or str(stack.enter_context(shipped_rig_csv(SECOND_FILE)))
+        result = bench_identify(data, second, seeds=args.seeds, budget=args.budget)
     print(json.dumps(result, indent=2) if args.json else json.dumps(result["median_fitness_kn"]))
     return 0
 
@@ -376,7 +386,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from mrd.reproduce import markdown_table, reproduce
 
     check_output_dir("--out", args.out)
-    results = reproduce(args.out, budget=args.budget, seed=args.seed, progress=not args.quiet)
+    results = reproduce(args.out, budget=args.budget, seed=args.seed, progress=not args.quiet, runner=args.runner)
     print(markdown_table(results["baselines"]["roads"]))
     print()
     print(tables_text(results["evaluation"]))
@@ -491,12 +501,15 @@ def build_parser() -> argparse.ArgumentParser:
     bru.add_argument(
         "--model",
         default="tests/data/agent_regression/model.zip",
-        help="model.zip to export and time (at most 256 MiB)",
+        help="model.zip to export and time (at most 256 MiB; the default is a file of the source checkout)",
     )
     bru.add_argument("--iterations", type=positive_int, default=200_000)
+    bru.add_argument("--runner", default=None, help=RUNNER_HELP)
     bru.add_argument("--json", action="store_true", help="(always JSON)")
     bru.set_defaults(
-        func=lambda a: _print_json(__import__("mrd.bench", fromlist=["x"]).bench_runner(a.model, a.iterations))
+        func=lambda a: _print_json(
+            __import__("mrd.bench", fromlist=["x"]).bench_runner(a.model, a.iterations, runner=a.runner)
+        )
     )
     bsw = bsub.add_parser(
         "sweep", help="mrd sweep: 4 trials on a local Ray vs one after another, and Ray's overhead per trial"
@@ -520,8 +533,14 @@ def build_parser() -> argparse.ArgumentParser:
         )
     )
     bi = bsub.add_parser("identify", help="MRFO vs differential evolution at equal budget, and timing")
-    bi.add_argument("--data", default="data/mr_damper_rig.csv", help=f"rig CSV (at most {MAX_RIG_BYTES >> 20} MiB)")
-    bi.add_argument("--second", default="data/mr_damper_rig_second.csv", help="second data set (MRFO only; same bound)")
+    bi.add_argument(
+        "--data",
+        default=None,
+        help=f"rig CSV (at most {MAX_RIG_BYTES >> 20} MiB; default the shipped mr_damper_rig.csv)",
+    )
+    bi.add_argument(
+        "--second", default=None, help="second data set (MRFO only; same bound; default the shipped second set)"
+    )
     bi.add_argument("--seeds", type=int, default=5)
     bi.add_argument("--budget", type=int, default=4000)
     bi.add_argument("--json", action="store_true")
@@ -537,7 +556,8 @@ def build_parser() -> argparse.ArgumentParser:
     idp.add_argument(
         "--data",
         required=True,
-        help=f"rig CSV (for example data/mr_damper_rig.csv; at most {MAX_RIG_BYTES >> 20} MiB, about 2e6 rows)",
+        help=f"rig CSV (for example the shipped python/mrd/data/mr_damper_rig.csv; at most {MAX_RIG_BYTES >> 20} MiB, "
+        "about 2e6 rows)",
     )
     idp.add_argument("--algorithm", choices=["mrfo", "de"], default="mrfo", help="optimiser (default mrfo)")
     idp.add_argument("--budget", type=positive_int, default=4000, help="objective evaluations (default 4000)")
@@ -595,7 +615,7 @@ def build_parser() -> argparse.ArgumentParser:
     ts.add_argument("--json", action="store_true")
     ts.set_defaults(func=cmd_tune_skyhook)
 
-    rd = sub.add_parser("rig-data", help="regenerate the synthetic rig data set (see data/README.md)")
+    rd = sub.add_parser("rig-data", help="regenerate the synthetic rig data set (see python/mrd/data/README.md)")
     rd.add_argument("--damper", choices=["shipped", "second"], default="shipped", help="which true damper")
     rd.add_argument("--seed", type=seed, default=2026, help="noise seed")
     rd.add_argument("--out", required=True)
@@ -614,6 +634,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--budget", choices=["quick", "paper", "smoke"], default="quick")
     rp.add_argument("--seed", type=seed, default=1)
     rp.add_argument("--quiet", action="store_true", help="no progress bars")
+    rp.add_argument("--runner", default=None, help=RUNNER_HELP)
     rp.set_defaults(func=cmd_reproduce)
 
     from mrd import evaluate_cli, export_cli, sweep_cli

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -25,6 +24,7 @@ from mrd.frequency import MIN_DURATION_S as FREQUENCY_MIN_DURATION_S
 from mrd.frequency import plot_frequency
 from mrd.io import atomic_write_text, json_ready
 from mrd.plotting import plot_comparison, plot_histories, plot_skyhook_tuning
+from mrd.runner import replay
 from mrd.simulate import CONTROLLERS, RMS_METRICS, SimulationResult, simulate
 from mrd.tuning import tune_skyhook
 
@@ -78,24 +78,22 @@ def markdown_table(table: dict[str, dict[str, dict[str, float]]]) -> str:
     return "\n".join(lines)
 
 
-#: The shipped rig data the pipeline identifies the damper from.
-RIG_DATA = Path(__file__).resolve().parents[2] / "data" / "mr_damper_rig.csv"
-
-
 def _identification(out: Path, cfg: Config, progress: bool) -> dict[str, Any]:
     """Identify the damper from the shipped rig data (the documented default run), check it
     against the project's default damper, and draw Figure 3."""
     from mrd.identify import PARAMETER_NAMES, identify, read_rig_csv
     from mrd.plotting import plot_identification
+    from mrd.rigdata import SHIPPED_FILE, shipped_rig_csv
 
-    tests = read_rig_csv(RIG_DATA)
+    with shipped_rig_csv(SHIPPED_FILE) as path:
+        tests = read_rig_csv(path)
     with tqdm(total=66, desc="identifying damper (MRFO)", unit="it", disable=not progress) as bar:
         result = identify(tests, "mrfo", 4000, 1, 30, cfg, progress=lambda _i, _b: bar.update(1))
     fitted = {k: dict(v) for k, v in cfg.items()}
     fitted["damper"].update(result.params)
     plot_identification(tests, fitted, out / "identification.png")
     same = all(cfg["damper"][k] == result.params[k] for k in PARAMETER_NAMES)
-    return {**result.to_json(), "data": str(RIG_DATA.name), "equals_default_damper": same}
+    return {**result.to_json(), "data": SHIPPED_FILE, "equals_default_damper": same}
 
 
 @dataclass(frozen=True)
@@ -147,9 +145,6 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     "agent_b": ("B", {}),
 }
 
-#: Where ``make reproduce`` builds the runner.
-RUNNER = Path(__file__).resolve().parents[2] / "target" / "release" / "policy-runner"
-
 
 def _settings(run_config: str) -> list[str]:
     """The lines of a run's config.toml that decide its result (``checkpoint_every`` only
@@ -196,27 +191,17 @@ def _train_agent(
     }
 
 
-def _replay(weights: Path, log: Path, out_csv: Path) -> dict[str, Any]:
-    """Replay ``log`` through the runner binary; its JSON summary, or why it did not run."""
-    if not RUNNER.is_file():
-        return {"skipped": f"{RUNNER} is not built (cargo build --release -p policy-runner)"}
-    proc = subprocess.run(
-        [str(RUNNER), "--weights", str(weights), "--log", str(log), "--out", str(out_csv), "--json"],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    if proc.returncode != 0:
-        raise RuntimeError(f"policy-runner failed ({proc.returncode}): {proc.stderr.strip()}")
-    summary: dict[str, Any] = json.loads(proc.stdout)
-    return summary
-
-
 def reproduce(
-    out_dir: str | Path = "report", budget: str | Budget = "quick", seed: int = 1, progress: bool = True
+    out_dir: str | Path = "report",
+    budget: str | Budget = "quick",
+    seed: int = 1,
+    progress: bool = True,
+    runner: str | Path | None = None,
 ) -> dict[str, Any]:
     """Run the whole pipeline at ``budget`` and write ``report.md``, ``results.json`` and the
-    figures into ``out_dir``; returns the ``results.json`` object."""
+    figures into ``out_dir``; returns the ``results.json`` object. The replay runs through the
+    ``policy-runner`` binary ``runner``, else the one on ``PATH``, else the same Rust code in
+    process (:mod:`mrd.runner`)."""
     from mrd.evaluate import (
         evaluate,
         evaluation_config,
@@ -313,9 +298,9 @@ def reproduce(
         exp_dir = out / "export_agent_b"
         try:
             deployment["export"] = export_all(out / "agent_b" / "model.zip", exp_dir)
-            deployment["replay_f32"] = _replay(exp_dir / "weights.bin", log, out / "agent_b_runner_actions.csv")
-            deployment["replay_int8"] = _replay(
-                exp_dir / "weights-int8.bin", log, out / "agent_b_runner_actions_int8.csv"
+            deployment["replay_f32"] = replay(exp_dir / "weights.bin", log, out / "agent_b_runner_actions.csv", runner)
+            deployment["replay_int8"] = replay(
+                exp_dir / "weights-int8.bin", log, out / "agent_b_runner_actions_int8.csv", runner
             )
         except (RuntimeError, ConfigError, OSError) as e:
             deployment["error"] = str(e)
@@ -588,7 +573,7 @@ def _report(
             "## Damper identification",
             "",
             f"MRFO ({ident['evaluations']} evaluations, seed {ident['seed']}) on the synthetic rig data "
-            f"`data/{ident['data']}`: RMS force error {ident['fitness_kn'] * 1e3:.1f} N = "
+            f"`mrd/data/{ident['data']}` (shipped, synthetic): RMS force error {ident['fitness_kn'] * 1e3:.1f} N = "
             f"{100 * ident['relative_fitness']:.2f} % of the largest measured force "
             f"({ident['max_force_kn'] * 1e3:.0f} N; paper: 0.241 kN, about 4 %). The identified parameters "
             + ("are" if ident["equals_default_damper"] else "are **not**")

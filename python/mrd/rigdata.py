@@ -1,4 +1,5 @@
-"""Synthetic MR-damper test-rig data: what ``data/mr_damper_rig.csv`` is made of.
+"""Synthetic MR-damper test-rig data: what the shipped ``mrd/data/mr_damper_rig.csv`` is made of,
+and where the installed package keeps it (:func:`shipped_rig_csv`).
 
 The shipped data set is **synthetic**. Each test drives a *richer* damper than the one the
 project identifies — Spencer's full phenomenological model with the series stiffness ``k0`` and
@@ -12,6 +13,9 @@ rig adds: Gaussian sensor noise on force and displacement and ADC quantisation. 
 from __future__ import annotations
 
 import csv
+import importlib.resources
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +24,21 @@ import numpy as np
 from mrd import _core
 from mrd.config import Config, default_config
 from mrd.io import atomic_open
+
+#: The shipped rig data sets (package data of ``mrd``, under ``mrd/data/``): the one the
+#: pipeline identifies the damper from, and a second damper on a noisier rig.
+SHIPPED_FILE = "mr_damper_rig.csv"
+SECOND_FILE = "mr_damper_rig_second.csv"
+
+
+@contextmanager
+def shipped_rig_csv(name: str = SHIPPED_FILE) -> Iterator[Path]:
+    """A file path of the shipped rig data set ``name`` (package data, read through
+    :mod:`importlib.resources`, so it works from an installed wheel as from a checkout)."""
+    if name not in (SHIPPED_FILE, SECOND_FILE):
+        raise ValueError(f"{name!r} is not a shipped rig data set ({SHIPPED_FILE}, {SECOND_FILE})")
+    with importlib.resources.as_file(importlib.resources.files("mrd").joinpath("data", name)) as path:
+        yield path
 
 
 @dataclass(frozen=True)
@@ -37,7 +56,7 @@ class TrueDamper:
     displacement_lsb_m: float
 
 
-#: The damper behind ``data/mr_damper_rig.csv``.
+#: The damper behind ``mrd/data/mr_damper_rig.csv``.
 SHIPPED = TrueDamper(
     name="shipped",
     core={
@@ -60,7 +79,7 @@ SHIPPED = TrueDamper(
     displacement_lsb_m=1e-6,
 )
 
-#: A second, different damper and noisier rig (``data/mr_damper_rig_second.csv``).
+#: A second, different damper and noisier rig (``mrd/data/mr_damper_rig_second.csv``).
 SECOND = TrueDamper(
     name="second",
     core={

@@ -170,7 +170,7 @@ impl Damper for VariableLinearDamper {
 /// ```
 ///
 /// The defaults are the identification of the shipped synthetic rig data:
-/// `mrd identify --data data/mr_damper_rig.csv --algorithm mrfo --budget 4000 --population 30
+/// `mrd identify --data python/mrd/data/mr_damper_rig.csv --algorithm mrfo --budget 4000 --population 30
 /// --seed 1` (RMS force error 30.5 N, 1.95 % of the largest measured force; `tests/test_identify.py`
 /// re-runs it and checks these values to the bit). They size the damper to the default car
 /// as MODEL.md §2 asks: `F_y(0 A)` ≈ 80 N, `c_eq(0 A)` ≈ 300 N·s/m, `F_y(3 A)` ≈ 830 N,
