@@ -381,6 +381,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_runner(args: argparse.Namespace) -> int:
+    from mrd.runner import run_runner
+
+    argv = args.args[1:] if args.args[:1] == ["--"] else args.args
+    result = run_runner(argv, args.runner)
+    sys.stderr.write(result.stderr)
+    sys.stdout.write(result.stdout)
+    return result.code
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from mrd.evaluate import tables_text
     from mrd.reproduce import markdown_table, reproduce
@@ -492,11 +502,13 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--threads", type=int, default=None, help="Rust threads for batches of >= 128 envs (default 2)")
     be.add_argument("--rust-only", action="store_true", help="skip the NumPy and SyncVectorEnv baselines")
     be.add_argument("--json", action="store_true")
-    be.set_defaults(func=cmd_bench_env)
+    be.set_defaults(func=cmd_bench_env, extra="train")
     btr = bsub.add_parser("train", help="env-steps/s of the whole PPO training loop (target 10 000 on 2 cores)")
     btr.add_argument("--timesteps", type=positive_int, default=400_000)
     btr.add_argument("--json", action="store_true", help="(always JSON)")
-    btr.set_defaults(func=lambda a: _print_json(__import__("mrd.bench", fromlist=["x"]).bench_train(a.timesteps)))
+    btr.set_defaults(
+        func=lambda a: _print_json(__import__("mrd.bench", fromlist=["x"]).bench_train(a.timesteps)), extra="train"
+    )
     bru = bsub.add_parser("runner", help="policy-runner latency (f32, int8) vs onnxruntime, and file sizes")
     bru.add_argument(
         "--model",
@@ -507,9 +519,10 @@ def build_parser() -> argparse.ArgumentParser:
     bru.add_argument("--runner", default=None, help=RUNNER_HELP)
     bru.add_argument("--json", action="store_true", help="(always JSON)")
     bru.set_defaults(
+        extra="train",
         func=lambda a: _print_json(
             __import__("mrd.bench", fromlist=["x"]).bench_runner(a.model, a.iterations, runner=a.runner)
-        )
+        ),
     )
     bsw = bsub.add_parser(
         "sweep", help="mrd sweep: 4 trials on a local Ray vs one after another, and Ray's overhead per trial"
@@ -519,9 +532,10 @@ def build_parser() -> argparse.ArgumentParser:
     bsw.add_argument("--num-cpus", type=positive_int, default=2, help="CPUs of the local Ray")
     bsw.add_argument("--json", action="store_true", help="(always JSON)")
     bsw.set_defaults(
+        extra="sweep",
         func=lambda a: _print_json(
             __import__("mrd.bench", fromlist=["x"]).bench_sweep(a.trials, a.timesteps, a.num_cpus)
-        )
+        ),
     )
     bpv = bsub.add_parser("preview", help="CPU time of the preview-optimal bound, 5 seeds x 100 s (target 60 s)")
     bpv.add_argument("--road", default="C")
@@ -602,7 +616,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="continue the run in DIR from its checkpoint (checkpoint.zip at most 256 MiB)",
     )
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
-    tr.set_defaults(func=cmd_train)
+    tr.set_defaults(func=cmd_train, extra="train")
 
     ts = sub.add_parser("tune-skyhook", help="sweep the Skyhook gain c_sky and report the best one per law")
     ts.add_argument("--roads", type=_roads, default="CD", help="ISO 8608 classes to tune on (default CD)")
@@ -635,7 +649,19 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--seed", type=seed, default=1)
     rp.add_argument("--quiet", action="store_true", help="no progress bars")
     rp.add_argument("--runner", default=None, help=RUNNER_HELP)
-    rp.set_defaults(func=cmd_reproduce)
+    rp.set_defaults(func=cmd_reproduce, extra="train")
+
+    rn = sub.add_parser(
+        "runner",
+        help="run policy-runner (the binary on PATH or --runner, else the same runner built into mrd)",
+        formatter_class=_FORMATTER,
+        description="Passes ARGS to policy-runner and exits with its code, e.g.\n"
+        "  mrd runner -- --weights export/weights.bin --log eval_log.csv --out actions.csv --json\n"
+        "`mrd runner -- --help` prints the runner's own help.",
+    )
+    rn.add_argument("--runner", default=None, help=RUNNER_HELP)
+    rn.add_argument("args", nargs=argparse.REMAINDER, help="the runner's arguments (after --)")
+    rn.set_defaults(func=cmd_runner)
 
     from mrd import evaluate_cli, export_cli, sweep_cli
 
@@ -650,10 +676,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     import signal
 
+    from mrd.extras import MissingExtra, require_extra
     from mrd.io import Terminated
 
     try:
+        if getattr(args, "extra", None):
+            what = " ".join(str(w) for w in ("mrd", args.command, getattr(args, "bench", None)) if w)
+            require_extra(args.extra, what)
         code: int = args.func(args)
+    except MissingExtra as e:
+        print(f"mrd: error: {e}", file=sys.stderr)
+        return 2
     except ConfigError as e:
         print(f"mrd: error: {e}", file=sys.stderr)
         return 2

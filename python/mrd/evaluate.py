@@ -157,8 +157,10 @@ def run_policy(
     acts = np.empty((steps, n_rec), dtype=np.int64) if n_rec else None
     sig = np.empty((steps, n_rec, len(STEP_SIGNALS))) if n_rec else None
     warm = loop.warmup_steps
+    raw = getattr(predict, "raw_observation", False)  # an exported ONNX actor scales the raw reading itself
     for k in tqdm(range(warm + steps), desc=desc, unit="step", disable=not progress, mininterval=0.5):
-        actions = np.asarray(predict(loop.observations()), dtype=np.int64).reshape(len(pairs))
+        obs = loop.measurements().astype(np.float32) if raw else loop.observations()
+        actions = np.asarray(predict(obs), dtype=np.int64).reshape(len(pairs))
         j = k - warm
         if n_rec and j >= 0:
             meas[j] = loop.measurements()[rec_idx]  # type: ignore[index]
@@ -282,6 +284,21 @@ def torch_predictor(model_path: str | Path, n_levels: int | None = None) -> Pred
             return out
 
     return predict
+
+
+def agent_predictor(model_path: str | Path, config: Config) -> Predict:
+    """The policy of ``model_path``: an exported ``actor.onnx`` under onnxruntime (core
+    install), else a stable-baselines3 ``model.zip`` (needs ``mrd[train]``)."""
+    from mrd.onnx_policy import OnnxPolicy, is_onnx
+
+    if is_onnx(model_path):
+        return OnnxPolicy(model_path, config)
+    from mrd.extras import require_extra
+
+    require_extra(
+        "train", f"evaluating {model_path} (a stable-baselines3 model; an exported actor.onnx needs no extra)"
+    )
+    return torch_predictor(model_path, len(config["env"]["current_levels_a"]))
 
 
 def constant_predictor(action: int) -> Predict:
@@ -492,7 +509,7 @@ def evaluate(
         if ev.kinds:
             ev.kinds[name] = "agent"
         check_levels(path, cfg)
-        predict = torch_predictor(path, len(cfg["env"]["current_levels_a"]))
+        predict = agent_predictor(path, cfg)
         record = [(history_road, seeds[0])]
         if frequency or (log_out is not None and i == len(models) - 1):
             record += [(r, seeds[0]) for r in roads if r != history_road]
@@ -601,7 +618,7 @@ def robustness(
             per[name].append(m.metrics)
     for name, path in zip(ev.agents, models, strict=True):
         runs = run_policy(
-            torch_predictor(path, len(cfg["env"]["current_levels_a"])),
+            agent_predictor(path, cfg),
             [road],
             plant_seeds,
             duration_s,

@@ -102,7 +102,9 @@ def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
         "evaluate",
         help="agents vs passive and tuned Skyhook on common roads (paper Tables 4-5, Figures 8-11)",
         formatter_class=formatter,
-        description="Evaluate trained PPO agents (model.zip from `mrd train`) on the nominal plant.",
+        description="Evaluate trained PPO agents (model.zip from `mrd train`, which needs mrd[train], or an\n"
+        "exported actor.onnx from `mrd export`, which runs under onnxruntime in the core install) on\n"
+        "the nominal plant.",
         epilog=_EPILOG,
     )
     ev.add_argument(
@@ -110,7 +112,7 @@ def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
         action="append",
         default=[],
         metavar="DIR/model.zip",
-        help=f"a trained agent or its run dir (repeat; at most {MAX_MODEL_BYTES >> 20} MiB each)",
+        help=f"a trained agent (model.zip, actor.onnx) or its run dir (repeat; at most {MAX_MODEL_BYTES >> 20} MiB)",
     )
     ev.add_argument("--roads", type=_roads, default="BCD", help="road classes, e.g. B,C,D (default)")
     ev.add_argument("--seeds", type=positive_int, default=5, help="road seeds 1..N per class (default 5)")
@@ -159,6 +161,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     for m in args.model:
         if not Path(m).is_file():
             raise ConfigError(f"--model {m}: no such file")
+    from mrd.extras import require_extra
+    from mrd.onnx_policy import is_onnx
+
+    if not all(is_onnx(m) for m in args.model):
+        require_extra("train", "mrd evaluate --model model.zip (an exported actor.onnx needs no extra)")
     inputs: list[tuple[str, str | Path | None]] = [("--config", args.config)]
     for m in args.model:
         inputs += [("--model", m), (f"the run config of --model {m}", Path(m).parent / "config.toml")]

@@ -45,6 +45,7 @@ import numpy.typing as npt
 from mrd.config import Config, ConfigError, default_config, validate
 from mrd.env import OBSERVATION_KINDS, OBSERVATION_NAMES, OBSERVATION_SCALE
 from mrd.io import atomic_save, atomic_write_text
+from mrd.onnx_policy import META_CONTROL_PERIOD, META_LEVELS
 
 if TYPE_CHECKING:
     import onnx
@@ -87,9 +88,8 @@ DEFAULT_FALLBACK_LEVEL = 0
 #: f64 values round-trip exactly).
 META_FORMAT = "mrd.format"
 META_OBS_SCALE = "mrd.obs_scale"
-META_LEVELS = "mrd.levels_a"
-#: The control period, s: ``repr`` of the float (not a list).
-META_CONTROL_PERIOD = "mrd.control_period_s"
+#: ``META_LEVELS`` and the control period ``META_CONTROL_PERIOD`` (s, ``repr`` of the float)
+#: are defined with their reader, :mod:`mrd.onnx_policy`.
 META_OBS_NAMES = "mrd.obs_names"
 META_SOURCE_SHA256 = "mrd.source_sha256"
 FORMAT_TAG = "mrd-actor/1"

@@ -192,4 +192,4 @@ def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
         "(default: [sim] control_period_s of config.toml beside the model)",
     )
     ex.add_argument("--json", action="store_true", help="print export_check.json's figures as JSON")
-    ex.set_defaults(func=cmd_export)
+    ex.set_defaults(func=cmd_export, extra="train")

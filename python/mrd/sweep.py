@@ -495,13 +495,11 @@ def require_ray() -> Any:
     # A report before a trial's first finished episode has no return for ASHA to compare; the
     # scheduler passes over it (Tune's strict check would fail the trial instead).
     os.environ.setdefault("TUNE_DISABLE_STRICT_METRIC_CHECKING", "1")
-    try:
-        import ray
-        from ray import tune  # noqa: F401
-    except ImportError as e:
-        raise ConfigError(
-            f"mrd sweep needs Ray Tune, which is not installed ({e.name}): pip install 'mrd[sweep]'"
-        ) from None
+    from mrd.extras import require_extra
+
+    require_extra("sweep", "mrd sweep")
+    import ray
+
     return ray
 
 

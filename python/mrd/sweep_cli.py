@@ -105,7 +105,7 @@ def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
     sw.add_argument("--num-cpus", type=positive_int, default=None, help="CPUs of the local Ray (default: all)")
     sw.add_argument("--json", action="store_true", help="print the rows as JSON")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
-    sw.set_defaults(func=cmd_sweep)
+    sw.set_defaults(func=cmd_sweep, extra="sweep")
 
 
 def _spec_from_args(args: argparse.Namespace) -> Any:
