@@ -6,9 +6,10 @@ the curated Python front: configuration, simulation runs, plots and the ``mrd`` 
 """
 
 from mrd._core import __version__
-from mrd.config import ConfigError, default_config, load_config
+from mrd.config import default_config, load_config
 from mrd.damper import damper_summary, hysteresis_loops
 from mrd.env import ENV_ID, QuarterCarEnv, QuarterCarVectorEnv, register
+from mrd.errors import ConfigError, DivergedError, InputError
 from mrd.road import road_profile
 from mrd.simulate import CONTROLLERS, PREVIEW_WEIGHTINGS, SimulationResult, preview_bound, simulate
 
@@ -19,6 +20,8 @@ __all__ = [
     "ENV_ID",
     "PREVIEW_WEIGHTINGS",
     "ConfigError",
+    "DivergedError",
+    "InputError",
     "QuarterCarEnv",
     "QuarterCarVectorEnv",
     "SimulationResult",

@@ -8,8 +8,10 @@ import numpy.typing as npt
 
 __all__ = [
     "ClosedLoop",
+    "DivergedError",
     "Env",
     "EnvBatch",
+    "InputError",
     "RoadGenerator",
     "__version__",
     "comfort_reaction",
@@ -43,6 +45,12 @@ __all__ = [
 ]
 
 __version__: str
+
+class InputError(ValueError):
+    """Bad input; the message names the thing and where it is."""
+
+class DivergedError(RuntimeError):
+    """A simulation left the finite range."""
 
 def default_config() -> dict[str, dict[str, Any]]:
     """Every default parameter, by section."""

@@ -10,7 +10,8 @@ from collections.abc import Callable, Sequence
 from typing import TypeVar
 
 from mrd.cli_args import positive_float, positive_int, road_class, seed
-from mrd.config import ConfigError, load_config, to_toml
+from mrd.config import load_config, to_toml
+from mrd.errors import ConfigError
 from mrd.io import MAX_CONFIG_BYTES, MAX_RIG_BYTES, MAX_ROAD_BYTES, check_output_dir, check_outputs
 from mrd.simulate import CONTROLLERS, SimulationResult, simulate
 from mrd.train import TrainingInterrupted

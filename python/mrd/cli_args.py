@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from mrd.errors import InputError, check_seed
+
 
 def positive_float(text: str) -> float:
     try:
@@ -30,9 +32,10 @@ def seed(text: str) -> int:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if not 0 <= v < 2**64:
-        raise argparse.ArgumentTypeError(f"must be in 0..2^64, got {text}")
-    return v
+    try:
+        return check_seed(v)
+    except InputError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def road_class(text: str) -> str:

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from mrd import _core
+from mrd.errors import ConfigError
 
 Config = dict[str, dict[str, Any]]
 
@@ -87,8 +88,8 @@ FIELD_DOCS: dict[str, dict[str, str]] = {
 }
 
 
-class ConfigError(ValueError):
-    """A configuration file or override that cannot be used; the message says where."""
+# A configuration file or override that cannot be used is an InputError (alias ConfigError);
+# the message says where.
 
 
 def default_config() -> Config:

@@ -8,7 +8,8 @@ import numpy as np
 import numpy.typing as npt
 
 from mrd import _core
-from mrd.config import Config, ConfigError, default_config
+from mrd.config import Config, default_config
+from mrd.errors import ConfigError
 
 
 @dataclass
@@ -23,10 +24,7 @@ class HysteresisLoop:
 
 def damper_summary(config: Config | None = None) -> dict[str, float]:
     """``z_u``, ``c_eq`` and ``F_y`` at 0 A and at the maximum current."""
-    try:
-        return dict(_core.damper_summary(default_config() if config is None else config))
-    except ValueError as e:
-        raise ConfigError(str(e)) from e
+    return dict(_core.damper_summary(default_config() if config is None else config))
 
 
 def hysteresis_loops(

@@ -29,7 +29,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from mrd import _core
-from mrd.config import Config, ConfigError, default_config
+from mrd.config import Config, default_config
+from mrd.errors import ConfigError, check_seed
 
 #: Divisors of the raw observation components (defined once, in ``mrd-core``), in the order
 #: of :data:`OBSERVATION_NAMES`.
@@ -80,11 +81,7 @@ def _check_batch_args(num_envs: Any, num_threads: Any) -> None:
 
 
 def _seed_value(seed: int | None) -> int | None:
-    if seed is None:
-        return None
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= int(seed) < 2**64:
-        raise ValueError(f"seed: expected an integer in 0..2^64, got {seed!r}")
-    return int(seed)
+    return None if seed is None else check_seed(seed)
 
 
 class QuarterCarEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
@@ -98,13 +95,8 @@ class QuarterCarEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
 
     def __init__(self, config: Config | None = None, env_index: int = 0, **env_overrides: Any) -> None:
-        if isinstance(env_index, bool) or not isinstance(env_index, int) or not 0 <= env_index < 2**64:
-            raise ConfigError(f"env_index: expected an integer in 0..2^64, got {env_index!r}")
         self.config = _config(config, env_overrides)
-        try:
-            self._env = _core.Env(self.config, 0, env_index)
-        except ValueError as e:
-            raise ConfigError(str(e)) from e
+        self._env = _core.Env(self.config, 0, check_seed(env_index, "env_index"))
         self.current_levels_a = list(self._env.current_levels_a)
         self.control_period_s = float(self._env.control_period_s)
         self.observation_space = observation_space(len(self._env.observation))  # type: ignore[assignment]
@@ -151,10 +143,7 @@ class QuarterCarVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.int6
     ) -> None:
         _check_batch_args(num_envs, num_threads)
         self.config = _config(config, env_overrides)
-        try:
-            self.batch = _core.EnvBatch(self.config, num_envs, 0, num_threads)
-        except ValueError as e:
-            raise ConfigError(str(e)) from e
+        self.batch = _core.EnvBatch(self.config, num_envs, 0, num_threads)
         self.num_envs = num_envs
         self.current_levels_a = list(self.batch.current_levels_a)
         self.single_observation_space = observation_space(self.batch.observations.shape[1])

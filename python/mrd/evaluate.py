@@ -23,7 +23,8 @@ import numpy.typing as npt
 from tqdm import tqdm
 
 from mrd import _core
-from mrd.config import Config, ConfigError, default_config
+from mrd.config import Config, default_config
+from mrd.errors import ConfigError
 from mrd.io import atomic_open
 from mrd.simulate import RMS_METRICS, SimulationResult, simulate
 
@@ -143,10 +144,7 @@ def run_policy(
         if len(car_scales) != len(seeds):
             raise ConfigError(f"car_scales: expected {len(seeds)} rows (one per seed), got {len(car_scales)}")
         scales = [list(map(float, car_scales[seeds.index(s)])) for _, s in pairs]
-    try:
-        loop = _core.ClosedLoop(cfg, [r for r, _ in pairs], [s for _, s in pairs], scales)
-    except ValueError as e:
-        raise ConfigError(str(e)) from e
+    loop = _core.ClosedLoop(cfg, [r for r, _ in pairs], [s for _, s in pairs], scales)
     period = float(cfg["sim"]["control_period_s"])
     steps = math.floor(duration_s / period + 0.5)  # half away from zero, as the Rust side counts
     if steps < 1:

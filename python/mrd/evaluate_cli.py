@@ -9,7 +9,8 @@ from pathlib import Path
 from typing import Any
 
 from mrd.cli_args import positive_int
-from mrd.config import ConfigError, load_config
+from mrd.config import load_config
+from mrd.errors import ConfigError
 from mrd.evaluate import BOUND_WEIGHTINGS
 from mrd.io import MAX_CONFIG_BYTES, MAX_MODEL_BYTES, check_output_dir, check_outputs, json_ready
 

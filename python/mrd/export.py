@@ -42,8 +42,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from mrd.config import Config, ConfigError, default_config, validate
+from mrd.config import Config, default_config, validate
 from mrd.env import OBSERVATION_KINDS, OBSERVATION_NAMES, OBSERVATION_SCALE
+from mrd.errors import ConfigError
 from mrd.io import atomic_save, atomic_write_text
 from mrd.onnx_policy import META_CONTROL_PERIOD, META_LEVELS
 
@@ -342,10 +343,7 @@ def check_states(
     sources: dict[str, tuple[int, int]] = {}
     start = 0
     for name, steps in (("closed_loop_policy", CHECK_POLICY_STEPS), ("closed_loop_random", CHECK_RANDOM_STEPS)):
-        try:
-            loop = _core.ClosedLoop(cfg, [r for r, _ in pairs], [s for _, s in pairs])
-        except ValueError as e:
-            raise ConfigError(str(e)) from e
+        loop = _core.ClosedLoop(cfg, [r for r, _ in pairs], [s for _, s in pairs])
         rows = []
         for k in range(loop.warmup_steps + steps):
             obs = loop.observations()[:, :n_inputs]

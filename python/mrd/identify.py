@@ -23,7 +23,8 @@ import numpy as np
 import numpy.typing as npt
 
 from mrd import _core
-from mrd.config import Config, ConfigError, default_config
+from mrd.config import Config, default_config
+from mrd.errors import ConfigError
 from mrd.io import MAX_RIG_BYTES, atomic_write_text, read_text
 
 #: Names of the identified vector θ, in order.

@@ -27,7 +27,7 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
-from mrd.config import ConfigError
+from mrd.errors import ConfigError
 
 #: ``-``: stdout, for the outputs that support it.
 STDOUT = "-"

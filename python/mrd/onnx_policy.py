@@ -13,7 +13,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mrd.config import Config, ConfigError
+from mrd.config import Config
+from mrd.errors import ConfigError
 from mrd.io import MAX_MODEL_BYTES, check_size
 
 #: metadata_props keys of ``actor.onnx`` (written by :mod:`mrd.export`).

@@ -19,7 +19,8 @@ from typing import Any
 
 from tqdm import tqdm
 
-from mrd.config import Config, ConfigError, default_config
+from mrd.config import Config, default_config
+from mrd.errors import ConfigError
 from mrd.frequency import MIN_DURATION_S as FREQUENCY_MIN_DURATION_S
 from mrd.frequency import plot_frequency
 from mrd.io import atomic_write_text, json_ready

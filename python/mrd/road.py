@@ -12,7 +12,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mrd import _core
-from mrd.config import ConfigError
+from mrd.errors import ConfigError, check_seed
 from mrd.io import MAX_ROAD_BYTES, atomic_open, read_text
 
 #: The ISO 8608 classes.
@@ -31,8 +31,7 @@ MAX_RESAMPLED = 20_000_000
 def _check_road_args(road_class: object, seed: object) -> None:
     if not isinstance(road_class, str):
         raise ConfigError(f"road class: expected a letter A-H, got {road_class!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
-        raise ConfigError(f"seed: expected an integer in 0..2^64, got {seed!r}")
+    check_seed(seed)
 
 
 def road_profile(

@@ -15,8 +15,9 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from mrd import _core
-from mrd.config import Config, ConfigError
+from mrd.config import Config
 from mrd.env import _check_batch_args, _config, _seed_value, observation_space
+from mrd.errors import ConfigError
 
 
 class RustVecEnv(VecEnv):

@@ -9,7 +9,8 @@ import numpy as np
 import numpy.typing as npt
 
 from mrd import _core
-from mrd.config import Config, ConfigError, default_config
+from mrd.config import Config, default_config
+from mrd.errors import ConfigError, check_seed
 
 #: Baseline controller names and what each one is.
 CONTROLLERS: dict[str, str] = dict(_core.controllers())
@@ -106,8 +107,7 @@ def _result(name: str, road: str, duration_s: float, seed: int, cfg: Config, out
 
 def _run_config(seed: int, config: Config | None, road_class: str | None, speed_mps: float | None) -> Config:
     """A copy of ``config`` (or the defaults) with the road overrides, after checking them."""
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
-        raise ConfigError(f"seed: expected an integer in 0..2^64, got {seed!r}")
+    check_seed(seed)
     if config is not None and not (isinstance(config, dict) and all(isinstance(v, dict) for v in config.values())):
         raise ConfigError(f"config: expected a dict of sections, got {type(config).__name__}")
     if road_class is not None and not isinstance(road_class, str):

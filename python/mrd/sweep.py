@@ -37,7 +37,8 @@ from typing import Any
 
 import numpy as np
 
-from mrd.config import ConfigError, default_config
+from mrd.config import default_config
+from mrd.errors import ConfigError, check_seed
 from mrd.io import atomic_open, atomic_write_text, json_ready
 from mrd.pareto import mean_ci95
 from mrd.simulate import RMS_METRICS
@@ -92,8 +93,8 @@ def parse_seeds(text: str | Sequence[int], where: str = "seeds") -> list[int]:
             out.append(s)
     if not out:
         raise ConfigError(f"{where}: give at least one seed")
-    if any(not 0 <= s < 2**64 for s in out):
-        raise ConfigError(f"{where}: seeds must be in 0..2^64, got {text!r}")
+    for s in out:
+        check_seed(s, f"{where}: seed")
     if len(set(out)) != len(out):
         raise ConfigError(f"{where}: seeds repeat in {text!r}")
     return out

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from mrd.cli_args import positive_float, positive_int
-from mrd.config import ConfigError
+from mrd.errors import ConfigError
 
 _DESCRIPTION = """\
 Train many PPO agents (every point of a grid or random search x every seed) on Ray Tune and

@@ -27,7 +27,8 @@ from typing import Any
 import numpy as np
 
 from mrd import _core
-from mrd.config import Config, ConfigError, default_config, merge, read_toml, to_toml, validate
+from mrd.config import Config, default_config, merge, read_toml, to_toml, validate
+from mrd.errors import ConfigError
 from mrd.io import atomic_open, atomic_save, atomic_write_text
 
 #: Attribute of the PPO model that carries the resume state inside ``checkpoint.zip``.

@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from mrd.config import Config, ConfigError, default_config
+from mrd.config import Config, default_config
+from mrd.errors import ConfigError
 from mrd.simulate import simulate
 
 #: The Skyhook laws that have a gain to tune.

@@ -60,7 +60,9 @@ impl core::fmt::Display for ClosedLoopError {
             ClosedLoopError::ActionOutOfRange { action, levels } => {
                 write!(f, "action {action} is out of range 0..{levels}")
             }
-            ClosedLoopError::Diverged { time_s } => write!(f, "the closed-loop run diverged at t = {time_s:.4} s"),
+            ClosedLoopError::Diverged { time_s } => {
+                crate::error::Diverged { what: "the closed-loop run", time_s: *time_s }.fmt(f)
+            }
         }
     }
 }

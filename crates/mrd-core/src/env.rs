@@ -430,16 +430,11 @@ pub struct EnvError {
 impl core::fmt::Display for EnvError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         let s = &self.state;
+        crate::error::Diverged { what: format_args!("env {}", self.env_index), time_s: self.time_s }.fmt(f)?;
         write!(
             f,
-            "env {} diverged at t = {:.4} s: body {:e} m, {:e} m/s; wheel {:e} m, {:e} m/s; z {:e} m",
-            self.env_index,
-            self.time_s,
-            s.body_pos_m,
-            s.body_vel_mps,
-            s.wheel_pos_m,
-            s.wheel_vel_mps,
-            self.hysteresis_m
+            ": body {:e} m, {:e} m/s; wheel {:e} m, {:e} m/s; z {:e} m",
+            s.body_pos_m, s.body_vel_mps, s.wheel_pos_m, s.wheel_vel_mps, self.hysteresis_m
         )
     }
 }

@@ -66,6 +66,27 @@ impl fmt::Display for ParamError {
 #[cfg(feature = "std")]
 impl std::error::Error for ParamError {}
 
+/// The one wording of a divergence, wherever it is reported (env, closed loop, simulation,
+/// runner): `{what} diverged at t = {time_s} s (the state became non-finite or left the
+/// bounded range)`, with the time to the microsecond.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Diverged<W> {
+    /// What diverged (`env 3`, `closed-loop run 0`, `simulate(skyhook)`, ...).
+    pub what: W,
+    /// Simulated time, s.
+    pub time_s: f64,
+}
+
+impl<W: fmt::Display> fmt::Display for Diverged<W> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} diverged at t = {:.6} s (the state became non-finite or left the bounded range)",
+            self.what, self.time_s
+        )
+    }
+}
+
 /// `value` if finite and > 0.
 pub fn positive(field: &'static str, value: f64) -> Result<f64, ParamError> {
     if !value.is_finite() {

@@ -21,4 +21,4 @@ pub mod road;
 pub mod road_holding;
 pub mod simulation;
 
-pub use error::{ParamError, ParamErrorKind};
+pub use error::{Diverged, ParamError, ParamErrorKind};

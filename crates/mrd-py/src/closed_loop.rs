@@ -10,7 +10,6 @@ use mrd_core::env::{CurrentLevels, MAX_OBSERVATION_SIZE};
 use mrd_core::road::IsoRoadParams;
 use mrd_core::road_holding::DEFAULT_WORKING_SPACE_M;
 use numpy::{PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
-use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -166,9 +165,9 @@ impl ClosedLoop {
         });
         match diverged {
             Some((k, ClosedLoopError::Diverged { time_s })) => {
-                Err(PyRuntimeError::new_err(format!("closed-loop run {k} diverged at t = {time_s:.4} s")))
+                Err(crate::errors::diverged(&format!("closed-loop run {k}"), time_s))
             }
-            Some((k, e)) => Err(PyRuntimeError::new_err(format!("closed-loop run {k}: {e}"))),
+            Some((k, e)) => Err(crate::errors::value_error(format!("closed-loop run {k}: {e}"))),
             None => Ok(()),
         }
     }

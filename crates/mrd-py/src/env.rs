@@ -34,7 +34,7 @@ pub const REWARD_TERM_NAMES: [&str; REWARD_TERMS] =
     ["constant", "body_acc", "suspension_deflection", "dynamic_tire_load"];
 
 fn diverged(e: EnvError) -> PyErr {
-    PyRuntimeError::new_err(e.to_string())
+    crate::errors::diverged_error(e)
 }
 
 fn build_error(e: EnvBuildError) -> PyErr {

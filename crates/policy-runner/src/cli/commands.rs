@@ -287,7 +287,7 @@ pub fn simulate(a: &SimulateArgs<'_>, report: &mut Report) -> Result<(), CliErro
         Ok(s) => s,
         Err(PolicyRunError::Callback(e)) => return Err(e),
         Err(PolicyRunError::ClosedLoop(ClosedLoopError::Diverged { time_s })) => {
-            return Err(CliError::Diverged(format!("the closed loop diverged at t = {time_s:.6} s")))
+            return Err(CliError::Diverged(mrd_core::Diverged { what: "the closed loop", time_s }.to_string()))
         }
         Err(PolicyRunError::ClosedLoop(e)) => return Err(CliError::Diverged(e.to_string())),
     };
