@@ -34,7 +34,7 @@ def make_weights(path: Path, seed: int = 0) -> Path:
     """A small valid weights file (4 -> 8 -> 7, f32, random weights) for the runner."""
     import numpy as np
     from mrd import _core
-    from mrd.export import DEFAULT_OBS_LIMIT, DenseLayer, encode_weights, layer_records
+    from mrd.export import DEFAULT_OBS_LIMIT, DenseLayer, encode_weights, layer_types
 
     rng = np.random.default_rng(seed)
     layers = [
@@ -43,7 +43,7 @@ def make_weights(path: Path, seed: int = 0) -> Path:
     ]
     levels = [0.5 * k for k in range(7)]
     data = encode_weights(
-        layer_records(layers, "f32"), _core.observation_scale()[:4], DEFAULT_OBS_LIMIT[:4], levels, 0, 0.005
+        layers, layer_types(2, "f32"), _core.observation_scale()[:4], DEFAULT_OBS_LIMIT[:4], levels, 0, 0.005
     )
     path.write_bytes(data)
     return path

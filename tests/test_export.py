@@ -24,10 +24,12 @@ from mrd.export import (  # noqa: E402
     META_LEVELS,
     META_OBS_SCALE,
     OPSET,
+    DenseLayer,
+    encode_weights,
     export_all,
     onnx_to_weights,
-    quantize,
     read_onnx_actor,
+    weights_logits,
 )
 from mrd.train import load_train_config, run_toml  # noqa: E402
 
@@ -206,11 +208,10 @@ def test_int8_weights_agree_with_f32_and_are_small(exported, states) -> None:
     agree, _, _ = _agreement(weights_reader.logits(f32, states), weights_reader.logits(q8, states))
     assert agree >= 0.99
     assert result["weights"]["int8"]["vs_f32"]["argmax_agreement"] >= 0.99
-    # The reader's int8 logits equal the figures export computed with the format's arithmetic.
-    graph = read_onnx_actor(out / "actor.onnx")
-    for layer, stored in zip(graph.layers, q8.layers, strict=True):
-        q, s = quantize(layer.weight, "int8")
-        assert np.array_equal(q, stored.weights) and np.array_equal(s, stored.scales)
+    # The independent reader's int8 logits equal the runner's own (what export checked with).
+    data = (out / "weights-int8.bin").read_bytes()
+    x = (np.asarray(states, dtype=np.float64) / q8.obs_scale).astype(np.float32)
+    assert np.array_equal(weights_reader.logits(q8, states), weights_logits(data, x))
 
 
 def test_int16_input_layer_and_options(exported, states, tmp_path) -> None:
@@ -232,6 +233,16 @@ def test_int16_input_layer_and_options(exported, states, tmp_path) -> None:
     assert agree >= 0.99
     bad = np.array([[np.nan, 0, 0, 0], [0, 6.0, 0, 0], [0, 0, 0, 0.1]], dtype=np.float32)
     assert weights_reader.decide(policy, bad)[:2].tolist() == [2, 2]
+
+
+def quantize(w: np.ndarray, kind: str) -> tuple[np.ndarray, np.ndarray]:
+    """The stored integers and scales of ``w`` as one linear layer written by the runner's
+    encoder (``_core.encode_weights``), read back by the independent reader."""
+    layer = DenseLayer(w, np.zeros(w.shape[0], np.float32), False)
+    levels = [0.5 * k for k in range(w.shape[0])]
+    data = encode_weights([layer], [kind], [1.0] * w.shape[1], [1e3] * w.shape[1], levels, 0, 0.005)
+    (stored,) = weights_reader.parse(data).layers
+    return stored.weights, stored.scales
 
 
 def test_quantisation_rule() -> None:

@@ -19,6 +19,7 @@ __all__ = [
     "damper_force",
     "damper_summary",
     "default_config",
+    "encode_weights",
     "identified_parameter_names",
     "iso_psd_m3",
     "lqr_gain",
@@ -29,6 +30,7 @@ __all__ = [
     "observation_limit",
     "observation_names",
     "observation_scale",
+    "policy_logits",
     "policy_runner",
     "preview_bound",
     "preview_weightings",
@@ -196,6 +198,19 @@ def spencer_sinusoid(
     step_s: float = 1e-6,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """``(t_s, x_m, v_mps, force_n)`` of the full Spencer model under a sinusoid."""
+
+def encode_weights(
+    layers: list[tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], bool, str]],
+    obs_scale: list[float],
+    obs_limit: list[float],
+    levels_a: list[float],
+    fallback_level: int,
+    control_period_s: float,
+) -> bytes:
+    """A weights file (format v1) written, quantised and validated by the runner's own code."""
+
+def policy_logits(weights: bytes, x: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+    """The runner's logits ``(N, n_levels)`` for scaled observations ``x`` ``(N, n_inputs)``."""
 
 def policy_runner(argv: list[str]) -> tuple[int, str, str]:
     """Run ``policy-runner ARGV`` in process (the binary's own code): ``(exit_code, stdout, stderr)``."""

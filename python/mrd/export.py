@@ -30,7 +30,6 @@ import itertools
 import json
 import math
 import os
-import struct
 import warnings
 import zlib
 from collections.abc import Callable, Iterator, Sequence
@@ -42,6 +41,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from mrd import _core
 from mrd.config import Config, default_config, validate
 from mrd.env import OBSERVATION_KINDS, OBSERVATION_NAMES, OBSERVATION_SCALE
 from mrd.errors import ConfigError
@@ -56,20 +56,12 @@ F32 = npt.NDArray[np.float32]
 
 #: ONNX opset of ``actor.onnx`` (supported by the pinned onnxruntime; ``Gemm``/``ArgMax``/``Cast``/``Div``).
 OPSET = 17
-#: Version of the weights format written (docs/weights-format.md).
-WEIGHTS_VERSION = 1
-WEIGHTS_MAGIC = b"MRDPOLCY"
-BYTE_ORDER_MARK = 0xFEFF
-#: Bytes of the fixed header (``magic`` to ``control_period_s``).
-WEIGHTS_HEADER_BYTES = 28
 #: Largest ``control_period_s`` the weights format holds, s.
 MAX_CONTROL_PERIOD_S = 1.0
 #: Limits of the weights format.
 MAX_INPUTS, MAX_LAYERS, MAX_WIDTH, MAX_LEVELS = 16, 8, 128, 16
 #: Weight types of a layer record.
 WEIGHT_TYPES = {"f32": 0, "int8": 1, "int16": 2}
-_QMAX = {"int8": 127, "int16": 32767}
-_QDTYPE: dict[str, np.dtype[Any]] = {"int8": np.dtype("<i1"), "int16": np.dtype("<i2")}
 
 #: Output file of each precision.
 WEIGHTS_FILES = {"f32": "weights.bin", "int8": "weights-int8.bin", "int16": "weights-int16.bin"}
@@ -844,121 +836,43 @@ def read_onnx_actor(onnx_path: str | Path) -> ActorGraph:
 # -- weights format -----------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class LayerRecord:
-    """One layer as stored: ``values`` are f32 weights (type 0) or the quantised integers."""
-
-    weight_type: str
-    """``"f32"``, ``"int8"`` or ``"int16"``."""
-    values: npt.NDArray[Any]
-    """``(n_out, n_in)``: float32, int8 or int16."""
-    scales: F32 | None
-    """Per-row dequantisation scale (quantised types only)."""
-    bias: F32
-    relu: bool
-
-
-def quantize(weight: F32, kind: str) -> tuple[npt.NDArray[Any], F32]:
-    """Symmetric per-output-row quantisation of docs/weights-format.md: ``s_o = max|w_o| / qmax``
-    (rounded to f32, the stored value), ``q = round_half_even(w / s_o)``; a zero row gets ``s_o = 1``."""
-    qmax = _QMAX[kind]
-    w = weight.astype(np.float64)
-    peak = np.max(np.abs(w), axis=1)
-    scales = np.where(peak > 0, peak / qmax, 1.0).astype(np.float32)
-    q = np.rint(w / scales.astype(np.float64)[:, None])
-    q = np.clip(q, -qmax, qmax).astype(_QDTYPE[kind])
-    return q, scales
-
-
-def layer_records(layers: Sequence[DenseLayer], precision: str, input_layer: str | None = None) -> list[LayerRecord]:
-    """The stored form of ``layers`` at ``precision`` (``f32``, ``int8``, ``int16``); ``input_layer``
-    overrides the type of the first layer (for example int16 in an otherwise int8 file)."""
+def layer_types(n_layers: int, precision: str, input_layer: str | None = None) -> list[str]:
+    """The stored type of each of ``n_layers`` layers at ``precision`` (``f32``, ``int8``,
+    ``int16``); ``input_layer`` overrides the type of the first layer (for example int16 in an
+    otherwise int8 file)."""
     if precision not in WEIGHT_TYPES:
         raise ConfigError(f"precision: expected one of {', '.join(WEIGHT_TYPES)}, got {precision!r}")
     if input_layer is not None and input_layer not in WEIGHT_TYPES:
         raise ConfigError(f"input_layer: expected one of {', '.join(WEIGHT_TYPES)}, got {input_layer!r}")
-    records = []
-    for k, layer in enumerate(layers):
-        kind = input_layer if (k == 0 and input_layer is not None) else precision
-        if kind == "f32":
-            records.append(LayerRecord("f32", layer.weight.astype(np.float32), None, layer.bias, layer.relu))
-        else:
-            q, s = quantize(layer.weight, kind)
-            records.append(LayerRecord(kind, q, s, layer.bias, layer.relu))
-    return records
-
-
-def _finite(values: npt.NDArray[Any] | Sequence[float], what: str) -> None:
-    if not np.all(np.isfinite(np.asarray(values, dtype=np.float64))):
-        raise ConfigError(f"{what}: every value must be finite")
+    return [input_layer if (k == 0 and input_layer is not None) else precision for k in range(n_layers)]
 
 
 def encode_weights(
-    records: Sequence[LayerRecord],
+    layers: Sequence[DenseLayer],
+    types: Sequence[str],
     obs_scale: Sequence[float],
     obs_limit: Sequence[float],
     levels_a: Sequence[float],
     fallback_level: int,
     control_period_s: float,
 ) -> bytes:
-    """The bytes of a weights file, version 1 (docs/weights-format.md); every limit of the format
-    is checked first (:class:`ConfigError` naming the field)."""
-    n_inputs = len(obs_scale)
+    """The bytes of a weights file, version 1 (docs/weights-format.md), written by the runner's
+    own encoder and quantiser (:func:`mrd._core.encode_weights`, ``policy_runner::encode``) and
+    validated by its parser: a file the runner would refuse is an :class:`~mrd.InputError`
+    naming the field. ``types`` is :func:`layer_types`."""
     levels = _check_levels(levels_a, "levels_a")
     period = check_control_period(control_period_s, "control_period_s")
-    if not 1 <= n_inputs <= MAX_INPUTS:
-        raise ConfigError(f"n_inputs: {n_inputs} observation components, the format holds 1..={MAX_INPUTS}")
-    if not 1 <= len(records) <= MAX_LAYERS:
-        raise ConfigError(f"n_layers: {len(records)} dense layers, the format holds 1..={MAX_LAYERS}")
-    if len(obs_limit) != n_inputs:
-        raise ConfigError(f"obs_limit: {len(obs_limit)} values for {n_inputs} inputs")
-    for name, values in (("obs_scale", obs_scale), ("obs_limit", obs_limit)):
-        if not all(math.isfinite(float(v)) and float(v) > 0 for v in values):
-            raise ConfigError(f"{name}: values must be finite and > 0, got {list(values)}")
     if isinstance(fallback_level, bool) or not isinstance(fallback_level, int) or not 0 <= fallback_level < len(levels):
         raise ConfigError(f"fallback_level: {fallback_level!r} is not a level (0..{len(levels) - 1})")
-    parts = [
-        struct.pack(
-            "<8sHHHHHHd",
-            WEIGHTS_MAGIC,
-            WEIGHTS_VERSION,
-            BYTE_ORDER_MARK,
-            n_inputs,
-            len(records),
-            len(levels),
-            fallback_level,
-            period,
-        ),
-        struct.pack(f"<{n_inputs}d", *obs_scale),
-        struct.pack(f"<{n_inputs}d", *obs_limit),
-        struct.pack(f"<{len(levels)}d", *levels),
+    if len(types) != len(layers):
+        raise ConfigError(f"types: {len(types)} layer types for {len(layers)} layers")
+    records = [
+        (np.ascontiguousarray(layer.weight, np.float32), np.ascontiguousarray(layer.bias, np.float32), layer.relu, t)
+        for layer, t in zip(layers, types, strict=True)
     ]
-    width = n_inputs
-    for k, rec in enumerate(records):
-        n_out, n_in = rec.values.shape
-        if n_in != width:
-            raise ConfigError(f"layer {k}: n_in {n_in} does not chain (expected {width})")
-        if not (1 <= n_in <= MAX_WIDTH and 1 <= n_out <= MAX_WIDTH):
-            raise ConfigError(f"layer {k}: {n_in} → {n_out}, widths must be 1..={MAX_WIDTH}")
-        last = k == len(records) - 1
-        if last and (rec.relu or n_out != len(levels)):
-            raise ConfigError(f"layer {k}: the last layer must be linear with n_levels = {len(levels)} outputs")
-        _finite(rec.bias, f"layer {k} bias")
-        parts.append(struct.pack("<HHBB", n_in, n_out, 1 if rec.relu else 0, WEIGHT_TYPES[rec.weight_type]))
-        if rec.weight_type == "f32":
-            _finite(rec.values, f"layer {k} weights")
-            parts.append(np.ascontiguousarray(rec.values, dtype="<f4").tobytes())
-        else:
-            assert rec.scales is not None
-            _finite(rec.scales, f"layer {k} scales")
-            if not np.all(rec.scales > 0):
-                raise ConfigError(f"layer {k} scales: must be > 0")
-            parts.append(np.ascontiguousarray(rec.scales, dtype="<f4").tobytes())
-            parts.append(np.ascontiguousarray(rec.values, dtype=_QDTYPE[rec.weight_type]).tobytes())
-        parts.append(np.ascontiguousarray(rec.bias, dtype="<f4").tobytes())
-        width = n_out
-    body = b"".join(parts)
-    return body + struct.pack("<I", zlib.crc32(body) & 0xFFFFFFFF)
+    return _core.encode_weights(
+        records, [float(v) for v in obs_scale], [float(v) for v in obs_limit], list(levels), fallback_level, period
+    )
 
 
 def scale_observations(obs_raw: npt.NDArray[Any], obs_scale: Sequence[float]) -> F32:
@@ -967,21 +881,11 @@ def scale_observations(obs_raw: npt.NDArray[Any], obs_scale: Sequence[float]) ->
     return scaled.astype(np.float32)
 
 
-def records_logits(records: Sequence[LayerRecord], x: F32) -> F32:
-    """Logits of stored layers on scaled inputs ``x`` ``(N, n_inputs)`` with the format's
-    arithmetic: f32, per output a sum over the inputs in increasing order (one multiply and one
-    add per term), the scale times the finished sum, then the bias, then the activation."""
-    h = np.asarray(x, dtype=np.float32)
-    for rec in records:
-        w = rec.values.astype(np.float32)
-        acc = np.zeros((h.shape[0], w.shape[0]), dtype=np.float32)
-        for i in range(w.shape[1]):
-            acc = acc + h[:, i : i + 1] * w[None, :, i]
-        if rec.scales is not None:
-            acc = acc * rec.scales[None, :]
-        y = rec.bias[None, :] + acc
-        h = np.maximum(y, np.float32(0.0)) if rec.relu else y
-    return h
+def weights_logits(weights: bytes, x: F32) -> F32:
+    """Logits of the weights file ``weights`` on scaled inputs ``x`` ``(N, n_inputs)``: the
+    runner's own forward pass (:func:`mrd._core.policy_logits`), so a check compares exactly
+    what will run."""
+    return _core.policy_logits(weights, np.ascontiguousarray(x, dtype=np.float32))
 
 
 def _obs_limit(obs_limit: Sequence[float] | None, n_inputs: int, where: str) -> tuple[float, ...]:
@@ -1025,16 +929,16 @@ def onnx_to_weights(
     if len(levels) != n_levels:
         raise ConfigError(f"{src}: levels_a has {len(levels)} levels but the actor {n_levels} logits")
     limit = _obs_limit(obs_limit, len(graph.obs_scale), str(src))
-    records = layer_records(graph.layers, precision, input_layer)
-    data = encode_weights(records, graph.obs_scale, limit, levels, fallback_level, period)
+    types = layer_types(len(graph.layers), precision, input_layer)
+    data = encode_weights(graph.layers, types, graph.obs_scale, limit, levels, fallback_level, period)
     atomic_save(out_path, _writer(data))
     return {
         "file": Path(out_path).name,
         "bytes": len(data),
         "crc32": f"{zlib.crc32(data[:-4]) & 0xFFFFFFFF:08x}",
         "precision": precision,
-        "layer_types": [r.weight_type for r in records],
-        "layers": [f"{r.values.shape[1]}->{r.values.shape[0]}{' relu' if r.relu else ''}" for r in records],
+        "layer_types": types,
+        "layers": [f"{w.weight.shape[1]}->{w.weight.shape[0]}{' relu' if w.relu else ''}" for w in graph.layers],
         "obs_scale": list(graph.obs_scale),
         "obs_limit": list(limit),
         "levels_a": list(levels),
@@ -1087,7 +991,11 @@ def export_all(
     period = exported.check["control_period_s"]
     limit = _obs_limit(obs_limit, len(graph.obs_scale), str(onnx_file))
     x = scale_observations(exported.states, graph.obs_scale)
-    f32_logits = records_logits(layer_records(graph.layers, "f32"), x)
+    levels = tuple(levels_a) if levels_a is not None else (graph.levels_a or ())
+    f32_file = encode_weights(
+        graph.layers, layer_types(len(graph.layers), "f32"), graph.obs_scale, limit, levels, fallback_level, period
+    )
+    f32_logits = weights_logits(f32_file, x)
     f32_bytes: int | None = None
     failures: list[str] = []
     if not exported.check["ort_vs_torch"]["passed"]:
@@ -1103,7 +1011,8 @@ def export_all(
             obs_limit=limit,
             input_layer=first,
         )
-        logits = records_logits(layer_records(graph.layers, precision, first), x)
+        # The file as written is what the runner will load: its logits, by the runner's code.
+        logits = weights_logits((out / WEIGHTS_FILES[precision]).read_bytes(), x)
         info["vs_onnxruntime"] = compare_decisions(exported.ort_logits, logits)
         if precision == "f32":
             f32_bytes = info["bytes"]
@@ -1122,12 +1031,7 @@ def export_all(
             info["vs_f32"] = vs
         result["weights"][precision] = info
     if f32_bytes is None:  # the ratio is to the f32 file that would have been written
-        levels = tuple(levels_a) if levels_a is not None else graph.levels_a
-        f32_bytes = len(
-            encode_weights(
-                layer_records(graph.layers, "f32"), graph.obs_scale, limit, levels or (), fallback_level, period
-            )
-        )
+        f32_bytes = len(f32_file)
     for precision, info in result["weights"].items():
         if precision != "f32":
             info["size_ratio_vs_f32"] = info["bytes"] / f32_bytes

@@ -12,6 +12,7 @@ mod preview;
 mod road;
 mod runner;
 mod simulate;
+mod weights;
 
 use pyo3::prelude::*;
 
@@ -51,5 +52,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(identify::model_force, m)?)?;
     m.add_function(wrap_pyfunction!(identify::spencer_sinusoid, m)?)?;
     m.add_function(wrap_pyfunction!(runner::policy_runner, m)?)?;
+    m.add_function(wrap_pyfunction!(weights::encode_weights, m)?)?;
+    m.add_function(wrap_pyfunction!(weights::policy_logits, m)?)?;
     Ok(())
 }
