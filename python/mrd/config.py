@@ -15,7 +15,10 @@ from pathlib import Path
 from typing import Any
 
 from mrd import _core
-from mrd.errors import ConfigError
+from mrd.errors import InputError
+
+#: The older name of InputError, re-exported here for `from mrd.config import ConfigError`.
+ConfigError = InputError
 
 Config = dict[str, dict[str, Any]]
 

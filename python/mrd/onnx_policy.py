@@ -30,7 +30,8 @@ def is_onnx(model_path: str | Path) -> bool:
 class OnnxPolicy:
     """The greedy policy of ``actor.onnx``: its ``level`` output for the *raw* observation
     (``raw_observation``: :func:`mrd.evaluate.run_policy` passes the closed loop's raw
-    measurements as float32, which the graph scales as the env does)."""
+    observables as float32, of which the actor takes the first ``n_inputs`` and scales them in
+    the graph as the env does)."""
 
     raw_observation = True
 
@@ -53,6 +54,11 @@ class OnnxPolicy:
         outputs = {o.name for o in self._session.get_outputs()}
         if names != {"obs_raw"} or "level" not in outputs:
             raise ConfigError(f"{path}: not an actor exported by mrd export (inputs {sorted(names)})")
+        width = self._session.get_inputs()[0].shape[1]
+        if not isinstance(width, int):
+            raise ConfigError(f"{path}: obs_raw has no fixed width ({width!r})")
+        #: The observation components the actor takes (the first ``n_inputs`` observables).
+        self.n_inputs = width
         meta = self._session.get_modelmeta().custom_metadata_map
         here = [float(x) for x in config["env"]["current_levels_a"]]
         if META_LEVELS in meta and [float(x) for x in json.loads(meta[META_LEVELS])] != here:
@@ -68,5 +74,6 @@ class OnnxPolicy:
             )
 
     def __call__(self, obs_raw: npt.NDArray[np.float32]) -> npt.NDArray[np.int64]:
-        out = self._session.run(["level"], {"obs_raw": np.ascontiguousarray(obs_raw, dtype=np.float32)})
+        x = np.ascontiguousarray(obs_raw[:, : self.n_inputs], dtype=np.float32)
+        out = self._session.run(["level"], {"obs_raw": x})
         return np.asarray(out[0], dtype=np.int64)
