@@ -10,13 +10,18 @@ from collections.abc import Callable, Sequence
 from typing import TypeVar
 
 from mrd.cli_args import positive_float, positive_int, road_class, seed
-from mrd.config import ConfigError, load_config, to_toml
+from mrd.config import load_config, to_toml
+from mrd.errors import ConfigError
 from mrd.io import MAX_CONFIG_BYTES, MAX_RIG_BYTES, MAX_ROAD_BYTES, check_output_dir, check_outputs
 from mrd.simulate import CONTROLLERS, SimulationResult, simulate
 from mrd.train import TrainingInterrupted
 
 _FORMATTER = argparse.RawDescriptionHelpFormatter
 #: Help of every --config option: the reader's bound is part of it.
+RUNNER_HELP = (
+    "the policy-runner binary (default: policy-runner on PATH, else the same Rust runner built into mrd; "
+    "install the binary with `cargo install --path crates/policy-runner --locked`)"
+)
 _CONFIG_HELP = f"TOML config file (at most {MAX_CONFIG_BYTES >> 20} MiB; a run's config.toml is accepted)"
 
 
@@ -305,9 +310,15 @@ def cmd_rig_data(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_identify(args: argparse.Namespace) -> int:
-    from mrd.bench import bench_identify
+    from contextlib import ExitStack
 
-    result = bench_identify(args.data, args.second, seeds=args.seeds, budget=args.budget)
+    from mrd.bench import bench_identify
+    from mrd.rigdata import SECOND_FILE, SHIPPED_FILE, shipped_rig_csv
+
+    with ExitStack() as stack:
+        data = args.data or str(stack.enter_context(shipped_rig_csv(SHIPPED_FILE)))
+        second = args.second or str(stack.enter_context(shipped_rig_csv(SECOND_FILE)))
+        result = bench_identify(data, second, seeds=args.seeds, budget=args.budget)
     print(json.dumps(result, indent=2) if args.json else json.dumps(result["median_fitness_kn"]))
     return 0
 
@@ -371,12 +382,22 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_runner(args: argparse.Namespace) -> int:
+    from mrd.runner import run_runner
+
+    argv = args.args[1:] if args.args[:1] == ["--"] else args.args
+    result = run_runner(argv, args.runner)
+    sys.stderr.write(result.stderr)
+    sys.stdout.write(result.stdout)
+    return result.code
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from mrd.evaluate import tables_text
     from mrd.reproduce import markdown_table, reproduce
 
     check_output_dir("--out", args.out)
-    results = reproduce(args.out, budget=args.budget, seed=args.seed, progress=not args.quiet)
+    results = reproduce(args.out, budget=args.budget, seed=args.seed, progress=not args.quiet, runner=args.runner)
     print(markdown_table(results["baselines"]["roads"]))
     print()
     print(tables_text(results["evaluation"]))
@@ -482,21 +503,27 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--threads", type=int, default=None, help="Rust threads for batches of >= 128 envs (default 2)")
     be.add_argument("--rust-only", action="store_true", help="skip the NumPy and SyncVectorEnv baselines")
     be.add_argument("--json", action="store_true")
-    be.set_defaults(func=cmd_bench_env)
+    be.set_defaults(func=cmd_bench_env, extra="train")
     btr = bsub.add_parser("train", help="env-steps/s of the whole PPO training loop (target 10 000 on 2 cores)")
     btr.add_argument("--timesteps", type=positive_int, default=400_000)
     btr.add_argument("--json", action="store_true", help="(always JSON)")
-    btr.set_defaults(func=lambda a: _print_json(__import__("mrd.bench", fromlist=["x"]).bench_train(a.timesteps)))
+    btr.set_defaults(
+        func=lambda a: _print_json(__import__("mrd.bench", fromlist=["x"]).bench_train(a.timesteps)), extra="train"
+    )
     bru = bsub.add_parser("runner", help="policy-runner latency (f32, int8) vs onnxruntime, and file sizes")
     bru.add_argument(
         "--model",
         default="tests/data/agent_regression/model.zip",
-        help="model.zip to export and time (at most 256 MiB)",
+        help="model.zip to export and time (at most 256 MiB; the default is a file of the source checkout)",
     )
     bru.add_argument("--iterations", type=positive_int, default=200_000)
+    bru.add_argument("--runner", default=None, help=RUNNER_HELP)
     bru.add_argument("--json", action="store_true", help="(always JSON)")
     bru.set_defaults(
-        func=lambda a: _print_json(__import__("mrd.bench", fromlist=["x"]).bench_runner(a.model, a.iterations))
+        extra="train",
+        func=lambda a: _print_json(
+            __import__("mrd.bench", fromlist=["x"]).bench_runner(a.model, a.iterations, runner=a.runner)
+        ),
     )
     bsw = bsub.add_parser(
         "sweep", help="mrd sweep: 4 trials on a local Ray vs one after another, and Ray's overhead per trial"
@@ -506,9 +533,10 @@ def build_parser() -> argparse.ArgumentParser:
     bsw.add_argument("--num-cpus", type=positive_int, default=2, help="CPUs of the local Ray")
     bsw.add_argument("--json", action="store_true", help="(always JSON)")
     bsw.set_defaults(
+        extra="sweep",
         func=lambda a: _print_json(
             __import__("mrd.bench", fromlist=["x"]).bench_sweep(a.trials, a.timesteps, a.num_cpus)
-        )
+        ),
     )
     bpv = bsub.add_parser("preview", help="CPU time of the preview-optimal bound, 5 seeds x 100 s (target 60 s)")
     bpv.add_argument("--road", default="C")
@@ -520,8 +548,14 @@ def build_parser() -> argparse.ArgumentParser:
         )
     )
     bi = bsub.add_parser("identify", help="MRFO vs differential evolution at equal budget, and timing")
-    bi.add_argument("--data", default="data/mr_damper_rig.csv", help=f"rig CSV (at most {MAX_RIG_BYTES >> 20} MiB)")
-    bi.add_argument("--second", default="data/mr_damper_rig_second.csv", help="second data set (MRFO only; same bound)")
+    bi.add_argument(
+        "--data",
+        default=None,
+        help=f"rig CSV (at most {MAX_RIG_BYTES >> 20} MiB; default the shipped mr_damper_rig.csv)",
+    )
+    bi.add_argument(
+        "--second", default=None, help="second data set (MRFO only; same bound; default the shipped second set)"
+    )
     bi.add_argument("--seeds", type=int, default=5)
     bi.add_argument("--budget", type=int, default=4000)
     bi.add_argument("--json", action="store_true")
@@ -537,7 +571,8 @@ def build_parser() -> argparse.ArgumentParser:
     idp.add_argument(
         "--data",
         required=True,
-        help=f"rig CSV (for example data/mr_damper_rig.csv; at most {MAX_RIG_BYTES >> 20} MiB, about 2e6 rows)",
+        help=f"rig CSV (for example the shipped python/mrd/data/mr_damper_rig.csv; at most {MAX_RIG_BYTES >> 20} MiB, "
+        "about 2e6 rows)",
     )
     idp.add_argument("--algorithm", choices=["mrfo", "de"], default="mrfo", help="optimiser (default mrfo)")
     idp.add_argument("--budget", type=positive_int, default=4000, help="objective evaluations (default 4000)")
@@ -582,7 +617,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="continue the run in DIR from its checkpoint (checkpoint.zip at most 256 MiB)",
     )
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
-    tr.set_defaults(func=cmd_train)
+    tr.set_defaults(func=cmd_train, extra="train")
 
     ts = sub.add_parser("tune-skyhook", help="sweep the Skyhook gain c_sky and report the best one per law")
     ts.add_argument("--roads", type=_roads, default="CD", help="ISO 8608 classes to tune on (default CD)")
@@ -595,7 +630,7 @@ def build_parser() -> argparse.ArgumentParser:
     ts.add_argument("--json", action="store_true")
     ts.set_defaults(func=cmd_tune_skyhook)
 
-    rd = sub.add_parser("rig-data", help="regenerate the synthetic rig data set (see data/README.md)")
+    rd = sub.add_parser("rig-data", help="regenerate the synthetic rig data set (see python/mrd/data/README.md)")
     rd.add_argument("--damper", choices=["shipped", "second"], default="shipped", help="which true damper")
     rd.add_argument("--seed", type=seed, default=2026, help="noise seed")
     rd.add_argument("--out", required=True)
@@ -614,7 +649,20 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--budget", choices=["quick", "paper", "smoke"], default="quick")
     rp.add_argument("--seed", type=seed, default=1)
     rp.add_argument("--quiet", action="store_true", help="no progress bars")
-    rp.set_defaults(func=cmd_reproduce)
+    rp.add_argument("--runner", default=None, help=RUNNER_HELP)
+    rp.set_defaults(func=cmd_reproduce, extra="train")
+
+    rn = sub.add_parser(
+        "runner",
+        help="run policy-runner (the binary on PATH or --runner, else the same runner built into mrd)",
+        formatter_class=_FORMATTER,
+        description="Passes ARGS to policy-runner and exits with its code, e.g.\n"
+        "  mrd runner -- --weights export/weights.bin --log eval_log.csv --out actions.csv --json\n"
+        "`mrd runner -- --help` prints the runner's own help.",
+    )
+    rn.add_argument("--runner", default=None, help=RUNNER_HELP)
+    rn.add_argument("args", nargs=argparse.REMAINDER, help="the runner's arguments (after --)")
+    rn.set_defaults(func=cmd_runner)
 
     from mrd import evaluate_cli, export_cli, sweep_cli
 
@@ -629,10 +677,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     import signal
 
+    from mrd.extras import MissingExtra, require_extra
     from mrd.io import Terminated
 
     try:
+        if getattr(args, "extra", None):
+            what = " ".join(str(w) for w in ("mrd", args.command, getattr(args, "bench", None)) if w)
+            require_extra(args.extra, what)
         code: int = args.func(args)
+    except MissingExtra as e:
+        print(f"mrd: error: {e}", file=sys.stderr)
+        return 2
     except ConfigError as e:
         print(f"mrd: error: {e}", file=sys.stderr)
         return 2

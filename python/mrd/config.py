@@ -15,6 +15,10 @@ from pathlib import Path
 from typing import Any
 
 from mrd import _core
+from mrd.errors import InputError
+
+#: The older name of InputError, re-exported here for `from mrd.config import ConfigError`.
+ConfigError = InputError
 
 Config = dict[str, dict[str, Any]]
 
@@ -87,8 +91,8 @@ FIELD_DOCS: dict[str, dict[str, str]] = {
 }
 
 
-class ConfigError(ValueError):
-    """A configuration file or override that cannot be used; the message says where."""
+# A configuration file or override that cannot be used is an InputError (alias ConfigError);
+# the message says where.
 
 
 def default_config() -> Config:

@@ -10,13 +10,16 @@ mod errors;
 mod identify;
 mod preview;
 mod road;
+mod runner;
 mod simulate;
+mod weights;
 
 use pyo3::prelude::*;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    errors::register(m)?;
     m.add_function(wrap_pyfunction!(config::default_config, m)?)?;
     m.add_function(wrap_pyfunction!(config::validate_config, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
@@ -48,5 +51,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(identify::mrfo_identify, m)?)?;
     m.add_function(wrap_pyfunction!(identify::model_force, m)?)?;
     m.add_function(wrap_pyfunction!(identify::spencer_sinusoid, m)?)?;
+    m.add_function(wrap_pyfunction!(runner::policy_runner, m)?)?;
+    m.add_function(wrap_pyfunction!(weights::encode_weights, m)?)?;
+    m.add_function(wrap_pyfunction!(weights::policy_logits, m)?)?;
     Ok(())
 }
