@@ -172,8 +172,22 @@ def _train_agent(
     same = (out / "config.toml").is_file() and _settings(
         (out / "config.toml").read_text(encoding="utf-8")
     ) == _settings(run_toml(tc, env_cfg))
+    setup = {
+        "observation": env_cfg["env"]["observation"],
+        "reward_form": env_cfg["reward"]["form"],
+        "road_classes": env_cfg["env"]["road_classes"],
+        "warm_start": tc.warm_start,
+    }
     if model.exists() and same:
-        return {"dir": out.name, "timesteps": tc.timesteps, "reused": True, "wall_s": None, "steps_per_s": None}
+        return {
+            "dir": out.name,
+            "timesteps": tc.timesteps,
+            "reused": True,
+            "wall_s": None,
+            "steps_per_s": None,
+            **setup,
+            "warm_start_report": _warm_start_report(out),
+        }
     # An interrupted run of the same settings continues from its checkpoint (bit-identically);
     # anything else in the directory is another run and is moved aside, not deleted.
     resume = same and (out / "checkpoint.zip").is_file()
@@ -189,7 +203,18 @@ def _train_agent(
         "reused": False,
         "wall_s": wall,
         "steps_per_s": tc.timesteps / wall,
+        **setup,
+        "warm_start_report": _warm_start_report(out),
     }
+
+
+def _warm_start_report(run: Path) -> dict[str, Any] | None:
+    """The run's ``warm_start.json`` (None for a run trained from scratch)."""
+    path = run / "warm_start.json"
+    if not path.is_file():
+        return None
+    report: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    return report
 
 
 def reproduce(
@@ -526,7 +551,18 @@ def _report(
     train_lines = []
     for a, t in results["training"].items():
         speed = "reused" if t["reused"] else f"{t['wall_s']:.0f} s, {t['steps_per_s']:.0f} env-steps/s"
-        train_lines.append(f"- Agent {a}: {t['timesteps']} steps ({speed}).")
+        line = (
+            f"- Agent {a}: {t['timesteps']} steps ({speed}); observation `{t.get('observation')}`, "
+            f"reward form `{t.get('reward_form')}`, training roads {t.get('road_classes')}"
+        )
+        ws = t.get("warm_start_report")
+        if ws:
+            gains = ", ".join(f"{k} {v:g}" for k, v in ws.get("teacher_gains", {}).items())
+            line += (
+                f"; warm start from `{ws['teacher']}` ({gains}): {ws['decisions']} decisions, the actor "
+                f"agrees with its teacher on {100 * ws['student_agreement']:.1f} % of the states it visits"
+            )
+        train_lines.append(line + ".")
     dep = results["deployment"]
     dep_lines: list[str] = []
     if "export" in dep:
