@@ -80,6 +80,8 @@ def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tmp_path, monke
     cfg_file = tmp_path / "run.toml"
     cfg_file.write_text(
         "[train]\nn_steps = 128\nbatch_size = 128\nn_epochs = 2\ncheckpoint_every = 512\n"
+        # The env-step count below interrupts PPO's rollout; a warm start would take those steps.
+        'warm_start = ""\n'
         "[env]\nepisode_duration_s = 0.3\nwarmup_s = 0.05\n"
     )
     tc, env_cfg = load_train_config(cfg_file, agent="B", timesteps=3072, seed=5, num_envs=4)
