@@ -280,8 +280,10 @@ TARGET_TRAIN_STEPS_PER_S = 10_000.0
 
 
 def bench_train(timesteps: int = 400_000, seed: int = 1) -> dict[str, Any]:
-    """Env-steps per wall second of the whole training loop (Rust env + SB3 PPO updates) with
-    the default :class:`mrd.train.TrainConfig`, and the env alone for the same batch size."""
+    """Env-steps per wall second of the whole PPO loop (Rust env + SB3 PPO updates) with the
+    default :class:`mrd.train.TrainConfig` but no warm start (its tuning and imitation come
+    once before the loop, a few per cent of a quick-budget run), and the env alone for the
+    same batch size."""
     import tempfile
 
     import numpy as np
@@ -289,7 +291,7 @@ def bench_train(timesteps: int = 400_000, seed: int = 1) -> dict[str, Any]:
     from mrd.sb3 import RustVecEnv
     from mrd.train import load_train_config, train
 
-    tc, env_cfg = load_train_config(None, timesteps=timesteps, seed=seed)
+    tc, env_cfg = load_train_config(None, timesteps=timesteps, seed=seed, warm_start="")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         train(tmp, tc, env_cfg, progress=False)
