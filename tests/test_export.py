@@ -3,6 +3,7 @@ by an independent reader (tests/weights_reader.py), quantisation, errors, CLI, d
 
 from __future__ import annotations
 
+import itertools
 import json
 import shutil
 import struct
@@ -479,3 +480,33 @@ def test_cli(run_dir, tmp_path, cli) -> None:
         assert message in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "bad").exists()
     assert "weights-int8.bin" in cli("export", "--help").stdout
+
+
+def test_f32_error_bound_holds_and_is_not_vacuous() -> None:
+    """The bound the f32 weights check uses: an f32 forward pass in any summation order stays
+    within it of the exact (f64) result, and it stays well below the logits' own size (a worst
+    case over summation orders: 3.4 % of max(1, |logit|) here, where the observed errors are
+    ~1e-6; a wrong weight or bias moves a logit by far more)."""
+    from mrd.export import DenseLayer, f32_error_bound
+
+    rng = np.random.default_rng(7)
+    sizes = [6, 64, 64, 64, 7]
+    layers = [
+        DenseLayer(
+            rng.normal(0, 2 / np.sqrt(a), (b, a)).astype(np.float32),
+            rng.normal(0, 0.5, b).astype(np.float32),
+            k < len(sizes) - 2,
+        )
+        for k, (a, b) in enumerate(itertools.pairwise(sizes))
+    ]
+    x = rng.normal(0, 2, (2000, 6)).astype(np.float32)
+    exact, fwd, rev = x.astype(np.float64), x, x
+    for layer in layers:
+        exact = exact @ layer.weight.T.astype(np.float64) + layer.bias
+        fwd = fwd @ layer.weight.T + layer.bias  # numpy's f32 GEMM order
+        rev = (rev[:, ::-1] @ layer.weight[:, ::-1].T).astype(np.float32) + layer.bias  # another order
+        if layer.relu:
+            exact, fwd, rev = np.maximum(exact, 0), np.maximum(fwd, 0), np.maximum(rev, 0)
+    bound = f32_error_bound(layers, x)
+    assert np.all(np.abs(fwd - exact) <= bound) and np.all(np.abs(rev - exact) <= bound)
+    assert np.max(bound / np.maximum(1.0, np.abs(exact))) < 0.1

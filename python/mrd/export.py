@@ -92,9 +92,9 @@ LOGIT_TOLERANCE = 1e-5
 #: ... and the same decision except where the reference's top two logits are closer than this.
 TIE_TOLERANCE = 1e-6
 #: The weights file sums in its own fixed order (not the GEMM order of onnxruntime), so its
-#: logits are held to this tolerance relative to the logit's magnitude (at least 1), and its
-#: decisions to 100 % outside ties.
-WEIGHTS_RELATIVE_TOLERANCE = 1e-5
+#: logits are held to the forward error bound of f32 arithmetic (:func:`f32_error_bound`, for
+#: both runtimes: twice the bound), and its decisions to 100 % outside ties.
+UNIT_ROUNDOFF_F32 = 2.0**-24
 #: Check states (:func:`check_states`): closed-loop runs on these ISO 8608 road classes x seeds, ...
 CHECK_ROADS, CHECK_SEEDS = "BCD", (1, 2)
 #: ... steps recorded per run under the policy and under random levels, and uniform draws ...
@@ -534,7 +534,7 @@ def _export_onnx(
         "state_sources": {k: v[1] - v[0] for k, v in sources.items()},
         "tolerance": {
             "max_abs_logit_diff": LOGIT_TOLERANCE,
-            "weights_max_rel_logit_diff": WEIGHTS_RELATIVE_TOLERANCE,
+            "weights_logit_diff": "within twice the f32 forward error bound (f32_error_bound)",
             "tie_gap": TIE_TOLERANCE,
         },
         "ort_vs_torch": check,
@@ -887,6 +887,26 @@ def scale_observations(obs_raw: npt.NDArray[Any], obs_scale: Sequence[float]) ->
     return scaled.astype(np.float32)
 
 
+def f32_error_bound(layers: Sequence[DenseLayer], x: F32) -> npt.NDArray[np.float64]:
+    """Per state and logit, a bound on the error of an f32 forward pass of ``layers`` on the
+    (exact, f32) inputs ``x``, whatever the order of its sums (Higham, *Accuracy and Stability
+    of Numerical Algorithms*, §3.1), to first order: a layer of fan-in ``n`` adds at most
+    ``g(n+1)·(|W||h| + |b|)`` (``h`` its exact input) to the error ``|W|·e`` it inherits (ReLU
+    does not grow it), ``g(k) = k u / (1 - k u)``."""
+    h = np.asarray(x, dtype=np.float64)  # the exact activations (f64 carries them to 1e-16)
+    err = np.zeros_like(h)
+    for layer in layers:
+        w = layer.weight.astype(np.float64)
+        b = layer.bias.astype(np.float64)
+        n = w.shape[1] + 1
+        gamma = n * UNIT_ROUNDOFF_F32 / (1 - n * UNIT_ROUNDOFF_F32)
+        err = err @ np.abs(w).T + gamma * (np.abs(h) @ np.abs(w).T + np.abs(b))
+        h = h @ w.T + b
+        if layer.relu:
+            h = np.maximum(h, 0.0)
+    return err
+
+
 def weights_logits(weights: bytes, x: F32) -> F32:
     """Logits of the weights file ``weights`` on scaled inputs ``x`` ``(N, n_inputs)``: the
     runner's own forward pass (:func:`mrd._core.policy_logits`), so a check compares exactly
@@ -1023,9 +1043,10 @@ def export_all(
         if precision == "f32":
             f32_bytes = info["bytes"]
             check = info["vs_onnxruntime"]
-            check["passed"] = bool(
-                check["max_rel_logit_diff"] <= WEIGHTS_RELATIVE_TOLERANCE and check["disagreements_outside_ties"] == 0
-            )
+            bound = 2 * f32_error_bound(graph.layers, x)  # both runtimes err by at most the bound
+            diff = np.abs(exported.ort_logits.astype(np.float64) - logits.astype(np.float64))
+            check["max_diff_over_f32_bound"] = float(np.max(diff / bound))
+            check["passed"] = bool(np.all(diff <= bound) and check["disagreements_outside_ties"] == 0)
             if not check["passed"]:
                 failures.append("f32 weights (format arithmetic vs onnxruntime)")
         else:
