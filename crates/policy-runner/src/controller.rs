@@ -39,6 +39,11 @@ pub enum FallbackReason {
     },
     /// No policy is loaded in the storage.
     NoPolicy,
+    /// Int8 observation component `input` holds the invalid marker `-128` (integer path).
+    InvalidQuantized {
+        /// Index of the component.
+        input: usize,
+    },
 }
 
 impl core::fmt::Display for FallbackReason {
@@ -49,6 +54,7 @@ impl core::fmt::Display for FallbackReason {
             FallbackReason::InputCount { given } => write!(f, "{given} inputs given, the policy needs another count"),
             FallbackReason::NonFiniteLogit { level } => write!(f, "logit {level} is not finite"),
             FallbackReason::NoPolicy => write!(f, "no policy loaded"),
+            FallbackReason::InvalidQuantized { input } => write!(f, "int8 input {input} is the invalid marker -128"),
         }
     }
 }
@@ -186,6 +192,49 @@ impl<'p> PolicyController<'p> {
     /// Decisions that took the fallback level so far.
     pub fn fallbacks(&self) -> u64 {
         self.fallbacks
+    }
+}
+
+/// A controller that decides from the raw observation: the f32 [`PolicyController`] (format
+/// v1) and the integer [`IntController`](crate::int_policy::IntController) (format v2).
+pub trait Decide {
+    /// Observation components the policy reads.
+    fn n_inputs(&self) -> usize;
+    /// The decision for the raw observation.
+    fn decide(&mut self, raw: &[f64]) -> Decision;
+    /// Decisions so far.
+    fn decisions(&self) -> u64;
+    /// Fallbacks so far.
+    fn fallbacks(&self) -> u64;
+}
+
+impl Decide for PolicyController<'_> {
+    fn n_inputs(&self) -> usize {
+        self.policy.n_inputs()
+    }
+    fn decide(&mut self, raw: &[f64]) -> Decision {
+        PolicyController::decide(self, raw)
+    }
+    fn decisions(&self) -> u64 {
+        self.decisions
+    }
+    fn fallbacks(&self) -> u64 {
+        self.fallbacks
+    }
+}
+
+impl Decide for crate::int_policy::IntController<'_, '_> {
+    fn n_inputs(&self) -> usize {
+        self.policy().n_inputs()
+    }
+    fn decide(&mut self, raw: &[f64]) -> Decision {
+        crate::int_policy::IntController::decide(self, raw)
+    }
+    fn decisions(&self) -> u64 {
+        crate::int_policy::IntController::decisions(self)
+    }
+    fn fallbacks(&self) -> u64 {
+        crate::int_policy::IntController::fallbacks(self)
     }
 }
 

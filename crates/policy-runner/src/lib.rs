@@ -56,6 +56,7 @@ extern crate std;
 pub mod controller;
 pub mod crc32;
 pub mod inference;
+pub mod int_policy;
 pub mod log;
 pub mod simulate;
 pub mod weights;
@@ -63,12 +64,17 @@ pub mod weights;
 #[cfg(feature = "std")]
 pub mod cli;
 #[cfg(feature = "std")]
+pub mod emit_c;
+#[cfg(feature = "std")]
 pub mod encode;
 #[cfg(feature = "std")]
 pub mod fuzz;
+#[cfg(feature = "std")]
+pub mod quantize;
 
-pub use controller::{Decision, FallbackReason, PolicyController};
+pub use controller::{Decide, Decision, FallbackReason, PolicyController};
 pub use inference::Scratch;
+pub use int_policy::{IntController, IntPolicy};
 pub use weights::{Policy, WeightsError, WeightsErrorKind};
 
 /// Version of the weights format this runner reads.

@@ -11,7 +11,7 @@
 //! the warm-up is [`DEFAULT_WARMUP_S`] counted in periods. At the default 1 ms it is exactly
 //! `ClosedLoopRun::with_defaults`.
 
-use crate::controller::{raw_observation, Decision, PolicyController};
+use crate::controller::{raw_observation, Decide, Decision};
 use mrd_core::closed_loop::{periods_in, ClosedLoopError, ClosedLoopRun, DEFAULT_WARMUP_S};
 use mrd_core::control::Measurement;
 use mrd_core::damper::{MrDamper, MrDamperParams};
@@ -105,8 +105,8 @@ impl<E: core::fmt::Display> core::fmt::Display for PolicyRunError<E> {
 /// Runs `run`'s warm-up plus `steps` recorded periods with `controller` choosing the current of
 /// each, calling `on_step` after every period. The controller's counters keep counting from
 /// where they were; the summary reports the decisions of this call.
-pub fn run_policy<E>(
-    controller: &mut PolicyController<'_>,
+pub fn run_policy<C: Decide + ?Sized, E>(
+    controller: &mut C,
     run: &mut ClosedLoopRun,
     steps: u64,
     mut on_step: impl FnMut(&PolicyStep) -> Result<(), E>,
@@ -119,7 +119,7 @@ pub fn run_policy<E>(
         let time_s = run.time_s();
         let previous_current_a = run.previous_current_a();
         let raw = raw_observation(&measurement, previous_current_a);
-        let n = controller.policy().n_inputs().min(raw.len());
+        let n = controller.n_inputs().min(raw.len());
         let decision = controller.decide(raw.get(..n).unwrap_or(&raw));
         let recorded = index >= run.warmup_steps();
         let record = run.step_with_current(decision.current_a).map_err(PolicyRunError::ClosedLoop)?;

@@ -11,6 +11,7 @@
 
 use crate::crc32::crc32;
 use crate::inference::LANES;
+use crate::int_policy::INT_FORMAT_VERSION;
 
 /// The first eight bytes of every weights file.
 pub const MAGIC: [u8; 8] = *b"MRDPOLCY";
@@ -104,11 +105,21 @@ pub enum Field {
     Bias,
     /// `crc32`, the trailer.
     Crc32,
+    /// `obs_quant_mult` (v2).
+    ObsQuantMult,
+    /// `input_scale` (v2).
+    InputScale,
+    /// `multiplier` of a v2 layer.
+    Multiplier,
+    /// `shift` of a v2 layer.
+    Shift,
+    /// `output_scale` of a v2 layer.
+    OutputScale,
 }
 
 impl Field {
     /// Every field, in file order.
-    pub const ALL: [Field; 19] = [
+    pub const ALL: [Field; 24] = [
         Field::Magic,
         Field::Version,
         Field::ByteOrder,
@@ -128,6 +139,11 @@ impl Field {
         Field::Weights,
         Field::Bias,
         Field::Crc32,
+        Field::ObsQuantMult,
+        Field::InputScale,
+        Field::Multiplier,
+        Field::Shift,
+        Field::OutputScale,
     ];
 
     /// The name in the spec.
@@ -152,6 +168,11 @@ impl Field {
             Field::Weights => "weights",
             Field::Bias => "bias",
             Field::Crc32 => "crc32",
+            Field::ObsQuantMult => "obs_quant_mult",
+            Field::InputScale => "input_scale",
+            Field::Multiplier => "multiplier",
+            Field::Shift => "shift",
+            Field::OutputScale => "output_scale",
         }
     }
 }
@@ -258,6 +279,15 @@ pub enum WeightsErrorKind {
         /// The level before it, A.
         previous: f64,
     },
+    /// An integer of a v2 file outside its range (`min..=max`).
+    IntOutOfRange {
+        /// The value found.
+        value: i64,
+        /// Smallest allowed.
+        min: i64,
+        /// Largest allowed.
+        max: i64,
+    },
     /// A quantised weight outside `-limit..=limit`.
     QuantOutOfRange {
         /// The integer found.
@@ -308,7 +338,11 @@ impl core::fmt::Display for WeightsError {
         match self.kind {
             WeightsErrorKind::BadMagic => write!(f, "not a policy weights file (expected magic \"MRDPOLCY\")"),
             WeightsErrorKind::UnsupportedVersion { found } => {
-                write!(f, "version {found} is not supported (this reader knows version {FORMAT_VERSION})")
+                write!(
+                    f,
+                    "version {found} is not supported here (this reader knows version {FORMAT_VERSION}; version \
+                     {INT_FORMAT_VERSION} is the integer-only format, read by policy_runner::int_policy::IntPolicy)"
+                )
             }
             WeightsErrorKind::BigEndian => {
                 write!(f, "big-endian file (bytes FE FF); the format is little-endian (FF FE)")
@@ -343,6 +377,9 @@ impl core::fmt::Display for WeightsError {
             WeightsErrorKind::TooLarge { value, max } => write!(f, "must be <= {max}, got {value}"),
             WeightsErrorKind::NotIncreasing { value, previous } => {
                 write!(f, "levels must be strictly increasing, got {value} after {previous}")
+            }
+            WeightsErrorKind::IntOutOfRange { value, min, max } => {
+                write!(f, "{value} is outside {min}..={max}")
             }
             WeightsErrorKind::QuantOutOfRange { value, limit } => {
                 write!(f, "quantised weight {value} is outside -{limit}..={limit}")
@@ -514,25 +551,25 @@ impl Default for Policy {
 
 /// Where in the file a value sits, for error messages.
 #[derive(Clone, Copy)]
-struct Loc {
+pub(crate) struct Loc {
     field: Field,
     layer: Option<usize>,
 }
 
 impl Loc {
-    const fn header(field: Field) -> Self {
+    pub(crate) const fn header(field: Field) -> Self {
         Self { field, layer: None }
     }
-    const fn layer(field: Field, layer: usize) -> Self {
+    pub(crate) const fn layer(field: Field, layer: usize) -> Self {
         Self { field, layer: Some(layer) }
     }
-    const fn err(self, offset: usize, index: Option<usize>, kind: WeightsErrorKind) -> WeightsError {
+    pub(crate) const fn err(self, offset: usize, index: Option<usize>, kind: WeightsErrorKind) -> WeightsError {
         WeightsError { field: self.field, layer: self.layer, index, offset, kind }
     }
 }
 
 /// Copies `N` bytes (the caller passes exactly `N`; a shorter slice leaves zeros, never panics).
-fn array<const N: usize>(s: &[u8]) -> [u8; N] {
+pub(crate) fn array<const N: usize>(s: &[u8]) -> [u8; N] {
     let mut a = [0u8; N];
     for (d, b) in a.iter_mut().zip(s) {
         *d = *b;
@@ -541,13 +578,13 @@ fn array<const N: usize>(s: &[u8]) -> [u8; N] {
 }
 
 /// A cursor over the file that reports where it runs out.
-struct Reader<'a> {
-    bytes: &'a [u8],
-    pos: usize,
+pub(crate) struct Reader<'a> {
+    pub(crate) bytes: &'a [u8],
+    pub(crate) pos: usize,
 }
 
 impl<'a> Reader<'a> {
-    const fn at(bytes: &'a [u8], pos: usize) -> Self {
+    pub(crate) const fn at(bytes: &'a [u8], pos: usize) -> Self {
         Self { bytes, pos }
     }
 
@@ -556,7 +593,7 @@ impl<'a> Reader<'a> {
     }
 
     /// The next `n` bytes of element `index` of `loc`.
-    fn take(&mut self, n: usize, loc: Loc, index: Option<usize>) -> Result<&'a [u8], WeightsError> {
+    pub(crate) fn take(&mut self, n: usize, loc: Loc, index: Option<usize>) -> Result<&'a [u8], WeightsError> {
         let start = self.pos;
         let end = start.checked_add(n).ok_or_else(|| self.truncated(loc, start, index))?;
         let s = self.bytes.get(start..end).ok_or_else(|| self.truncated(loc, start, index))?;
@@ -564,19 +601,19 @@ impl<'a> Reader<'a> {
         Ok(s)
     }
 
-    fn u8(&mut self, loc: Loc) -> Result<u8, WeightsError> {
+    pub(crate) fn u8(&mut self, loc: Loc) -> Result<u8, WeightsError> {
         Ok(array::<1>(self.take(1, loc, None)?)[0])
     }
-    fn u16(&mut self, loc: Loc) -> Result<u16, WeightsError> {
+    pub(crate) fn u16(&mut self, loc: Loc) -> Result<u16, WeightsError> {
         Ok(u16::from_le_bytes(array(self.take(2, loc, None)?)))
     }
-    fn u32(&mut self, loc: Loc) -> Result<u32, WeightsError> {
+    pub(crate) fn u32(&mut self, loc: Loc) -> Result<u32, WeightsError> {
         Ok(u32::from_le_bytes(array(self.take(4, loc, None)?)))
     }
 
     /// Skips `count` elements of `size` bytes; when the file ends inside, names the first
     /// incomplete element.
-    fn skip_array(&mut self, count: usize, size: usize, loc: Loc) -> Result<(), WeightsError> {
+    pub(crate) fn skip_array(&mut self, count: usize, size: usize, loc: Loc) -> Result<(), WeightsError> {
         let start = self.pos;
         let total = count.checked_mul(size).ok_or_else(|| self.truncated(loc, start, None))?;
         let end = start.checked_add(total).ok_or_else(|| self.truncated(loc, start, None))?;
@@ -588,6 +625,14 @@ impl<'a> Reader<'a> {
         self.pos = end;
         Ok(())
     }
+}
+
+/// The `version` field of `bytes` when they start with the magic and are long enough.
+pub fn file_version(bytes: &[u8]) -> Option<u16> {
+    if bytes.get(..MAGIC.len())? != MAGIC {
+        return None;
+    }
+    Some(u16::from_le_bytes(array(bytes.get(8..10)?)))
 }
 
 /// Offsets learnt by the structural pass.
@@ -607,7 +652,7 @@ struct Layout {
     crc32: u32,
 }
 
-fn count(value: u16, min: u32, max: u32, loc: Loc, offset: usize) -> Result<usize, WeightsError> {
+pub(crate) fn count(value: u16, min: u32, max: u32, loc: Loc, offset: usize) -> Result<usize, WeightsError> {
     let v = u32::from(value);
     if v < min || v > max {
         return Err(loc.err(offset, None, WeightsErrorKind::CountOutOfRange { value: v, min, max }));
@@ -731,7 +776,7 @@ fn structure(bytes: &[u8]) -> Result<Layout, WeightsError> {
 
 /// Reads an f64 array of `dst.len()` elements at the reader, each finite and then checked by
 /// `check` (which may compare with the previous element).
-fn read_f64s(
+pub(crate) fn read_f64s(
     r: &mut Reader<'_>,
     dst: &mut [f64],
     loc: Loc,
@@ -753,7 +798,7 @@ fn read_f64s(
     Ok(())
 }
 
-fn read_f32(r: &mut Reader<'_>, loc: Loc, i: usize) -> Result<f32, WeightsError> {
+pub(crate) fn read_f32(r: &mut Reader<'_>, loc: Loc, i: usize) -> Result<f32, WeightsError> {
     let off = r.pos;
     let v = f32::from_le_bytes(array(r.take(4, loc, Some(i))?));
     if !v.is_finite() {
@@ -762,7 +807,7 @@ fn read_f32(r: &mut Reader<'_>, loc: Loc, i: usize) -> Result<f32, WeightsError>
     Ok(v)
 }
 
-fn positive(v: f64, _previous: Option<f64>) -> Option<WeightsErrorKind> {
+pub(crate) fn positive(v: f64, _previous: Option<f64>) -> Option<WeightsErrorKind> {
     (v <= 0.0).then_some(WeightsErrorKind::NotPositive { value: v })
 }
 
@@ -976,6 +1021,28 @@ impl Policy {
     /// Shapes of every layer, input to output.
     pub fn layers(&self) -> &[LayerInfo] {
         self.layers.get(..self.n_layers).unwrap_or(&[])
+    }
+
+    /// The real (dequantised) weight of output `o`, input `i` of layer `l`: the stored f32, or
+    /// `scale_o · q` for a quantised layer (`None` outside the model).
+    pub fn weight(&self, l: usize, o: usize, i: usize) -> Option<f32> {
+        let info = self.layers().get(l)?;
+        if o >= info.n_out || i >= info.n_in {
+            return None;
+        }
+        let start = *self.layer_start.get(l)?;
+        let v = *self.weights.get(start + (o / LANES) * info.n_in * LANES + i * LANES + o % LANES)?;
+        let s = if info.weight_type.is_quantised() { *self.scales.get(l)?.get(o)? } else { 1.0 };
+        Some(if info.weight_type.is_quantised() { s * v } else { v })
+    }
+
+    /// The bias of output `o` of layer `l`.
+    pub fn bias(&self, l: usize, o: usize) -> Option<f32> {
+        let info = self.layers().get(l)?;
+        if o >= info.n_out {
+            return None;
+        }
+        self.biases.get(l)?.get(o).copied()
     }
 
     /// Length of the file loaded, bytes.

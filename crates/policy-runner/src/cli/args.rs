@@ -34,8 +34,12 @@ pub enum Command {
         log_out: Option<PathBuf>,
         json: bool,
     },
-    /// `bench`: time decisions.
-    Bench { weights: PathBuf, iterations: u64, json: bool },
+    /// `bench`: time decisions (and a baseline file's in the same run).
+    Bench { weights: PathBuf, baseline: Option<PathBuf>, iterations: u64, json: bool },
+    /// `quantize`: a v1 file → the integer-only v2 file, calibrated on a log.
+    Quantize { weights: PathBuf, log: PathBuf, out: PathBuf },
+    /// `emit-c`: a v2 file → `mrd_policy.h`, `mrd_policy.c` in a directory.
+    EmitC { weights: PathBuf, out: PathBuf },
 }
 
 fn usage(msg: impl Into<String>) -> CliError {
@@ -47,19 +51,30 @@ fn number<T: std::str::FromStr>(flag: &str, text: &str, what: &str) -> Result<T,
 }
 
 /// Flags that take a value.
-const VALUE_FLAGS: [&str; 9] =
-    ["--weights", "--log", "--out", "--road", "--speed", "--duration", "--seed", "--log-out", "--iterations"];
+const VALUE_FLAGS: [&str; 10] = [
+    "--weights",
+    "--log",
+    "--out",
+    "--road",
+    "--speed",
+    "--duration",
+    "--seed",
+    "--log-out",
+    "--iterations",
+    "--baseline",
+];
 /// Flags without a value.
 const SWITCHES: [&str; 4] = ["--json", "--simulate", "--help", "--version"];
 
 /// Parses the arguments after the program name.
 pub fn parse(args: &[String]) -> Result<Command, CliError> {
     let mut rest = args;
-    let bench = rest.first().map(String::as_str) == Some("bench");
-    if bench {
+    let sub = rest.first().map(String::as_str).filter(|s| ["bench", "quantize", "emit-c"].contains(s));
+    let bench = sub == Some("bench");
+    if sub.is_some() {
         rest = &rest[1..];
     }
-    if rest.is_empty() && !bench {
+    if rest.is_empty() && sub.is_none() {
         return Err(usage("no arguments; see --help"));
     }
     let mut values: Vec<(&'static str, String)> = Vec::new();
@@ -121,8 +136,20 @@ pub fn parse(args: &[String]) -> Result<Command, CliError> {
     };
     let weights =
         value("--weights").map(PathBuf::from).ok_or_else(|| usage("--weights FILE is required; see --help"))?;
+    if sub == Some("quantize") {
+        only(&["--weights", "--log", "--out"], "quantize")?;
+        let log =
+            value("--log").map(PathBuf::from).ok_or_else(|| usage("quantize: --log CALIBRATION.csv is required"))?;
+        let out = value("--out").map(PathBuf::from).ok_or_else(|| usage("quantize: --out FILE is required"))?;
+        return Ok(Command::Quantize { weights, log, out });
+    }
+    if sub == Some("emit-c") {
+        only(&["--weights", "--out"], "emit-c")?;
+        let out = value("--out").map(PathBuf::from).ok_or_else(|| usage("emit-c: --out DIR is required"))?;
+        return Ok(Command::EmitC { weights, out });
+    }
     if bench {
-        only(&["--weights", "--iterations"], "bench")?;
+        only(&["--weights", "--iterations", "--baseline"], "bench")?;
         let iterations = match value("--iterations") {
             Some(t) => number::<u64>("--iterations", &t, "a positive integer")?,
             None => DEFAULT_ITERATIONS,
@@ -130,7 +157,8 @@ pub fn parse(args: &[String]) -> Result<Command, CliError> {
         if iterations == 0 {
             return Err(usage("--iterations: must be at least 1"));
         }
-        return Ok(Command::Bench { weights, iterations, json });
+        let baseline = value("--baseline").map(PathBuf::from);
+        return Ok(Command::Bench { weights, baseline, iterations, json });
     }
     if simulate {
         only(&["--weights", "--road", "--speed", "--duration", "--seed", "--log-out"], "--simulate")?;

@@ -1,36 +1,32 @@
 //! The three modes: log replay, closed-loop simulation, latency benchmark.
 
+use super::model::Model;
 use super::output::{check_output, read_bounded, short, sig17, AtomicFile, JsonObject};
 use super::{CliError, Report};
+use crate::int_policy::IntPolicy;
 use crate::log::{line_kind, LineKind, LogColumns, MAX_LINE_BYTES, OBSERVATION_COLUMNS};
 use crate::simulate::{closed_loop_run, integrator_for_period, run_policy, PolicyRunError};
 use crate::weights::MAX_FILE_BYTES;
-use crate::{Policy, PolicyController};
 use mrd_core::closed_loop::{periods_in, ClosedLoopError};
 use mrd_core::damper::MrDamperParams;
 use mrd_core::env::{ObservationKind, OBSERVATION_SCALE};
 use mrd_core::metrics::{SAMPLES_NAME, SUMMARY_NAMES};
 use mrd_core::road::RoadClass;
 use std::borrow::ToOwned;
-use std::boxed::Box;
 use std::format;
 use std::hint::black_box;
 use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
 use std::string::{String, ToString};
 use std::time::Instant;
-use std::vec;
 use std::vec::Vec;
 
-/// The weights file at `path`, loaded into boxed storage (exit 4 if unreadable, 3 if refused).
-fn load_policy(path: &Path) -> Result<(Box<Policy>, usize), CliError> {
-    let bytes = read_bounded(path, MAX_FILE_BYTES, "weights file")?;
-    let mut policy = Box::new(Policy::new());
-    policy.load(&bytes).map_err(|e| CliError::BadWeights(format!("{}: weights file refused: {e}", path.display())))?;
-    Ok((policy, bytes.len()))
+/// The bytes of the weights file at `path` (exit 4 if unreadable, 3 if too long).
+fn read_weights(path: &Path) -> Result<Vec<u8>, CliError> {
+    read_bounded(path, MAX_FILE_BYTES, "weights file")
 }
 
-fn require_observation_inputs(policy: &Policy, path: &Path, mode: &str) -> Result<(), CliError> {
+fn require_observation_inputs(policy: &Model<'_>, path: &Path, mode: &str) -> Result<(), CliError> {
     if ObservationKind::from_len(policy.n_inputs()).is_none() {
         let kinds: Vec<String> = ObservationKind::ALL.iter().map(|k| format!("{} ({})", k.name(), k.len())).collect();
         return Err(CliError::BadWeights(format!(
@@ -44,24 +40,13 @@ fn require_observation_inputs(policy: &Policy, path: &Path, mode: &str) -> Resul
     Ok(())
 }
 
-fn layer_shape(policy: &Policy) -> String {
-    let mut dims = vec![policy.n_inputs().to_string()];
-    dims.extend(policy.layers().iter().map(|l| l.n_out.to_string()));
-    dims.join("-")
-}
-
-fn weight_types(policy: &Policy) -> String {
-    let mut names: Vec<&str> = policy.layers().iter().map(|l| l.weight_type.name()).collect();
-    names.dedup();
-    names.join("+")
-}
-
 /// `--log`: one decision per data row.
 pub fn replay(weights: &Path, log: &Path, out: Option<&Path>, json: bool, report: &mut Report) -> Result<(), CliError> {
     if let Some(p) = out {
         check_output("--out", p, &[("--weights", weights), ("--log", log)])?;
     }
-    let (policy, _) = load_policy(weights)?;
+    let bytes = read_weights(weights)?;
+    let policy = Model::load(&bytes, weights)?;
     require_observation_inputs(&policy, weights, "log replay")?;
     // Streamed line by line in constant memory: no line may exceed MAX_LINE_BYTES.
     let file = std::fs::File::open(log).map_err(|e| CliError::Io(format!("{}: cannot read: {e}", log.display())))?;
@@ -74,7 +59,7 @@ pub fn replay(weights: &Path, log: &Path, out: Option<&Path>, json: bool, report
         }
         None => None,
     };
-    let mut controller = PolicyController::new(&policy);
+    let mut controller = policy.controller();
     let mut columns: Option<LogColumns> = None;
     let (mut rows, mut compared, mut agreed) = (0u64, 0u64, 0u64);
     let mut first_disagreement: Option<u64> = None;
@@ -215,7 +200,8 @@ pub fn simulate(a: &SimulateArgs<'_>, report: &mut Report) -> Result<(), CliErro
     if let Some(p) = a.log_out {
         check_output("--log-out", p, &[("--weights", a.weights)])?;
     }
-    let (policy, _) = load_policy(a.weights)?;
+    let bytes = read_weights(a.weights)?;
+    let policy = Model::load(&bytes, a.weights)?;
     require_observation_inputs(&policy, a.weights, "--simulate")?;
     let period = policy.control_period_s();
     let integrator = integrator_for_period(period).map_err(|e| {
@@ -260,9 +246,9 @@ pub fn simulate(a: &SimulateArgs<'_>, report: &mut Report) -> Result<(), CliErro
         None => None,
     };
     let label = format!("{}/{}/policy", a.road.letter(), a.seed);
-    let mut controller = PolicyController::new(&policy);
+    let mut controller = policy.controller();
     let mut line = String::new();
-    let result = run_policy(&mut controller, &mut run, steps, |s| {
+    let result = run_policy(&mut *controller, &mut run, steps, |s| {
         if let Some(f) = log.as_mut() {
             let m = &s.measurement;
             line.clear();
@@ -343,9 +329,85 @@ pub fn simulate(a: &SimulateArgs<'_>, report: &mut Report) -> Result<(), CliErro
     Ok(())
 }
 
-/// `bench`: per-decision latency, one observation per call.
-pub fn bench(weights: &Path, iterations: u64, json: bool, report: &mut Report) -> Result<(), CliError> {
-    let (policy, file_bytes) = load_policy(weights)?;
+/// Latency of one model over the bench observations.
+struct Timing {
+    mean: f64,
+    median: f64,
+    best: f64,
+    fallbacks: u64,
+}
+
+fn time_model(model: &Model<'_>, observations: &[Vec<f64>], iterations: u64) -> Timing {
+    let mut controller = model.controller();
+    let n = model.n_inputs();
+    let mut checksum = 0usize;
+    for obs in observations.iter().cycle().take(10_000) {
+        checksum = checksum.wrapping_add(controller.decide(black_box(obs.get(..n).unwrap_or(obs))).level);
+    }
+    const BATCH: u64 = 10_000;
+    let mut batch_ns: Vec<f64> = Vec::new();
+    let mut done = 0u64;
+    let mut obs_iter = observations.iter().cycle();
+    let start = Instant::now();
+    while done < iterations {
+        let count = BATCH.min(iterations - done);
+        let t0 = Instant::now();
+        for _ in 0..count {
+            let obs = obs_iter.next().map(Vec::as_slice).unwrap_or(&[]);
+            checksum =
+                checksum.wrapping_add(black_box(controller.decide(black_box(obs.get(..n).unwrap_or(obs)))).level);
+        }
+        batch_ns.push(t0.elapsed().as_nanos() as f64 / count as f64);
+        done += count;
+    }
+    let total_ns = start.elapsed().as_nanos() as f64;
+    black_box(checksum);
+    let mean = total_ns / iterations as f64;
+    batch_ns.sort_by(f64::total_cmp);
+    let best = batch_ns.first().copied().unwrap_or(mean);
+    let median = batch_ns.get(batch_ns.len() / 2).copied().unwrap_or(mean);
+    Timing { mean, median, best, fallbacks: controller.fallbacks() }
+}
+
+fn describe(o: &mut JsonObject, path: &Path, model: &Model<'_>, file_bytes: usize) {
+    o.str("weights", &path.display().to_string())
+        .int("format_version", u64::from(model.version()))
+        .int("file_bytes", file_bytes as u64)
+        .str("layers", &model.layer_shape())
+        .str("weight_type", &model.weight_types())
+        .int("multiply_adds", model.multiply_adds() as u64)
+        .int("ram_bytes_beyond_file", model.ram_bytes_beyond_file() as u64)
+        .int("scratch_bytes", model.scratch_bytes() as u64);
+}
+
+/// `bench`: per-decision latency, one observation per call, of `weights` and (in the same run,
+/// on the same observations) of `baseline`; the memory each holds.
+pub fn bench(
+    weights: &Path,
+    baseline: Option<&Path>,
+    iterations: u64,
+    json: bool,
+    report: &mut Report,
+) -> Result<(), CliError> {
+    let bytes = read_weights(weights)?;
+    let policy = Model::load(&bytes, weights)?;
+    let base_bytes = baseline.map(read_weights).transpose()?;
+    let base = match (baseline, base_bytes.as_deref()) {
+        (Some(p), Some(b)) => {
+            let m = Model::load(b, p)?;
+            if m.n_inputs() != policy.n_inputs() {
+                return Err(CliError::BadWeights(format!(
+                    "{}: the baseline has {} inputs, {} has {}",
+                    p.display(),
+                    m.n_inputs(),
+                    weights.display(),
+                    policy.n_inputs()
+                )));
+            }
+            Some((p, m, b.len()))
+        }
+        _ => None,
+    };
     // 1024 fixed pseudo-random observations within ±2 scales (and the limits).
     let mut state = 0x2545_F491_4F6C_DD1Du64;
     let mut next = || {
@@ -364,62 +426,118 @@ pub fn bench(weights: &Path, iterations: u64, json: bool, report: &mut Report) -
                 .collect()
         })
         .collect();
-    let mut controller = PolicyController::new(&policy);
-    let mut checksum = 0usize;
-    for obs in observations.iter().cycle().take(10_000) {
-        checksum = checksum.wrapping_add(controller.decide(black_box(obs)).level);
-    }
-    const BATCH: u64 = 10_000;
-    let mut batch_ns: Vec<f64> = Vec::new();
-    let mut done = 0u64;
-    let mut obs_iter = observations.iter().cycle();
-    let start = Instant::now();
-    while done < iterations {
-        let count = BATCH.min(iterations - done);
-        let t0 = Instant::now();
-        for _ in 0..count {
-            let obs = obs_iter.next().map(Vec::as_slice).unwrap_or(&[]);
-            checksum = checksum.wrapping_add(black_box(controller.decide(black_box(obs))).level);
-        }
-        batch_ns.push(t0.elapsed().as_nanos() as f64 / count as f64);
-        done += count;
-    }
-    let total_ns = start.elapsed().as_nanos() as f64;
-    black_box(checksum);
-    let mean = total_ns / iterations as f64;
-    batch_ns.sort_by(f64::total_cmp);
-    let best = batch_ns.first().copied().unwrap_or(mean);
-    let median = batch_ns.get(batch_ns.len() / 2).copied().unwrap_or(mean);
-    let macs: usize = policy.layers().iter().map(|l| l.n_in * l.n_out).sum();
+    let t = time_model(&policy, &observations, iterations);
+    let tb = base.as_ref().map(|(_, m, _)| time_model(m, &observations, iterations));
     if json {
         let mut o = JsonObject::new();
-        o.str("weights", &weights.display().to_string())
-            .int("file_bytes", file_bytes as u64)
-            .str("layers", &layer_shape(&policy))
-            .str("weight_type", &weight_types(&policy))
-            .int("multiply_adds", macs as u64)
-            .int("iterations", iterations)
-            .num("ns_per_decision", mean)
-            .num("ns_per_decision_median_batch", median)
-            .num("ns_per_decision_best_batch", best)
-            .num("decisions_per_s", 1e9 / mean)
-            .int("fallbacks", controller.fallbacks())
-            .int("policy_storage_bytes", std::mem::size_of::<Policy>() as u64);
+        describe(&mut o, weights, &policy, bytes.len());
+        o.int("iterations", iterations)
+            .num("ns_per_decision", t.mean)
+            .num("ns_per_decision_median_batch", t.median)
+            .num("ns_per_decision_best_batch", t.best)
+            .num("decisions_per_s", 1e9 / t.mean)
+            .int("fallbacks", t.fallbacks);
+        if let (Some((p, m, len)), Some(tb)) = (&base, &tb) {
+            let mut b = JsonObject::new();
+            describe(&mut b, p, m, *len);
+            b.num("ns_per_decision", tb.mean)
+                .num("ns_per_decision_median_batch", tb.median)
+                .num("ns_per_decision_best_batch", tb.best)
+                .int("fallbacks", tb.fallbacks);
+            o.raw("baseline", b.render(1)).num("latency_ratio_vs_baseline_median", t.median / tb.median);
+        }
         say!(report, "{}", o.render(0));
     } else {
-        say!(
-            report,
-            "{} ({} bytes, {} {}, {macs} multiply-adds)",
-            weights.display(),
-            file_bytes,
-            layer_shape(&policy),
-            weight_types(&policy)
-        );
-        say!(
-            report,
-            "{iterations} decisions: {mean:.1} ns per decision (median batch {median:.1} ns, best {best:.1} ns), {:.0} decisions/s",
-            1e9 / mean
-        );
+        for (path, model, len, t) in core::iter::once((weights, &policy, bytes.len(), &t))
+            .chain(base.iter().zip(&tb).map(|((p, m, l), t)| (*p, m, *l, t)))
+        {
+            say!(
+                report,
+                "{} (v{}, {} bytes, {} {}, {} multiply-adds; RAM beyond the file {} bytes, of which scratch {})",
+                path.display(),
+                model.version(),
+                len,
+                model.layer_shape(),
+                model.weight_types(),
+                model.multiply_adds(),
+                model.ram_bytes_beyond_file(),
+                model.scratch_bytes()
+            );
+            say!(
+                report,
+                "  {iterations} decisions: {:.1} ns per decision (median batch {:.1} ns, best {:.1} ns), {:.0} decisions/s",
+                t.mean,
+                t.median,
+                t.best,
+                1e9 / t.mean
+            );
+        }
+        if let Some(tb) = &tb {
+            say!(report, "latency ratio (median batch) to the baseline: {:.3}", t.median / tb.median);
+        }
+    }
+    Ok(())
+}
+
+/// `quantize`: the integer (v2) file of a v1 file, calibrated on the observations of a log.
+pub fn quantize(weights: &Path, log: &Path, out: &Path, report: &mut Report) -> Result<(), CliError> {
+    check_output("--out", out, &[("--weights", weights), ("--log", log)])?;
+    let bytes = read_weights(weights)?;
+    let Model::V1(policy) = Model::load(&bytes, weights)? else {
+        return Err(CliError::BadWeights(format!("{}: already an integer (v2) file", weights.display())));
+    };
+    let text =
+        std::fs::read_to_string(log).map_err(|e| CliError::Io(format!("{}: cannot read: {e}", log.display())))?;
+    let mut columns: Option<LogColumns> = None;
+    let mut rows: Vec<Vec<f64>> = Vec::new();
+    for (k, line) in text.lines().enumerate() {
+        if line_kind(line) != LineKind::Content {
+            continue;
+        }
+        let at = |e: crate::log::LogError| CliError::BadInput(format!("{}:{}: {e}", log.display(), k + 1));
+        match &columns {
+            None => columns = Some(LogColumns::parse_header(line).map_err(at)?),
+            Some(c) => rows.push(c.parse_row(line).map_err(at)?.raw.get(..policy.n_inputs()).unwrap_or(&[]).to_vec()),
+        }
+    }
+    let spec = crate::quantize::quantize_policy(&policy, &rows)
+        .map_err(|e| CliError::BadInput(format!("{}: {e}", log.display())))?;
+    let data = crate::quantize::encode_int_weights(&spec);
+    IntPolicy::parse(&data).map_err(|e| CliError::BadWeights(format!("the quantised file would be refused: {e}")))?;
+    let mut f = AtomicFile::create(out)?;
+    f.write_bytes(&data)?;
+    f.commit()?;
+    say!(
+        report,
+        "wrote {} ({} bytes, v2 integer-only, calibrated on {} observations)",
+        out.display(),
+        data.len(),
+        rows.len()
+    );
+    Ok(())
+}
+
+/// `emit-c`: `mrd_policy.h` and `mrd_policy.c` of a v2 file into `out_dir`.
+pub fn emit_c(weights: &Path, out_dir: &Path, report: &mut Report) -> Result<(), CliError> {
+    let bytes = read_weights(weights)?;
+    let Model::V2(policy) = Model::load(&bytes, weights)? else {
+        return Err(CliError::BadWeights(format!(
+            "{}: emit-c needs an integer-only (v2) file; make one with `policy-runner quantize` or `mrd export --precision int8q`",
+            weights.display()
+        )));
+    };
+    if !out_dir.is_dir() {
+        return Err(CliError::Usage(format!("--out: {} is not a directory", out_dir.display())));
+    }
+    let name = weights.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let (h, c) = crate::emit_c::emit_c(&policy, &name);
+    for (file, text) in [(crate::emit_c::HEADER_FILE, h), (crate::emit_c::SOURCE_FILE, c)] {
+        let path = out_dir.join(file);
+        check_output("--out", &path, &[("--weights", weights)])?;
+        let mut f = AtomicFile::create(&path)?;
+        f.write(&text)?;
+        f.commit()?;
+        say!(report, "wrote {}", path.display());
     }
     Ok(())
 }

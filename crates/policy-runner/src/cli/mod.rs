@@ -20,6 +20,7 @@ macro_rules! warn {
 
 mod args;
 mod commands;
+mod model;
 mod output;
 
 use args::Command;
@@ -70,13 +71,15 @@ impl CliError {
 /// The `--help` text.
 pub const HELP: &str = "\
 policy-runner: the deterministic, allocation-free controller loop of an exported MR-damper
-policy (weights file format v1, docs/weights-format.md).
+policy (weights file format v1, or v2 integer-only; docs/weights-format.md).
 
 USAGE
   policy-runner --weights W.bin --log run.csv [--out actions.csv] [--json]
   policy-runner --weights W.bin --simulate [--road C] [--speed 20] [--duration 120]
                 [--seed 1] [--log-out FILE.csv] [--json]
-  policy-runner bench --weights W.bin [--iterations 1000000] [--json]
+  policy-runner bench --weights W.bin [--baseline B.bin] [--iterations 1000000] [--json]
+  policy-runner quantize --weights W.bin --log calibration.csv --out W-int8q.bin
+  policy-runner emit-c --weights W-int8q.bin --out DIR
   policy-runner --help | --version
 
 MODES
@@ -111,8 +114,20 @@ MODES
                   with --log.
   bench           Time decisions (validity check, scaling, forward pass, argmax), one
                   observation per call, over --iterations decisions measured with a monotonic
-                  clock; reports ns per decision (mean, median and best 10 000-decision batch)
-                  and the file size.
+                  clock; reports ns per decision (mean, median and best 10 000-decision batch),
+                  the file size and the RAM the runner holds beyond the file (ram_bytes_beyond_file:
+                  a v1 file is copied into fixed-capacity storage of about 427 KB; a v2 file is
+                  read in place, about 1.5 KB with the scratch). --baseline times a second file
+                  on the same observations in the same run and reports the latency ratio
+                  (median batch) to it, e.g. a v2 file against its f32 source.
+  quantize        Write the integer-only (v2) file of a v1 file: int8 weights, int32 biases and
+                  per-channel requantisation multiplier and shift, the input quantisation
+                  calibrated on the observations of --log (max |raw / obs_scale| per input, and
+                  each layer's largest output on those states). Same log columns as --log.
+  emit-c          Write DIR/mrd_policy.h and DIR/mrd_policy.c (C99, const tables, no malloc, no
+                  stdio, no float on the int8 path) of a v2 file: int mrd_policy_decide(const
+                  float obs[N], uint8_t *level) and mrd_policy_decide_q(const int8_t obs_q[N],
+                  uint8_t *level), both bit-identical to this runner's integer path.
 
 FAIL-SAFE
   A raw observation component that is NaN or infinite, or beyond the file's obs_limit, makes
@@ -180,9 +195,10 @@ fn dispatch(argv: &[String], report: &mut Report) -> Result<(), CliError> {
         Command::Help => report.stdout.push_str(HELP),
         Command::Version => {
             report.stdout = format!(
-                "policy-runner {} (weights format v{})\n",
+                "policy-runner {} (weights format v{} and v{})\n",
                 env!("CARGO_PKG_VERSION"),
-                crate::WEIGHTS_FORMAT_VERSION
+                crate::WEIGHTS_FORMAT_VERSION,
+                crate::int_policy::INT_FORMAT_VERSION
             )
         }
         Command::Replay { weights, log, out, json } => commands::replay(&weights, &log, out.as_deref(), json, report)?,
@@ -198,7 +214,11 @@ fn dispatch(argv: &[String], report: &mut Report) -> Result<(), CliError> {
             },
             report,
         )?,
-        Command::Bench { weights, iterations, json } => commands::bench(&weights, iterations, json, report)?,
+        Command::Bench { weights, baseline, iterations, json } => {
+            commands::bench(&weights, baseline.as_deref(), iterations, json, report)?
+        }
+        Command::Quantize { weights, log, out } => commands::quantize(&weights, &log, &out, report)?,
+        Command::EmitC { weights, out } => commands::emit_c(&weights, &out, report)?,
     }
     Ok(())
 }

@@ -140,8 +140,13 @@ impl AtomicFile {
 
     /// Appends `text`.
     pub fn write(&mut self, text: &str) -> Result<(), CliError> {
+        self.write_bytes(text.as_bytes())
+    }
+
+    /// Appends `bytes`.
+    pub fn write_bytes(&mut self, bytes: &[u8]) -> Result<(), CliError> {
         match self.writer.as_mut() {
-            Some(w) => w.write_all(text.as_bytes()).map_err(|e| self.write_error(&e)),
+            Some(w) => w.write_all(bytes).map_err(|e| self.write_error(&e)),
             None => Err(CliError::Io(format!("{}: already closed", self.tmp.display()))),
         }
     }

@@ -1,0 +1,608 @@
+//! Integer-only policies: weights format v2 (`docs/weights-format.md`), read in place from the
+//! file's bytes, and the integer decision (int8 weights and activations, int32 accumulators,
+//! per-channel fixed-point requantisation, integer ReLU, argmax on int32 logits).
+//!
+//! [`IntPolicy`] borrows the file: nothing is copied but the small header tables, so its RAM
+//! beyond the file is `size_of::<IntPolicy>()` (about 1 KB) and a controller adds
+//! [`IntScratch`] (two activation buffers of [`MAX_WIDTH`] int8 and the int32 logits). On a
+//! microcontroller the file sits in flash. The only float on the decision path is the
+//! quantisation of a float observation ([`quantize_input`]); [`IntPolicy::decide_quantized`]
+//! takes the int8 observation and uses none.
+//!
+//! Requantisation (the TFLite scheme, with a symmetric round): `y = round(acc · m / 2^shift)`,
+//! the product in i64, the rounding half away from zero on the magnitude,
+//! `(|acc · m| + 2^(shift-1)) >> shift` with the sign put back, so C and Rust give the same
+//! integers without relying on signed shifts. Hidden layers then clamp to `-127..=127` (ReLU:
+//! `0..=127`); the last layer's outputs are the int32 logits (saturated to the i32 range).
+
+use crate::controller::{Decision, FallbackReason};
+use crate::crc32::crc32;
+use crate::weights::{
+    array, count, positive, read_f64s, Activation, Field, Loc, Reader, WeightsError, WeightsErrorKind, BYTE_ORDER_MARK,
+    CONTROL_PERIOD_OFFSET, MAGIC, MAX_CONTROL_PERIOD_S, MAX_INPUTS, MAX_LAYERS, MAX_LEVELS, MAX_WIDTH,
+};
+
+/// The version of the integer-only format.
+pub const INT_FORMAT_VERSION: u16 = 2;
+/// `weight_type` of every v2 layer: int8 weights with int32 bias and per-channel multiplier
+/// and shift.
+pub const INT8_REQUANT: u8 = 3;
+/// Largest magnitude of a stored bias: with at most 128 inputs of `|q_w · q_x| ≤ 127 · 127`, an
+/// accumulator stays below `2^30 + 2^21 < 2^31`, so int32 never overflows.
+pub const MAX_BIAS_MAGNITUDE: i32 = 1 << 30;
+/// Smallest and largest `shift`.
+pub const SHIFT_RANGE: (u8, u8) = (1, 62);
+/// The int8 observation value that marks an invalid sensor reading in
+/// [`IntPolicy::decide_quantized`] (the quantiser itself saturates to `-127..=127`).
+pub const INVALID_INPUT_Q: i8 = -128;
+/// Bytes of a v2 layer's fixed part (`n_in`, `n_out`, `activation`, `weight_type`, `output_scale`).
+pub const INT_LAYER_HEADER_BYTES: usize = 10;
+
+/// Where one layer's arrays are in the file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct IntLayer {
+    /// Inputs.
+    pub n_in: usize,
+    /// Outputs.
+    pub n_out: usize,
+    /// ReLU after the requantisation.
+    pub relu: bool,
+    /// Offset of `output_scale`.
+    scale_at: usize,
+    /// Offset of the int8 weights (row-major `(out, in)`).
+    weights_at: usize,
+    /// Offset of the int32 biases.
+    bias_at: usize,
+    /// Offset of the int32 multipliers.
+    mult_at: usize,
+    /// Offset of the u8 shifts.
+    shift_at: usize,
+}
+
+const EMPTY: IntLayer =
+    IntLayer { n_in: 0, n_out: 0, relu: false, scale_at: 0, weights_at: 0, bias_at: 0, mult_at: 0, shift_at: 0 };
+
+/// A v2 (integer-only) policy read in place from its file.
+#[derive(Debug, Clone)]
+pub struct IntPolicy<'a> {
+    bytes: &'a [u8],
+    n_inputs: usize,
+    n_layers: usize,
+    n_levels: usize,
+    fallback_level: usize,
+    control_period_s: f64,
+    obs_scale: [f64; MAX_INPUTS],
+    obs_limit: [f64; MAX_INPUTS],
+    obs_quant_mult: [f32; MAX_INPUTS],
+    input_scale: [f32; MAX_INPUTS],
+    levels_a: [f64; MAX_LEVELS],
+    layers: [IntLayer; MAX_LAYERS],
+}
+
+/// Working memory of one integer forward pass: two activation buffers of the widest layer the
+/// format allows (the int8 values held as i16, which the host vectorises with 16-bit
+/// multiply-adds) and the int32 logits: 576 bytes.
+#[derive(Debug, Clone)]
+pub struct IntScratch {
+    a: [i16; MAX_WIDTH],
+    b: [i16; MAX_WIDTH],
+    logits: [i32; MAX_LEVELS],
+}
+
+impl Default for IntScratch {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl IntScratch {
+    /// Zeroed buffers.
+    pub const fn new() -> Self {
+        Self { a: [0; MAX_WIDTH], b: [0; MAX_WIDTH], logits: [0; MAX_LEVELS] }
+    }
+}
+
+fn le_i32(bytes: &[u8], at: usize) -> i32 {
+    i32::from_le_bytes(array(bytes.get(at..at.saturating_add(4)).unwrap_or(&[])))
+}
+
+/// `Σ w_i · x_i` of int8 weights (the file's bytes) and int8 inputs, in i32 (exact: at most
+/// 128 terms of magnitude ≤ 127 · 127). Integer addition is associative, so the compiler may
+/// vectorise the sum in any order without changing it.
+#[inline]
+fn dot(w: &[u8], x: &[i16]) -> i32 {
+    let mut acc = [0i32; 8];
+    let mut wc = w.chunks_exact(8);
+    let mut xc = x.chunks_exact(8);
+    for (wb, xb) in (&mut wc).zip(&mut xc) {
+        for ((a, &wv), &xv) in acc.iter_mut().zip(wb).zip(xb) {
+            *a += i32::from(i16::from(wv as i8)) * i32::from(xv);
+        }
+    }
+    let tail: i32 =
+        wc.remainder().iter().zip(xc.remainder()).map(|(&a, &b)| i32::from(i16::from(a as i8)) * i32::from(b)).sum();
+    acc.iter().sum::<i32>() + tail
+}
+
+/// `round(acc · m / 2^shift)`, half away from zero, saturated to i32 (`shift` in `1..=62`).
+#[inline]
+pub fn requantize(acc: i32, m: i32, shift: u8) -> i32 {
+    // |acc · m| < 2^62: neither the product, its magnitude nor the rounding term overflows.
+    let p = i64::from(acc) * i64::from(m);
+    let sh = u32::from(shift.clamp(SHIFT_RANGE.0, SHIFT_RANGE.1));
+    let r = (p.unsigned_abs() + (1u64 << (sh - 1))) >> sh;
+    let r = i64::try_from(r).unwrap_or(i64::MAX);
+    let v = if p < 0 { -r } else { r };
+    v.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
+}
+
+/// The int8 value of the raw observation component `raw`: `Err` when it is NaN, infinite or
+/// beyond `limit` (compared in f64); else `v = (raw as f32) · mult` in f32, saturated to
+/// `±127` and rounded half away from zero (`t = trunc(v)`, `f = v − t` exact, `t ± 1` when
+/// `|f| ≥ 0.5`).
+#[inline]
+pub fn quantize_input(raw: f64, limit: f64, mult: f32, input: usize) -> Result<i8, FallbackReason> {
+    if !raw.is_finite() {
+        return Err(FallbackReason::NonFinite { input });
+    }
+    if !(-limit <= raw && raw <= limit) {
+        return Err(FallbackReason::OutOfRange { input });
+    }
+    let v = (raw as f32) * mult;
+    let q = if v >= 127.0 {
+        127
+    } else if v <= -127.0 {
+        -127
+    } else {
+        let t = v as i32;
+        let f = v - t as f32;
+        if f >= 0.5 {
+            t + 1
+        } else if f <= -0.5 {
+            t - 1
+        } else {
+            t
+        }
+    };
+    Ok(q as i8)
+}
+
+/// The first index of the largest logit (ties to the lower level); 0 for an empty slice.
+pub fn argmax_i32(logits: &[i32]) -> usize {
+    let mut best = 0usize;
+    let mut best_value = i32::MIN;
+    for (level, &v) in logits.iter().enumerate() {
+        if level == 0 || v > best_value {
+            best = level;
+            best_value = v;
+        }
+    }
+    best
+}
+
+impl<'a> IntPolicy<'a> {
+    /// Parses and validates the v2 file `bytes` (every refusal names the field, layer and byte
+    /// offset); the policy borrows them.
+    pub fn parse(bytes: &'a [u8]) -> Result<Self, WeightsError> {
+        let magic = Loc::header(Field::Magic);
+        let prefix = bytes.get(..MAGIC.len()).unwrap_or(bytes);
+        if !MAGIC.starts_with(prefix) {
+            return Err(magic.err(0, None, WeightsErrorKind::BadMagic));
+        }
+        let mut r = Reader::at(bytes, 0);
+        r.take(MAGIC.len(), magic, None)?;
+        let version = r.u16(Loc::header(Field::Version))?;
+        if version != INT_FORMAT_VERSION {
+            return Err(Loc::header(Field::Version).err(
+                8,
+                None,
+                WeightsErrorKind::UnsupportedVersion { found: version },
+            ));
+        }
+        let bom_loc = Loc::header(Field::ByteOrder);
+        match r.u16(bom_loc)? {
+            BYTE_ORDER_MARK => {}
+            0xFFFE => return Err(bom_loc.err(10, None, WeightsErrorKind::BigEndian)),
+            found => return Err(bom_loc.err(10, None, WeightsErrorKind::BadByteOrder { found })),
+        }
+        let mut header_count = |field: Field, max: usize| -> Result<usize, WeightsError> {
+            let offset = r.pos;
+            let loc = Loc::header(field);
+            count(r.u16(loc)?, 1, max as u32, loc, offset)
+        };
+        let n_inputs = header_count(Field::NInputs, MAX_INPUTS)?;
+        let n_layers = header_count(Field::NLayers, MAX_LAYERS)?;
+        let n_levels = header_count(Field::NLevels, MAX_LEVELS)?;
+        let fallback = usize::from(r.u16(Loc::header(Field::FallbackLevel))?);
+        if fallback >= n_levels {
+            return Err(Loc::header(Field::FallbackLevel).err(
+                18,
+                None,
+                WeightsErrorKind::FallbackOutOfRange { value: fallback as u16, n_levels: n_levels as u16 },
+            ));
+        }
+        r.take(8, Loc::header(Field::ControlPeriodS), None)?;
+        let tables_at = r.pos;
+        r.skip_array(n_inputs, 8, Loc::header(Field::ObsScale))?;
+        r.skip_array(n_inputs, 8, Loc::header(Field::ObsLimit))?;
+        r.skip_array(n_levels, 8, Loc::header(Field::LevelsA))?;
+        r.skip_array(n_inputs, 4, Loc::header(Field::ObsQuantMult))?;
+        r.skip_array(n_inputs, 4, Loc::header(Field::InputScale))?;
+
+        let mut layers = [EMPTY; MAX_LAYERS];
+        let mut expected_in = n_inputs;
+        for (l, slot) in layers.iter_mut().enumerate().take(n_layers) {
+            let last = l + 1 == n_layers;
+            let off = r.pos;
+            let loc = Loc::layer(Field::NIn, l);
+            let n_in = count(r.u16(loc)?, 1, MAX_WIDTH as u32, loc, off)?;
+            if n_in != expected_in {
+                return Err(loc.err(
+                    off,
+                    None,
+                    WeightsErrorKind::DoesNotChain { value: n_in as u32, expected: expected_in as u32 },
+                ));
+            }
+            let off = r.pos;
+            let loc = Loc::layer(Field::NOut, l);
+            let n_out = count(r.u16(loc)?, 1, MAX_WIDTH as u32, loc, off)?;
+            if last && n_out != n_levels {
+                return Err(loc.err(
+                    off,
+                    None,
+                    WeightsErrorKind::LastLayerMismatch { value: n_out as u32, n_levels: n_levels as u32 },
+                ));
+            }
+            let off = r.pos;
+            let loc = Loc::layer(Field::Activation, l);
+            let code = r.u8(loc)?;
+            let activation =
+                Activation::from_code(code).ok_or(loc.err(off, None, WeightsErrorKind::UnknownCode { value: code }))?;
+            if last && activation != Activation::None {
+                return Err(loc.err(off, None, WeightsErrorKind::LastLayerActivation { value: code }));
+            }
+            let off = r.pos;
+            let loc = Loc::layer(Field::WeightType, l);
+            let code = r.u8(loc)?;
+            if code != INT8_REQUANT {
+                return Err(loc.err(off, None, WeightsErrorKind::UnknownCode { value: code }));
+            }
+            let scale_at = r.pos;
+            r.skip_array(1, 4, Loc::layer(Field::OutputScale, l))?;
+            let weights_at = r.pos;
+            r.skip_array(n_out * n_in, 1, Loc::layer(Field::Weights, l))?;
+            let bias_at = r.pos;
+            r.skip_array(n_out, 4, Loc::layer(Field::Bias, l))?;
+            let mult_at = r.pos;
+            r.skip_array(n_out, 4, Loc::layer(Field::Multiplier, l))?;
+            let shift_at = r.pos;
+            r.skip_array(n_out, 1, Loc::layer(Field::Shift, l))?;
+            *slot = IntLayer {
+                n_in,
+                n_out,
+                relu: activation == Activation::Relu,
+                scale_at,
+                weights_at,
+                bias_at,
+                mult_at,
+                shift_at,
+            };
+            expected_in = n_out;
+        }
+        let crc_offset = r.pos;
+        let crc_loc = Loc::header(Field::Crc32);
+        let stored = r.u32(crc_loc)?;
+        if r.pos < bytes.len() {
+            return Err(crc_loc.err(r.pos, None, WeightsErrorKind::TrailingBytes { extra: bytes.len() - r.pos }));
+        }
+        let computed = crc32(bytes.get(..crc_offset).unwrap_or(&[]));
+        if stored != computed {
+            return Err(crc_loc.err(crc_offset, None, WeightsErrorKind::ChecksumMismatch { stored, computed }));
+        }
+
+        // Pass 2: the values, behind the checksum.
+        let mut p = IntPolicy {
+            bytes,
+            n_inputs,
+            n_layers,
+            n_levels,
+            fallback_level: fallback,
+            control_period_s: 0.0,
+            obs_scale: [1.0; MAX_INPUTS],
+            obs_limit: [0.0; MAX_INPUTS],
+            obs_quant_mult: [1.0; MAX_INPUTS],
+            input_scale: [1.0; MAX_INPUTS],
+            levels_a: [0.0; MAX_LEVELS],
+            layers,
+        };
+        let loc = Loc::header(Field::ControlPeriodS);
+        let period =
+            f64::from_le_bytes(array(bytes.get(CONTROL_PERIOD_OFFSET..CONTROL_PERIOD_OFFSET + 8).unwrap_or(&[])));
+        let kind = if !period.is_finite() {
+            Some(WeightsErrorKind::NonFinite { value: period })
+        } else if period <= 0.0 {
+            Some(WeightsErrorKind::NotPositive { value: period })
+        } else if period > MAX_CONTROL_PERIOD_S {
+            Some(WeightsErrorKind::TooLarge { value: period, max: MAX_CONTROL_PERIOD_S })
+        } else {
+            None
+        };
+        if let Some(kind) = kind {
+            return Err(loc.err(CONTROL_PERIOD_OFFSET, None, kind));
+        }
+        p.control_period_s = period;
+        let mut r = Reader::at(bytes, tables_at);
+        read_f64s(&mut r, &mut p.obs_scale[..n_inputs], Loc::header(Field::ObsScale), positive)?;
+        read_f64s(&mut r, &mut p.obs_limit[..n_inputs], Loc::header(Field::ObsLimit), positive)?;
+        read_f64s(&mut r, &mut p.levels_a[..n_levels], Loc::header(Field::LevelsA), |v, prev| {
+            if v < 0.0 {
+                Some(WeightsErrorKind::Negative { value: v })
+            } else {
+                match prev {
+                    Some(q) if v <= q => Some(WeightsErrorKind::NotIncreasing { value: v, previous: q }),
+                    _ => None,
+                }
+            }
+        })?;
+        read_positive_f32s(&mut r, &mut p.obs_quant_mult[..n_inputs], Loc::header(Field::ObsQuantMult))?;
+        read_positive_f32s(&mut r, &mut p.input_scale[..n_inputs], Loc::header(Field::InputScale))?;
+        for (l, layer) in layers.iter().enumerate().take(n_layers) {
+            let mut r = Reader::at(bytes, layer.scale_at);
+            let mut s = [0f32; 1];
+            read_positive_f32s(&mut r, &mut s, Loc::layer(Field::OutputScale, l))?;
+            let w = bytes.get(layer.weights_at..layer.bias_at).unwrap_or(&[]);
+            if let Some(k) = w.iter().position(|&b| b as i8 == i8::MIN) {
+                return Err(Loc::layer(Field::Weights, l).err(
+                    layer.weights_at + k,
+                    Some(k),
+                    WeightsErrorKind::QuantOutOfRange { value: -128, limit: 127 },
+                ));
+            }
+            for o in 0..layer.n_out {
+                let check = |field: Field, at: usize, value: i64, min: i64, max: i64| {
+                    if value < min || value > max {
+                        Err(Loc::layer(field, l).err(at, Some(o), WeightsErrorKind::IntOutOfRange { value, min, max }))
+                    } else {
+                        Ok(())
+                    }
+                };
+                let at = layer.bias_at + 4 * o;
+                let m = i64::from(MAX_BIAS_MAGNITUDE);
+                check(Field::Bias, at, i64::from(le_i32(bytes, at)), -m, m)?;
+                let at = layer.mult_at + 4 * o;
+                check(Field::Multiplier, at, i64::from(le_i32(bytes, at)), 0, i64::from(i32::MAX))?;
+                let at = layer.shift_at + o;
+                let sh = bytes.get(at).copied().unwrap_or(0);
+                check(Field::Shift, at, i64::from(sh), i64::from(SHIFT_RANGE.0), i64::from(SHIFT_RANGE.1))?;
+            }
+        }
+        Ok(p)
+    }
+
+    /// Observation components.
+    pub fn n_inputs(&self) -> usize {
+        self.n_inputs
+    }
+    /// Current levels.
+    pub fn n_levels(&self) -> usize {
+        self.n_levels
+    }
+    /// Dense layers.
+    pub fn n_layers(&self) -> usize {
+        self.n_layers
+    }
+    /// The level commanded when the input is invalid.
+    pub fn fallback_level(&self) -> usize {
+        self.fallback_level
+    }
+    /// The control period, s.
+    pub fn control_period_s(&self) -> f64 {
+        self.control_period_s
+    }
+    /// Divisors of the raw observation (as in v1; the quantiser folds them into `obs_quant_mult`).
+    pub fn obs_scale(&self) -> &[f64] {
+        &self.obs_scale[..self.n_inputs]
+    }
+    /// Valid sensor range, raw units.
+    pub fn obs_limit(&self) -> &[f64] {
+        &self.obs_limit[..self.n_inputs]
+    }
+    /// Raw value → int8 multipliers (`q = round(raw · obs_quant_mult)`).
+    pub fn obs_quant_mult(&self) -> &[f32] {
+        &self.obs_quant_mult[..self.n_inputs]
+    }
+    /// Scaled value (`raw / obs_scale`) of one int8 input step.
+    pub fn input_scale(&self) -> &[f32] {
+        &self.input_scale[..self.n_inputs]
+    }
+    /// Current of each level, A.
+    pub fn levels_a(&self) -> &[f64] {
+        &self.levels_a[..self.n_levels]
+    }
+    /// The layers.
+    pub fn layers(&self) -> &[IntLayer] {
+        &self.layers[..self.n_layers]
+    }
+    /// The file's bytes.
+    pub fn bytes(&self) -> &'a [u8] {
+        self.bytes
+    }
+    /// The file's CRC-32.
+    pub fn crc32(&self) -> u32 {
+        let n = self.bytes.len().saturating_sub(4);
+        u32::from_le_bytes(array(self.bytes.get(n..).unwrap_or(&[])))
+    }
+    /// The int8 weights of layer `l` (row-major `(out, in)`), its int32 biases, multipliers and
+    /// shifts, and its output scale (for the C generator and tests).
+    pub fn layer_arrays(&self, l: usize) -> Option<LayerArrays<'a>> {
+        let layer = self.layers().get(l)?;
+        let b = self.bytes;
+        let n = layer.n_out;
+        Some(LayerArrays {
+            weights: b.get(layer.weights_at..layer.bias_at)?,
+            bias: b.get(layer.bias_at..layer.mult_at)?,
+            multiplier: b.get(layer.mult_at..layer.shift_at)?,
+            shift: b.get(layer.shift_at..layer.shift_at + n)?,
+            output_scale: f32::from_le_bytes(array(b.get(layer.scale_at..layer.scale_at + 4)?)),
+        })
+    }
+
+    /// The int32 logits for the int8 observation `x_q` (`n_inputs()` values).
+    pub fn forward<'s>(&self, x_q: &[i8], scratch: &'s mut IntScratch) -> Option<&'s [i32]> {
+        if x_q.len() != self.n_inputs {
+            return None;
+        }
+        let IntScratch { a, b, logits } = scratch;
+        let (mut src, mut dst) = (a, b);
+        for (d, &q) in src.iter_mut().zip(x_q) {
+            *d = i16::from(q);
+        }
+        let bytes = self.bytes;
+        for (l, layer) in self.layers().iter().enumerate() {
+            let last = l + 1 == self.n_layers;
+            let (n_in, n_out) = (layer.n_in, layer.n_out);
+            let w = bytes.get(layer.weights_at..layer.weights_at + n_in * n_out)?;
+            let bias = bytes.get(layer.bias_at..layer.bias_at + 4 * n_out)?;
+            let mult = bytes.get(layer.mult_at..layer.mult_at + 4 * n_out)?;
+            let shift = bytes.get(layer.shift_at..layer.shift_at + n_out)?;
+            let x = src.get(..n_in)?;
+            for (o, (((row, b4), m4), &sh)) in
+                w.chunks_exact(n_in).zip(bias.chunks_exact(4)).zip(mult.chunks_exact(4)).zip(shift).enumerate()
+            {
+                // |acc| < 2^30 + 128 · 127 · 127 < 2^31 (the reader's limits): no overflow.
+                let acc = i32::from_le_bytes(array(b4)) + dot(row, x);
+                let y = requantize(acc, i32::from_le_bytes(array(m4)), sh);
+                if last {
+                    *logits.get_mut(o)? = y;
+                } else {
+                    let lo = if layer.relu { 0 } else { -127 };
+                    *dst.get_mut(o)? = y.clamp(lo, 127) as i16;
+                }
+            }
+            core::mem::swap(&mut src, &mut dst);
+        }
+        logits.get(..self.n_levels)
+    }
+
+    /// The level for the int8 observation `x_q`: [`INVALID_INPUT_Q`] in any component gives
+    /// the fallback with [`FallbackReason::InvalidQuantized`].
+    pub fn decide_quantized(&self, x_q: &[i8], scratch: &mut IntScratch) -> Result<usize, FallbackReason> {
+        if x_q.len() != self.n_inputs {
+            return Err(FallbackReason::InputCount { given: x_q.len() });
+        }
+        if let Some(input) = x_q.iter().position(|&q| q == INVALID_INPUT_Q) {
+            return Err(FallbackReason::InvalidQuantized { input });
+        }
+        let logits = self.forward(x_q, scratch).ok_or(FallbackReason::InputCount { given: x_q.len() })?;
+        Ok(argmax_i32(logits))
+    }
+
+    /// The int8 observation of the raw one (`raw.len()` must be `n_inputs()`).
+    pub fn quantize(&self, raw: &[f64], x_q: &mut [i8]) -> Result<(), FallbackReason> {
+        if raw.len() != self.n_inputs || x_q.len() < raw.len() {
+            return Err(FallbackReason::InputCount { given: raw.len() });
+        }
+        for (input, ((q, &v), (&lim, &m))) in
+            x_q.iter_mut().zip(raw).zip(self.obs_limit.iter().zip(&self.obs_quant_mult)).enumerate()
+        {
+            *q = quantize_input(v, lim, m, input)?;
+        }
+        Ok(())
+    }
+}
+
+fn read_positive_f32s(r: &mut Reader<'_>, dst: &mut [f32], loc: Loc) -> Result<(), WeightsError> {
+    for (i, slot) in dst.iter_mut().enumerate() {
+        let off = r.pos;
+        let v = f32::from_le_bytes(array(r.take(4, loc, Some(i))?));
+        if !v.is_finite() {
+            return Err(loc.err(off, Some(i), WeightsErrorKind::NonFinite { value: f64::from(v) }));
+        }
+        if v <= 0.0 {
+            return Err(loc.err(off, Some(i), WeightsErrorKind::NotPositive { value: f64::from(v) }));
+        }
+        *slot = v;
+    }
+    Ok(())
+}
+
+/// The raw arrays of one v2 layer, little-endian as in the file.
+#[derive(Debug, Clone, Copy)]
+pub struct LayerArrays<'a> {
+    /// int8 weights, row-major `(out, in)`.
+    pub weights: &'a [u8],
+    /// int32 biases (4 bytes each).
+    pub bias: &'a [u8],
+    /// int32 multipliers.
+    pub multiplier: &'a [u8],
+    /// u8 shifts.
+    pub shift: &'a [u8],
+    /// Real value of one output step.
+    pub output_scale: f32,
+}
+
+/// A v2 policy with its scratch and counters: one [`IntController::decide`] per control period,
+/// no allocation, no float past the input quantiser.
+#[derive(Debug, Clone)]
+pub struct IntController<'p, 'a> {
+    policy: &'p IntPolicy<'a>,
+    scratch: IntScratch,
+    x_q: [i8; MAX_INPUTS],
+    decisions: u64,
+    fallbacks: u64,
+}
+
+impl<'p, 'a> IntController<'p, 'a> {
+    /// A controller of `policy`.
+    pub fn new(policy: &'p IntPolicy<'a>) -> Self {
+        Self { policy, scratch: IntScratch::new(), x_q: [0; MAX_INPUTS], decisions: 0, fallbacks: 0 }
+    }
+
+    /// The policy.
+    pub fn policy(&self) -> &'p IntPolicy<'a> {
+        self.policy
+    }
+
+    fn finish(&mut self, result: Result<usize, FallbackReason>) -> Decision {
+        self.decisions = self.decisions.saturating_add(1);
+        let (level, fallback) = match result {
+            Ok(level) => (level, None),
+            Err(reason) => {
+                self.fallbacks = self.fallbacks.saturating_add(1);
+                (self.policy.fallback_level, Some(reason))
+            }
+        };
+        let current_a = self.policy.levels_a().get(level).copied().unwrap_or(0.0);
+        Decision { level, current_a, fallback }
+    }
+
+    /// The decision for the raw observation.
+    pub fn decide(&mut self, raw: &[f64]) -> Decision {
+        let n = self.policy.n_inputs;
+        let result = match self.x_q.get_mut(..n) {
+            Some(x) => self.policy.quantize(raw, x),
+            None => Err(FallbackReason::InputCount { given: raw.len() }),
+        };
+        let result = result.and_then(|()| {
+            let x = self.x_q.get(..n).unwrap_or(&[]);
+            self.policy.decide_quantized(x, &mut self.scratch)
+        });
+        self.finish(result)
+    }
+
+    /// The decision for an int8 observation (no float at all).
+    pub fn decide_quantized(&mut self, x_q: &[i8]) -> Decision {
+        let result = self.policy.decide_quantized(x_q, &mut self.scratch);
+        self.finish(result)
+    }
+
+    /// Decisions so far.
+    pub fn decisions(&self) -> u64 {
+        self.decisions
+    }
+
+    /// Fallbacks so far.
+    pub fn fallbacks(&self) -> u64 {
+        self.fallbacks
+    }
+}
