@@ -39,7 +39,7 @@ pub enum FallbackReason {
     },
     /// No policy is loaded in the storage.
     NoPolicy,
-    /// Int8 observation component `input` holds the invalid marker `-128` (integer path).
+    /// Int16 observation component `input` holds the invalid marker `-32768` (integer path).
     InvalidQuantized {
         /// Index of the component.
         input: usize,
@@ -54,7 +54,7 @@ impl core::fmt::Display for FallbackReason {
             FallbackReason::InputCount { given } => write!(f, "{given} inputs given, the policy needs another count"),
             FallbackReason::NonFiniteLogit { level } => write!(f, "logit {level} is not finite"),
             FallbackReason::NoPolicy => write!(f, "no policy loaded"),
-            FallbackReason::InvalidQuantized { input } => write!(f, "int8 input {input} is the invalid marker -128"),
+            FallbackReason::InvalidQuantized { input } => write!(f, "int16 input {input} is the invalid marker -32768"),
         }
     }
 }

@@ -3,7 +3,7 @@
 //! The generated code is the integer decision of [`crate::int_policy`] transcribed: const
 //! weight arrays, no malloc, no stdio, no library call; the activations live on the stack
 //! (two buffers of the widest layer), so `.bss` and `.data` are empty. `mrd_policy_decide_q`
-//! (int8 observation) uses no float at all; `mrd_policy_decide` (float observation) uses float
+//! (int16 observation) uses no float at all; `mrd_policy_decide` (float observation) uses float
 //! and double only to check and quantise the inputs, exactly as
 //! [`crate::int_policy::quantize_input`] does.
 
@@ -26,7 +26,7 @@ pub mod status {
     pub const NON_FINITE: i32 = 1;
     /// A float input was beyond its limit: fallback level.
     pub const OUT_OF_RANGE: i32 = 2;
-    /// An int8 input was the invalid marker -128: fallback level.
+    /// An int16 input was the invalid marker -32768: fallback level.
     pub const INVALID_INPUT: i32 = 3;
     /// A null pointer was passed (`level` is not written when it is the null one).
     pub const NULL_POINTER: i32 = -1;
@@ -95,15 +95,15 @@ pub fn emit_c(policy: &IntPolicy<'_>, source_name: &str) -> (String, String) {
          0x{crc:08x}).\n\
          * Do not edit: regenerate from the weights file.\n\
          *\n\
-         * Network {shape}: int8 weights, int32 accumulators, per-channel fixed-point requantisation\n\
-         * (multiplier and shift), integer ReLU, argmax on int32 logits. No malloc, no stdio, no\n\
-         * library call; the activations are on the stack (2 x {width} bytes), nothing is static\n\
+         * Network {shape}: int16 observation, int8 weights, 8-bit activations, int32 accumulators,\n\
+         * per-channel fixed-point requantisation (multiplier and shift), integer ReLU, argmax on int32 logits. No malloc, no stdio, no\n\
+         * library call; the activations are on the stack (2 x {width} int16), nothing is static\n\
          * but the const tables.\n\
          *\n\
          * Control period: {period_s} s ({period_us} us): call mrd_policy_decide once per period.\n\
          * Levels (A): level k commands current MRD_POLICY_LEVELS_A[k] = {{{levels}}}.\n\
          * Fallback: level {fallback} ({fallback_a} A), commanded when an input is NaN, infinite or\n\
-         * beyond its limit (float API) or the invalid marker -128 (int8 API); the status says why.\n\
+         * beyond its limit (float API) or the invalid marker -32768 (int16 API); the status says why.\n\
          *\n\
          * Inputs, in order (raw units): {names}.\n\
          */\n\
@@ -116,13 +116,13 @@ pub fn emit_c(policy: &IntPolicy<'_>, source_name: &str) -> (String, String) {
          #define MRD_POLICY_OK 0\n#define MRD_POLICY_NON_FINITE 1\n#define MRD_POLICY_OUT_OF_RANGE 2\n\
          #define MRD_POLICY_INVALID_INPUT 3\n#define MRD_POLICY_NULL_POINTER (-1)\n\n\
          /* Decide from the raw float observation: checks each input (NaN, inf, |obs[i]| > limit ->\n\
-          * fallback), quantises it to int8 (round(obs[i] * mult[i]), saturated to +-127) and runs\n\
-          * the integer network. Writes the level to *level; returns the status. */\n\
+          * fallback), quantises it to int16 (round(obs[i] * mult[i]) in float, saturated to\n\
+          * +-32767) and runs the integer network. Writes the level to *level; returns the status. */\n\
          int mrd_policy_decide(const float obs[MRD_POLICY_N_INPUTS], uint8_t *level);\n\n\
-         /* Decide from the int8 observation (obs_q[i] = round(obs[i] * mult[i]), the quantiser of\n\
+         /* Decide from the int16 observation (obs_q[i] = round(obs[i] * mult[i]), the quantiser of\n\
           * mrd_policy_decide, e.g. from a fixed-point sensor path): no float at all. A component\n\
           * equal to MRD_POLICY_INPUT_INVALID gives the fallback level. */\n\
-         int mrd_policy_decide_q(const int8_t obs_q[MRD_POLICY_N_INPUTS], uint8_t *level);\n\n\
+         int mrd_policy_decide_q(const int16_t obs_q[MRD_POLICY_N_INPUTS], uint8_t *level);\n\n\
          #endif /* MRD_POLICY_H */\n",
         shape = shape.join("-"),
         period_s = policy.control_period_s(),
@@ -197,13 +197,14 @@ static int32_t requantize(int32_t acc, int32_t m, uint8_t sh)
     return r > (uint64_t)INT32_MAX ? INT32_MAX : (int32_t)r;
 }
 
-static uint8_t network(const int8_t x_in[MRD_POLICY_N_INPUTS])
+static uint8_t network(const int16_t x_in[MRD_POLICY_N_INPUTS])
 {
-    int8_t buf_a[MRD_MAX_WIDTH];
-    int8_t buf_b[MRD_MAX_WIDTH];
+    /* 8-bit activations: 0..255 after a ReLU, -127..127 otherwise (held as int16). */
+    int16_t buf_a[MRD_MAX_WIDTH];
+    int16_t buf_b[MRD_MAX_WIDTH];
     int32_t logits[MRD_POLICY_N_LEVELS];
-    int8_t *src = buf_a;
-    int8_t *dst = buf_b;
+    int16_t *src = buf_a;
+    int16_t *dst = buf_b;
     uint16_t i;
     uint16_t o;
     uint8_t l;
@@ -213,9 +214,10 @@ static uint8_t network(const int8_t x_in[MRD_POLICY_N_INPUTS])
     }
     for (l = 0; l < MRD_N_LAYERS; l++) {
         const mrd_layer *L = &LAYERS[l];
-        int8_t *tmp;
+        int16_t *tmp;
         for (o = 0; o < L->n_out; o++) {
             const int8_t *row = L->w + (uint32_t)o * L->n_in;
+            /* |acc| < 2^30 + 2^26 < 2^31 (the reader's limits): no overflow. */
             int32_t acc = L->b[o];
             int32_t y;
             for (i = 0; i < L->n_in; i++) {
@@ -226,7 +228,8 @@ static uint8_t network(const int8_t x_in[MRD_POLICY_N_INPUTS])
                 logits[o] = y;
             } else {
                 int32_t lo = L->relu ? 0 : -127;
-                dst[o] = (int8_t)(y < lo ? lo : (y > 127 ? 127 : y));
+                int32_t hi = L->relu ? 255 : 127;
+                dst[o] = (int16_t)(y < lo ? lo : (y > hi ? hi : y));
             }
         }
         tmp = src;
@@ -241,7 +244,7 @@ static uint8_t network(const int8_t x_in[MRD_POLICY_N_INPUTS])
     return best;
 }
 
-int mrd_policy_decide_q(const int8_t obs_q[MRD_POLICY_N_INPUTS], uint8_t *level)
+int mrd_policy_decide_q(const int16_t obs_q[MRD_POLICY_N_INPUTS], uint8_t *level)
 {
     uint16_t i;
     if (level == 0) {
@@ -263,7 +266,7 @@ int mrd_policy_decide_q(const int8_t obs_q[MRD_POLICY_N_INPUTS], uint8_t *level)
 
 int mrd_policy_decide(const float obs[MRD_POLICY_N_INPUTS], uint8_t *level)
 {
-    int8_t q[MRD_POLICY_N_INPUTS];
+    int16_t q[MRD_POLICY_N_INPUTS];
     uint16_t i;
     if (level == 0) {
         return MRD_POLICY_NULL_POINTER;
@@ -286,10 +289,10 @@ int mrd_policy_decide(const float obs[MRD_POLICY_N_INPUTS], uint8_t *level)
             return MRD_POLICY_OUT_OF_RANGE;
         }
         v = x * OBS_QUANT_MULT[i];
-        if (v >= 127.0f) {
-            t = 127;
-        } else if (v <= -127.0f) {
-            t = -127;
+        if (v >= 32767.0f) {
+            t = 32767;
+        } else if (v <= -32767.0f) {
+            t = -32767;
         } else {
             t = (int32_t)v;
             f = v - (float)t;
@@ -299,7 +302,7 @@ int mrd_policy_decide(const float obs[MRD_POLICY_N_INPUTS], uint8_t *level)
                 t -= 1;
             }
         }
-        q[i] = (int8_t)t;
+        q[i] = (int16_t)t;
     }
     *level = network(q);
     return MRD_POLICY_OK;

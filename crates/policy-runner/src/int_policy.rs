@@ -1,19 +1,21 @@
 //! Integer-only policies: weights format v2 (`docs/weights-format.md`), read in place from the
-//! file's bytes, and the integer decision (int8 weights and activations, int32 accumulators,
+//! file's bytes, and the integer decision (int16 observation, int8 weights, 8-bit activations, int32 accumulators,
 //! per-channel fixed-point requantisation, integer ReLU, argmax on int32 logits).
 //!
 //! [`IntPolicy`] borrows the file: nothing is copied but the small header tables, so its RAM
 //! beyond the file is `size_of::<IntPolicy>()` (about 1 KB) and a controller adds
 //! [`IntScratch`] (two activation buffers of [`MAX_WIDTH`] int8 and the int32 logits). On a
 //! microcontroller the file sits in flash. The only float on the decision path is the
-//! quantisation of a float observation ([`quantize_input`]); [`IntPolicy::decide_quantized`]
-//! takes the int8 observation and uses none.
+//! quantisation of a float observation to int16 ([`quantize_input`]);
+//! [`IntPolicy::decide_quantized`] takes the int16 observation and uses none.
 //!
 //! Requantisation (the TFLite scheme, with a symmetric round): `y = round(acc · m / 2^shift)`,
 //! the product in i64, the rounding half away from zero on the magnitude,
 //! `(|acc · m| + 2^(shift-1)) >> shift` with the sign put back, so C and Rust give the same
-//! integers without relying on signed shifts. Hidden layers then clamp to `-127..=127` (ReLU:
-//! `0..=127`); the last layer's outputs are the int32 logits (saturated to the i32 range).
+//! integers without relying on signed shifts. Hidden layers then clamp to 8 bits: `0..=255`
+//! after a ReLU (the activation is non-negative, so it uses the whole unsigned byte),
+//! `-127..=127` without; the last layer's outputs are the int32 logits (saturated to the i32
+//! range).
 
 use crate::controller::{Decision, FallbackReason};
 use crate::crc32::crc32;
@@ -27,14 +29,18 @@ pub const INT_FORMAT_VERSION: u16 = 2;
 /// `weight_type` of every v2 layer: int8 weights with int32 bias and per-channel multiplier
 /// and shift.
 pub const INT8_REQUANT: u8 = 3;
-/// Largest magnitude of a stored bias: with at most 128 inputs of `|q_w · q_x| ≤ 127 · 127`, an
-/// accumulator stays below `2^30 + 2^21 < 2^31`, so int32 never overflows.
+/// Largest magnitude of a stored bias: with at most 128 inputs of `|q_w · q_x| ≤ 127 · 255` (the first layer:
+/// at most 16 inputs of `127 · 32767`), an accumulator stays below `2^30 + 2^26 < 2^31` (hidden ReLU activations are
+/// unsigned 8-bit), so int32 never overflows.
 pub const MAX_BIAS_MAGNITUDE: i32 = 1 << 30;
 /// Smallest and largest `shift`.
 pub const SHIFT_RANGE: (u8, u8) = (1, 62);
-/// The int8 observation value that marks an invalid sensor reading in
-/// [`IntPolicy::decide_quantized`] (the quantiser itself saturates to `-127..=127`).
-pub const INVALID_INPUT_Q: i8 = -128;
+/// The int16 observation value that marks an invalid sensor reading in
+/// [`IntPolicy::decide_quantized`] (the quantiser itself saturates to `-32767..=32767`).
+pub const INVALID_INPUT_Q: i16 = i16::MIN;
+/// Largest magnitude of a quantised input (16 bits: the observation keeps its resolution; the
+/// first layer's accumulator stays below `2^30 + 16 · 127 · 32767 < 2^31`).
+pub const MAX_INPUT_Q: i16 = 32_767;
 /// Bytes of a v2 layer's fixed part (`n_in`, `n_out`, `activation`, `weight_type`, `output_scale`).
 pub const INT_LAYER_HEADER_BYTES: usize = 10;
 
@@ -80,7 +86,7 @@ pub struct IntPolicy<'a> {
 }
 
 /// Working memory of one integer forward pass: two activation buffers of the widest layer the
-/// format allows (the int8 values held as i16, which the host vectorises with 16-bit
+/// format allows (the 8-bit values, signed or unsigned, held as i16, which the host vectorises with 16-bit
 /// multiply-adds) and the int32 logits: 576 bytes.
 #[derive(Debug, Clone)]
 pub struct IntScratch {
@@ -106,8 +112,8 @@ fn le_i32(bytes: &[u8], at: usize) -> i32 {
     i32::from_le_bytes(array(bytes.get(at..at.saturating_add(4)).unwrap_or(&[])))
 }
 
-/// `Σ w_i · x_i` of int8 weights (the file's bytes) and int8 inputs, in i32 (exact: at most
-/// 128 terms of magnitude ≤ 127 · 127). Integer addition is associative, so the compiler may
+/// `Σ w_i · x_i` of int8 weights (the file's bytes) and 8-bit activations held as i16, in i32
+/// (exact: at most 128 terms of magnitude ≤ 127 · 255, or 16 of ≤ 127 · 32767). Integer addition is associative, so the compiler may
 /// vectorise the sum in any order without changing it.
 #[inline]
 fn dot(w: &[u8], x: &[i16]) -> i32 {
@@ -136,12 +142,12 @@ pub fn requantize(acc: i32, m: i32, shift: u8) -> i32 {
     v.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
 }
 
-/// The int8 value of the raw observation component `raw`: `Err` when it is NaN, infinite or
+/// The int16 value of the raw observation component `raw`: `Err` when it is NaN, infinite or
 /// beyond `limit` (compared in f64); else `v = (raw as f32) · mult` in f32, saturated to
-/// `±127` and rounded half away from zero (`t = trunc(v)`, `f = v − t` exact, `t ± 1` when
+/// `±32767` and rounded half away from zero (`t = trunc(v)`, `f = v − t` exact, `t ± 1` when
 /// `|f| ≥ 0.5`).
 #[inline]
-pub fn quantize_input(raw: f64, limit: f64, mult: f32, input: usize) -> Result<i8, FallbackReason> {
+pub fn quantize_input(raw: f64, limit: f64, mult: f32, input: usize) -> Result<i16, FallbackReason> {
     if !raw.is_finite() {
         return Err(FallbackReason::NonFinite { input });
     }
@@ -149,10 +155,11 @@ pub fn quantize_input(raw: f64, limit: f64, mult: f32, input: usize) -> Result<i
         return Err(FallbackReason::OutOfRange { input });
     }
     let v = (raw as f32) * mult;
-    let q = if v >= 127.0 {
-        127
-    } else if v <= -127.0 {
-        -127
+    let lim = f32::from(MAX_INPUT_Q);
+    let q = if v >= lim {
+        i32::from(MAX_INPUT_Q)
+    } else if v <= -lim {
+        -i32::from(MAX_INPUT_Q)
     } else {
         let t = v as i32;
         let f = v - t as f32;
@@ -164,7 +171,7 @@ pub fn quantize_input(raw: f64, limit: f64, mult: f32, input: usize) -> Result<i
             t
         }
     };
-    Ok(q as i8)
+    Ok(q as i16)
 }
 
 /// The first index of the largest logit (ties to the lower level); 0 for an empty slice.
@@ -407,11 +414,11 @@ impl<'a> IntPolicy<'a> {
     pub fn obs_limit(&self) -> &[f64] {
         &self.obs_limit[..self.n_inputs]
     }
-    /// Raw value → int8 multipliers (`q = round(raw · obs_quant_mult)`).
+    /// Raw value → int16 multipliers (`q = round(raw · obs_quant_mult)`).
     pub fn obs_quant_mult(&self) -> &[f32] {
         &self.obs_quant_mult[..self.n_inputs]
     }
-    /// Scaled value (`raw / obs_scale`) of one int8 input step.
+    /// Scaled value (`raw / obs_scale`) of one int16 input step.
     pub fn input_scale(&self) -> &[f32] {
         &self.input_scale[..self.n_inputs]
     }
@@ -447,15 +454,15 @@ impl<'a> IntPolicy<'a> {
         })
     }
 
-    /// The int32 logits for the int8 observation `x_q` (`n_inputs()` values).
-    pub fn forward<'s>(&self, x_q: &[i8], scratch: &'s mut IntScratch) -> Option<&'s [i32]> {
+    /// The int32 logits for the int16 observation `x_q` (`n_inputs()` values).
+    pub fn forward<'s>(&self, x_q: &[i16], scratch: &'s mut IntScratch) -> Option<&'s [i32]> {
         if x_q.len() != self.n_inputs {
             return None;
         }
         let IntScratch { a, b, logits } = scratch;
         let (mut src, mut dst) = (a, b);
         for (d, &q) in src.iter_mut().zip(x_q) {
-            *d = i16::from(q);
+            *d = q;
         }
         let bytes = self.bytes;
         for (l, layer) in self.layers().iter().enumerate() {
@@ -469,14 +476,14 @@ impl<'a> IntPolicy<'a> {
             for (o, (((row, b4), m4), &sh)) in
                 w.chunks_exact(n_in).zip(bias.chunks_exact(4)).zip(mult.chunks_exact(4)).zip(shift).enumerate()
             {
-                // |acc| < 2^30 + 128 · 127 · 127 < 2^31 (the reader's limits): no overflow.
+                // |acc| < 2^30 + 2^26 < 2^31 (the reader's limits, MAX_BIAS_MAGNITUDE): no overflow.
                 let acc = i32::from_le_bytes(array(b4)) + dot(row, x);
                 let y = requantize(acc, i32::from_le_bytes(array(m4)), sh);
                 if last {
                     *logits.get_mut(o)? = y;
                 } else {
-                    let lo = if layer.relu { 0 } else { -127 };
-                    *dst.get_mut(o)? = y.clamp(lo, 127) as i16;
+                    let (lo, hi) = if layer.relu { (0, 255) } else { (-127, 127) };
+                    *dst.get_mut(o)? = y.clamp(lo, hi) as i16;
                 }
             }
             core::mem::swap(&mut src, &mut dst);
@@ -484,9 +491,9 @@ impl<'a> IntPolicy<'a> {
         logits.get(..self.n_levels)
     }
 
-    /// The level for the int8 observation `x_q`: [`INVALID_INPUT_Q`] in any component gives
+    /// The level for the int16 observation `x_q`: [`INVALID_INPUT_Q`] in any component gives
     /// the fallback with [`FallbackReason::InvalidQuantized`].
-    pub fn decide_quantized(&self, x_q: &[i8], scratch: &mut IntScratch) -> Result<usize, FallbackReason> {
+    pub fn decide_quantized(&self, x_q: &[i16], scratch: &mut IntScratch) -> Result<usize, FallbackReason> {
         if x_q.len() != self.n_inputs {
             return Err(FallbackReason::InputCount { given: x_q.len() });
         }
@@ -497,8 +504,8 @@ impl<'a> IntPolicy<'a> {
         Ok(argmax_i32(logits))
     }
 
-    /// The int8 observation of the raw one (`raw.len()` must be `n_inputs()`).
-    pub fn quantize(&self, raw: &[f64], x_q: &mut [i8]) -> Result<(), FallbackReason> {
+    /// The int16 observation of the raw one (`raw.len()` must be `n_inputs()`).
+    pub fn quantize(&self, raw: &[f64], x_q: &mut [i16]) -> Result<(), FallbackReason> {
         if raw.len() != self.n_inputs || x_q.len() < raw.len() {
             return Err(FallbackReason::InputCount { given: raw.len() });
         }
@@ -547,7 +554,7 @@ pub struct LayerArrays<'a> {
 pub struct IntController<'p, 'a> {
     policy: &'p IntPolicy<'a>,
     scratch: IntScratch,
-    x_q: [i8; MAX_INPUTS],
+    x_q: [i16; MAX_INPUTS],
     decisions: u64,
     fallbacks: u64,
 }
@@ -590,8 +597,8 @@ impl<'p, 'a> IntController<'p, 'a> {
         self.finish(result)
     }
 
-    /// The decision for an int8 observation (no float at all).
-    pub fn decide_quantized(&mut self, x_q: &[i8]) -> Decision {
+    /// The decision for an int16 observation (no float at all).
+    pub fn decide_quantized(&mut self, x_q: &[i16]) -> Decision {
         let result = self.policy.decide_quantized(x_q, &mut self.scratch);
         self.finish(result)
     }

@@ -14,7 +14,7 @@
 //!   normalised Q31 multiplier), computed in f64.
 
 use crate::crc32::crc32;
-use crate::int_policy::{INT8_REQUANT, INT_FORMAT_VERSION, MAX_BIAS_MAGNITUDE, SHIFT_RANGE};
+use crate::int_policy::{INT8_REQUANT, INT_FORMAT_VERSION, MAX_BIAS_MAGNITUDE, MAX_INPUT_Q, SHIFT_RANGE};
 use crate::weights::{Activation, Policy, BYTE_ORDER_MARK, MAGIC};
 use std::string::String;
 use std::vec::Vec;
@@ -136,6 +136,28 @@ fn max_abs(values: impl Iterator<Item = f64>) -> f64 {
     values.fold(0.0, |m, v| m.max(v.abs()))
 }
 
+/// Quantile of the magnitudes that sets an activation range (the rarer larger values saturate).
+pub const CLIP_QUANTILE: f64 = 0.9999;
+
+/// Quantile of the input magnitudes that sets each input's int8 range.
+pub const INPUT_QUANTILE: f64 = 1.0;
+
+/// The [`CLIP_QUANTILE`] of `|values|` (0 for none).
+fn range_of(values: impl Iterator<Item = f64>) -> f64 {
+    range_of_q(values, CLIP_QUANTILE)
+}
+
+/// The quantile `q` of `|values|` (0 for none).
+fn range_of_q(values: impl Iterator<Item = f64>, q: f64) -> f64 {
+    let mut v: Vec<f64> = values.map(f64::abs).collect();
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    let k = ((v.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
+    v[k.min(v.len() - 1)]
+}
+
 /// The integer version of the loaded v1 `policy`, calibrated on the raw observations
 /// `calibration` (rows of `n_inputs` values; rows with a non-finite or out-of-range value are
 /// skipped). An error names what is missing.
@@ -154,9 +176,9 @@ pub fn quantize_policy(policy: &Policy, calibration: &[Vec<f64>]) -> Result<IntP
     }
     let input_scale: Vec<f64> = (0..n)
         .map(|i| {
-            let m = max_abs(rows.iter().map(|r| r[i]));
+            let m = range_of_q(rows.iter().map(|r| r[i]), INPUT_QUANTILE);
             if m > 0.0 {
-                f64::from((m / 127.0) as f32)
+                f64::from((m / f64::from(MAX_INPUT_Q)) as f32)
             } else {
                 1.0
             }
@@ -170,7 +192,12 @@ pub fn quantize_policy(policy: &Policy, calibration: &[Vec<f64>]) -> Result<IntP
     let n_layers = policy.n_layers();
     let mut acts: Vec<Vec<f64>> = rows
         .iter()
-        .map(|r| r.iter().zip(&input_scale).map(|(&x, &s)| (x / s).round().clamp(-127.0, 127.0)).collect())
+        .map(|r| {
+            r.iter()
+                .zip(&input_scale)
+                .map(|(&x, &s)| (x / s).round().clamp(-f64::from(MAX_INPUT_Q), f64::from(MAX_INPUT_Q)))
+                .collect()
+        })
         .collect();
     let mut s_x = 1.0f64;
     let mut layers = Vec::new();
@@ -203,8 +230,15 @@ pub fn quantize_policy(policy: &Policy, calibration: &[Vec<f64>]) -> Result<IntP
                     .collect()
             })
             .collect();
-        let y_max = max_abs(outs.iter().flatten().copied());
-        let s_y = if y_max > 0.0 { y_max / if last { f64::from(1u32 << 20) } else { 127.0 } } else { 1.0 };
+        let y_max = range_of(outs.iter().flatten().copied());
+        let steps = if last {
+            f64::from(1u32 << 20)
+        } else if relu {
+            255.0
+        } else {
+            127.0
+        };
+        let s_y = if y_max > 0.0 { y_max / steps } else { 1.0 };
         let s_y = f64::from(s_y as f32);
         let mut spec = IntLayerSpec {
             n_in: len_u16(n_in),
@@ -228,7 +262,8 @@ pub fn quantize_policy(policy: &Policy, calibration: &[Vec<f64>]) -> Result<IntP
             spec.shift.push(sh);
         }
         // The next layer sees this layer's int8 outputs.
-        acts = outs.iter().map(|y| y.iter().map(|v| (v / s_y).round().clamp(-127.0, 127.0)).collect()).collect();
+        let (lo, hi) = if relu { (0.0, 255.0) } else { (-127.0, 127.0) };
+        acts = outs.iter().map(|y| y.iter().map(|v| (v / s_y).round().clamp(lo, hi)).collect()).collect();
         s_x = s_y;
         layers.push(spec);
     }
