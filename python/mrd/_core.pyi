@@ -19,8 +19,10 @@ __all__ = [
     "damper_force",
     "damper_summary",
     "default_config",
+    "emit_c",
     "encode_weights",
     "identified_parameter_names",
+    "int_policy_levels",
     "iso_psd_m3",
     "lqr_gain",
     "model_force",
@@ -34,6 +36,7 @@ __all__ = [
     "policy_runner",
     "preview_bound",
     "preview_weightings",
+    "quantize_weights",
     "reward_term_names",
     "ride_quality_limits",
     "rig_fitness",
@@ -211,6 +214,15 @@ def encode_weights(
 
 def policy_logits(weights: bytes, x: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
     """The runner's logits ``(N, n_levels)`` for scaled observations ``x`` ``(N, n_inputs)``."""
+
+def quantize_weights(weights: bytes, calibration: npt.NDArray[np.float64]) -> bytes:
+    """The integer-only weights file (format v2) of a v1 file, calibrated on raw observations."""
+
+def int_policy_levels(weights: bytes, obs_raw: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
+    """The levels the integer path of a v2 file commands for raw observations ``(N, n_inputs)``."""
+
+def emit_c(weights: bytes, source_name: str) -> tuple[str, str]:
+    """``(mrd_policy.h, mrd_policy.c)``: the C99 of a v2 weights file."""
 
 def policy_runner(argv: list[str]) -> tuple[int, str, str]:
     """Run ``policy-runner ARGV`` in process (the binary's own code): ``(exit_code, stdout, stderr)``."""

@@ -14,7 +14,10 @@
 2. :func:`onnx_to_weights` reads ``actor.onnx`` (initializers and graph, never the pickle), checks
    that it is the chain it understands and writes ``docs/weights-format.md`` v1: ``f32``
    (``weights.bin``), ``int8`` (``weights-int8.bin``; optionally with an int16 input layer) or
-   ``int16`` (``weights-int16.bin``).
+   ``int16`` (``weights-int16.bin``); ``int8q`` is the integer-only v2 file
+   (``weights-int8q.bin``), quantised by the runner (:func:`mrd._core.quantize_weights`) on the
+   closed-loop check states, from which ``c_dir`` gets the generated C99
+   (``mrd_policy.h``, ``mrd_policy.c``, :func:`mrd._core.emit_c`).
 3. :func:`export_all` does both and writes ``export_check.json`` with every figure; it is what
    ``mrd export`` (:mod:`mrd.export_cli`) and later ``mrd reproduce`` call.
 
@@ -63,8 +66,17 @@ MAX_INPUTS, MAX_LAYERS, MAX_WIDTH, MAX_LEVELS = 16, 8, 128, 16
 #: Weight types of a layer record.
 WEIGHT_TYPES = {"f32": 0, "int8": 1, "int16": 2}
 
-#: Output file of each precision.
-WEIGHTS_FILES = {"f32": "weights.bin", "int8": "weights-int8.bin", "int16": "weights-int16.bin"}
+#: Output file of each precision (``int8q``: the integer-only format v2).
+WEIGHTS_FILES = {
+    "f32": "weights.bin",
+    "int8": "weights-int8.bin",
+    "int16": "weights-int16.bin",
+    "int8q": "weights-int8q.bin",
+}
+#: Check-state sources the integer file is calibrated on (closed-loop states, not the uniform draws).
+CALIBRATION_SOURCES = ("closed_loop_policy", "closed_loop_random")
+#: Files of the generated C (``--c``).
+C_FILES = ("mrd_policy.h", "mrd_policy.c")
 ONNX_FILE = "actor.onnx"
 CHECK_FILE = "export_check.json"
 
@@ -986,6 +998,7 @@ def export_all(
     levels_a: Sequence[float] | None = None,
     seed: int = 0,
     control_period_s: float | None = None,
+    c_dir: str | Path | None = None,
 ) -> dict[str, Any]:
     """Export ``model_zip`` (or its directory) into ``out_dir``: ``actor.onnx``, one weights file
     per precision (``weights.bin``, ``weights-int8.bin``, ``weights-int16.bin``) converted from
@@ -997,6 +1010,8 @@ def export_all(
       and the size ratio to it.
 
     ``input_layer`` (``int8`` or ``int16``) is the type of the first layer of the int8 file.
+    ``int8q`` (implied by ``c_dir``) writes the integer-only v2 file and compares its integer
+    decisions with the f32 file's; ``c_dir`` receives ``mrd_policy.h`` and ``mrd_policy.c``.
     The control period (written into ``actor.onnx``'s metadata and every weights file) is the
     ``[sim] control_period_s`` of ``config.toml`` beside the model unless ``control_period_s``
     is given. Raises ``RuntimeError`` when the ONNX or the f32 check fails (the JSON is written first)."""
@@ -1007,6 +1022,8 @@ def export_all(
             raise ConfigError(f"precision: expected some of {', '.join(WEIGHTS_FILES)}, got {p!r}")
     if input_layer not in ("int8", "int16"):
         raise ConfigError(f"input_layer: expected int8 or int16, got {input_layer!r}")
+    if c_dir is not None and "int8q" not in precisions:
+        precisions = [*precisions, "int8q"]
     out = Path(out_dir)
     if control_period_s is not None:
         control_period_s = check_control_period(control_period_s, "control_period_s")
@@ -1027,6 +1044,9 @@ def export_all(
     if not exported.check["ort_vs_torch"]["passed"]:
         failures.append("ONNX (onnxruntime vs torch)")
     for precision in sorted(set(precisions), key=list(WEIGHTS_FILES).index):
+        if precision == "int8q":
+            result["weights"][precision] = _write_int8q(out, f32_file, f32_logits, exported, c_dir)
+            continue
         first = input_layer if precision == "int8" else None
         info = onnx_to_weights(
             onnx_file,
@@ -1066,6 +1086,44 @@ def export_all(
     if failures:
         raise RuntimeError(f"export check failed ({', '.join(failures)}); figures in {out / CHECK_FILE}")
     return result
+
+
+def _write_int8q(
+    out: Path, f32_file: bytes, f32_logits: F32, exported: _Exported, c_dir: str | Path | None
+) -> dict[str, Any]:
+    """Writes ``weights-int8q.bin`` (and the C into ``c_dir``): the f32 file quantised by the
+    runner on the closed-loop check states; returns its figures against the f32 file."""
+    states = np.asarray(exported.states, dtype=np.float64)
+    rows = [np.arange(*exported.sources[k]) for k in CALIBRATION_SOURCES if k in exported.sources]
+    calibration = np.ascontiguousarray(states[np.concatenate(rows)] if rows else states)
+    data = _core.quantize_weights(f32_file, calibration)
+    atomic_save(out / WEIGHTS_FILES["int8q"], _writer(data))
+    levels = _core.int_policy_levels(data, np.ascontiguousarray(states))
+    f32_levels = np.argmax(f32_logits, axis=1)
+    agree = levels == f32_levels
+    info: dict[str, Any] = {
+        "file": WEIGHTS_FILES["int8q"],
+        "bytes": len(data),
+        "crc32": f"{zlib.crc32(data[:-4]) & 0xFFFFFFFF:08x}",
+        "precision": "int8q",
+        "format_version": 2,
+        "layer_types": ["int8q"],
+        "calibration_states": int(calibration.shape[0]),
+        "vs_f32": {
+            "states": int(agree.size),
+            "argmax_agree": int(agree.sum()),
+            "argmax_agreement": float(agree.mean()),
+            "by_source": {name: float(np.mean(agree[a:b])) for name, (a, b) in exported.sources.items()},
+        },
+    }
+    if c_dir is not None:
+        header, source = _core.emit_c(data, WEIGHTS_FILES["int8q"])
+        cdir = Path(c_dir)
+        cdir.mkdir(parents=True, exist_ok=True)
+        for name, text in zip(C_FILES, (header, source), strict=True):
+            atomic_write_text(cdir / name, text)
+        info["c"] = [str(cdir / name) for name in C_FILES]
+    return info
 
 
 #: Alias: the one call that converts a trained model into every deployment file.

@@ -21,6 +21,14 @@ Convert a trained PPO policy (the model.zip of `mrd train`) into the deployment 
                      `policy-runner --simulate` runs the plant at)
   weights-int8.bin   the same with int8 weights per output channel (about 30 % of the size)
   weights-int16.bin  with --precision int16
+  weights-int8q.bin  with --precision int8q (or --c): the integer-only file (format v2): int8
+                     weights, int32 biases, per-channel fixed-point requantisation, int16
+                     observation; no float on the decision path. Quantised by policy-runner's
+                     own code, calibrated on the closed-loop check states
+  --c CDIR           also writes CDIR/mrd_policy.h and CDIR/mrd_policy.c: C99 of weights-int8q.bin
+                     (const tables, no malloc, no stdio; int mrd_policy_decide(const float obs[N],
+                     uint8_t *level) and the int16 variant mrd_policy_decide_q), bit-identical to
+                     `policy-runner` on that file
   export_check.json  the checks: onnxruntime vs torch on {states} states (closed-loop states of
                      the policy, states under random currents, uniform draws): max |logit
                      difference| <= 1e-5 and identical decisions (ties within 1e-6 counted);
@@ -80,19 +88,25 @@ def _level(text: str) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from mrd.export import CHECK_FILE, ONNX_FILE, WEIGHTS_FILES, _model_path, export_all
+    from mrd.export import C_FILES, CHECK_FILE, ONNX_FILE, WEIGHTS_FILES, _model_path, export_all
     from mrd.io import check_output_dir
 
     model = _model_path(args.model)
-    files = [ONNX_FILE, CHECK_FILE, *(WEIGHTS_FILES[p] for p in args.precision)]
+    precisions = list(args.precision)
+    if args.c is not None and "int8q" not in precisions:
+        precisions.append("int8q")
+    files = [ONNX_FILE, CHECK_FILE, *(WEIGHTS_FILES[p] for p in precisions)]
     check_output_dir(
         "--out", args.out, files, [("--model", model), ("the run config of --model", model.parent / "config.toml")]
     )
 
+    if args.c is not None:
+        check_output_dir("--c", args.c, list(C_FILES), [("--model", model)])
     result = export_all(
         args.model,
         args.out,
-        precisions=args.precision,
+        precisions=precisions,
+        c_dir=args.c,
         fallback_level=args.fallback_level,
         input_layer=args.input_layer,
         obs_limit=args.obs_limit,
@@ -122,6 +136,8 @@ def cmd_export(args: argparse.Namespace) -> int:
                 f" = {100 * w['size_ratio_vs_f32']:.1f} % of f32, decisions vs f32 {100 * v['argmax_agreement']:.3f} %"
             )
         print(line)
+        for path in w.get("c", []):
+            print(f"wrote {path}")
     print(f"wrote {args.out}/export_check.json")
     return 0
 
@@ -153,7 +169,14 @@ def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
         type=_precisions,
         default=["f32", "int8"],
         metavar="LIST",
-        help="weights files to write, comma-separated from f32,int8,int16 (default f32,int8)",
+        help="weights files to write, comma-separated from f32,int8,int16,int8q (default f32,int8; "
+        "int8q is the integer-only v2 file)",
+    )
+    ex.add_argument(
+        "--c",
+        default=None,
+        metavar="CDIR",
+        help="also write the C99 controller CDIR/mrd_policy.h, CDIR/mrd_policy.c (implies int8q)",
     )
     ex.add_argument(
         "--fallback-level",

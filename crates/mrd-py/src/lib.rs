@@ -54,5 +54,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(runner::policy_runner, m)?)?;
     m.add_function(wrap_pyfunction!(weights::encode_weights, m)?)?;
     m.add_function(wrap_pyfunction!(weights::policy_logits, m)?)?;
+    m.add_function(wrap_pyfunction!(weights::quantize_weights, m)?)?;
+    m.add_function(wrap_pyfunction!(weights::int_policy_levels, m)?)?;
+    m.add_function(wrap_pyfunction!(weights::emit_c, m)?)?;
     Ok(())
 }

@@ -3,10 +3,10 @@
 //! the forward pass of `policy_runner::Policy`. Python has no second writer.
 
 use crate::errors::value_error;
-use numpy::{PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use policy_runner::encode::{LayerSpec, LayerWeights, PolicySpec};
 use policy_runner::weights::{Activation, WeightType};
-use policy_runner::{Policy, Scratch};
+use policy_runner::{IntController, IntPolicy, Policy, Scratch};
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 
@@ -90,4 +90,60 @@ pub fn policy_logits<'py>(
     let arr = PyArray2::<f32>::zeros(py, [n, levels], false);
     arr.readwrite().as_slice_mut()?.copy_from_slice(&out);
     Ok(arr)
+}
+
+/// The integer-only weights file (format v2) of the v1 file `weights`, calibrated on the raw
+/// observations `calibration` `(N, n_inputs)` float64: the runner's quantiser
+/// (`policy_runner::quantize`), parsed back by its v2 reader.
+#[pyfunction]
+pub fn quantize_weights<'py>(
+    py: Python<'py>,
+    weights: &[u8],
+    calibration: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let policy = loaded(weights, "quantize_weights")?;
+    let (n, width) = (calibration.shape()[0], calibration.shape()[1]);
+    if width != policy.n_inputs() {
+        return Err(value_error(format!("calibration: {width} columns, the policy has {} inputs", policy.n_inputs())));
+    }
+    let flat: Vec<f64> = calibration.as_array().iter().copied().collect();
+    let rows: Vec<Vec<f64>> = flat.chunks_exact(width.max(1)).take(n).map(<[f64]>::to_vec).collect();
+    let bytes = py.detach(|| {
+        policy_runner::quantize::quantize_policy(&policy, &rows)
+            .map(|s| policy_runner::quantize::encode_int_weights(&s))
+    });
+    let bytes = bytes.map_err(|e| value_error(format!("quantize_weights: {e}")))?;
+    IntPolicy::parse(&bytes)
+        .map_err(|e| value_error(format!("quantize_weights: the v2 file would be refused: {e}")))?;
+    Ok(PyBytes::new(py, &bytes))
+}
+
+/// The levels `(N,)` int64 the integer path of the v2 file `weights` commands for the raw
+/// observations `obs_raw` `(N, n_inputs)` float64 (the fallback level for an invalid row).
+#[pyfunction]
+pub fn int_policy_levels<'py>(
+    py: Python<'py>,
+    weights: &[u8],
+    obs_raw: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyArray1<i64>>> {
+    let policy =
+        IntPolicy::parse(weights).map_err(|e| value_error(format!("int_policy_levels: weights file refused: {e}")))?;
+    let width = obs_raw.shape()[1];
+    if width != policy.n_inputs() {
+        return Err(value_error(format!("obs_raw: {width} columns, the policy has {} inputs", policy.n_inputs())));
+    }
+    let flat: Vec<f64> = obs_raw.as_array().iter().copied().collect();
+    let levels: Vec<i64> = py.detach(|| {
+        let mut c = IntController::new(&policy);
+        flat.chunks_exact(width.max(1)).map(|row| c.decide(row).level as i64).collect()
+    });
+    Ok(PyArray1::from_vec(py, levels))
+}
+
+/// `(mrd_policy.h, mrd_policy.c)`: the C99 of the v2 file `weights` (`source_name` goes in the
+/// comments).
+#[pyfunction]
+pub fn emit_c(weights: &[u8], source_name: &str) -> PyResult<(String, String)> {
+    let policy = IntPolicy::parse(weights).map_err(|e| value_error(format!("emit_c: weights file refused: {e}")))?;
+    Ok(policy_runner::emit_c::emit_c(&policy, source_name))
 }
