@@ -7,7 +7,9 @@ import itertools
 import json
 import shutil
 import struct
+import subprocess
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -510,3 +512,50 @@ def test_f32_error_bound_holds_and_is_not_vacuous() -> None:
     bound = f32_error_bound(layers, x)
     assert np.all(np.abs(fwd - exact) <= bound) and np.all(np.abs(rev - exact) <= bound)
     assert np.max(bound / np.maximum(1.0, np.abs(exact))) < 0.1
+
+
+#: The C harness the runner's tests compile with the generated C (float/int16 records on stdin).
+C_HARNESS = Path(__file__).resolve().parent.parent / "crates/policy-runner/tests/c/harness.c"
+
+
+def test_int8q_file_and_generated_c_through_mrd_export(run_dir, states, tmp_path, cli) -> None:
+    """`mrd export --c`: the integer-only v2 file and its C; the C, compiled on the host, gives
+    the runner's integer levels on every state, and the file's decisions follow f32's."""
+    out, cdir = tmp_path / "q", tmp_path / "c"
+    proc = cli("export", "--model", str(run_dir), "--out", str(out), "--precision", "f32", "--c", str(cdir), "--json")
+    result = json.loads(proc.stdout)
+    info = result["weights"]["int8q"]
+    data = (out / "weights-int8q.bin").read_bytes()
+    assert data[:8] == b"MRDPOLCY" and struct.unpack_from("<H", data, 8)[0] == 2
+    assert info["format_version"] == 2 and info["bytes"] == len(data)
+    assert sorted(p.name for p in cdir.iterdir()) == ["mrd_policy.c", "mrd_policy.h"]
+    header = (cdir / "mrd_policy.h").read_text()
+    assert "#define MRD_POLICY_N_INPUTS 4" in header and "MRD_POLICY_CONTROL_PERIOD_US 2000" in header
+    assert "0, 0.75, 1.5, 2.25, 3" in header
+    # A barely trained policy has near-ties the integer path may break the other way; the
+    # closed-loop states of the policy itself still agree almost always.
+    assert info["vs_f32"]["by_source"]["closed_loop_policy"] >= 0.97, info["vs_f32"]
+    levels = _core.int_policy_levels(data, np.ascontiguousarray(states, dtype=np.float64))
+    f32_levels = np.argmax(weights_logits((out / "weights.bin").read_bytes(), _scaled(states)), axis=1)
+    assert levels.shape == (len(states),) and np.mean(levels == f32_levels) >= 0.9
+
+    if shutil.which("cc") is None:
+        pytest.skip("no host C compiler `cc`: the generated C is not compiled")
+    exe = tmp_path / "harness"
+    subprocess.run(
+        ["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-I", str(cdir), str(cdir / "mrd_policy.c")]
+        + [str(C_HARNESS), "-o", str(exe)],
+        check=True,
+    )
+    records = b"".join(b"\x00" + row.astype("<f4").tobytes() for row in states)
+    bad = np.array([[np.nan, 0, 0, 0], [0, np.inf, 0, 0], [0, 0, 1e30, 0], [0, 0, 0, -1.0]], dtype=np.float32)
+    records += b"".join(b"\x00" + row.astype("<f4").tobytes() for row in bad)
+    c_out = np.frombuffer(subprocess.run([str(exe)], input=records, capture_output=True, check=True).stdout, np.uint8)
+    c_levels, c_status = c_out[0::2], c_out[1::2].astype(np.int8)
+    assert np.array_equal(c_levels[: len(states)], levels) and not c_status[: len(states)].any()
+    # NaN, inf, beyond the limit: the fallback level 0 with status 1 (non-finite) or 2 (range).
+    assert list(c_levels[len(states) :]) == [0, 0, 0, 0] and list(c_status[len(states) :]) == [1, 1, 2, 2]
+
+
+def _scaled(raw):
+    return (np.asarray(raw, np.float64) / np.asarray(_core.observation_scale()[:4])).astype(np.float32)
