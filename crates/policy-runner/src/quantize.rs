@@ -1,14 +1,17 @@
 //! The integer quantiser and the v2 encoder (feature `std`): a v1 [`Policy`] plus calibration
 //! observations → an integer-only file (`docs/weights-format.md`, version 2).
 //!
-//! * Inputs: per component, `s_in = max |raw / obs_scale|` over the calibration states / 127 (1
-//!   when all are zero); the int8 input is `round(raw · obs_quant_mult)` with
+//! * Inputs: per component the int16 step is `s_in = min(INPUT_HEADROOM · max |raw /
+//!   obs_scale|, obs_limit / obs_scale) / 32767` over the calibration states: four times the
+//!   range seen (a rougher road than the calibration's rarely saturates), never beyond the
+//!   valid sensor range. The int16 input is `round(raw · obs_quant_mult)` with
 //!   `obs_quant_mult = 1 / (obs_scale · s_in)` in f32. The per-input step is folded into the
 //!   first layer's weights, whose input scale is then 1.
 //! * Each layer: per output row `s_w = max |w| / 127` (1 for a zero row),
-//!   `q_w = round_half_even(w / s_w)`; the output scale `s_y` is `max |y| / 127` of the layer's
-//!   f64 outputs over the calibration states (after ReLU; 1 when all are zero) for a hidden
-//!   layer, and `max |logit| / 2^20` for the last (int32 logits keep 20 bits of resolution);
+//!   `q_w = round_half_even(w / s_w)`; the output scale `s_y` is the [`CLIP_QUANTILE`] of the
+//!   layer's |f64 outputs| over the calibration states (the rarer larger ones saturate; 1 when
+//!   all are zero) / 255 after a ReLU (unsigned 8 bits), / 127 for a hidden layer without, and
+//!   / 2^20 for the last (int32 logits keep 20 bits of resolution);
 //!   the bias is `round(b / (s_x · s_w))` clamped to `±2^30`, and the requantisation multiplier
 //!   `M = s_x · s_w / s_y` becomes `m / 2^shift` with `m` in `[2^30, 2^31)` (TFLite's
 //!   normalised Q31 multiplier), computed in f64.
@@ -139,22 +142,17 @@ fn max_abs(values: impl Iterator<Item = f64>) -> f64 {
 /// Quantile of the magnitudes that sets an activation range (the rarer larger values saturate).
 pub const CLIP_QUANTILE: f64 = 0.9999;
 
-/// Quantile of the input magnitudes that sets each input's int8 range.
-pub const INPUT_QUANTILE: f64 = 1.0;
+/// The int16 input range as a multiple of the largest calibration input (at most `obs_limit`).
+pub const INPUT_HEADROOM: f64 = 4.0;
 
 /// The [`CLIP_QUANTILE`] of `|values|` (0 for none).
 fn range_of(values: impl Iterator<Item = f64>) -> f64 {
-    range_of_q(values, CLIP_QUANTILE)
-}
-
-/// The quantile `q` of `|values|` (0 for none).
-fn range_of_q(values: impl Iterator<Item = f64>, q: f64) -> f64 {
     let mut v: Vec<f64> = values.map(f64::abs).collect();
     if v.is_empty() {
         return 0.0;
     }
     v.sort_by(f64::total_cmp);
-    let k = ((v.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
+    let k = ((v.len() - 1) as f64 * CLIP_QUANTILE.clamp(0.0, 1.0)).round() as usize;
     v[k.min(v.len() - 1)]
 }
 
@@ -174,14 +172,15 @@ pub fn quantize_policy(policy: &Policy, calibration: &[Vec<f64>]) -> Result<IntP
     if rows.is_empty() {
         return Err(format!("calibration: no observation of {n} valid values (got {} rows)", calibration.len()));
     }
+    // The int16 input spans INPUT_HEADROOM × the calibration range (capped at the valid sensor
+    // range |raw| <= obs_limit), so a reading beyond the calibration states rarely saturates
+    // and the step stays fine (16 bits).
     let input_scale: Vec<f64> = (0..n)
         .map(|i| {
-            let m = range_of_q(rows.iter().map(|r| r[i]), INPUT_QUANTILE);
-            if m > 0.0 {
-                f64::from((m / f64::from(MAX_INPUT_Q)) as f32)
-            } else {
-                1.0
-            }
+            let limit = policy.obs_limit()[i] / policy.obs_scale()[i];
+            let seen = max_abs(rows.iter().map(|r| r[i]));
+            let range = if seen > 0.0 { (INPUT_HEADROOM * seen).min(limit) } else { limit };
+            f64::from((range / f64::from(MAX_INPUT_Q)) as f32)
         })
         .collect();
     let obs_quant_mult: Vec<f32> =
