@@ -542,9 +542,9 @@ def test_int8q_file_and_generated_c_through_mrd_export(run_dir, states, tmp_path
     if shutil.which("cc") is None:
         pytest.skip("no host C compiler `cc`: the generated C is not compiled")
     exe = tmp_path / "harness"
+    cc_flags = ["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-O2"]
     subprocess.run(
-        ["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-I", str(cdir), str(cdir / "mrd_policy.c")]
-        + [str(C_HARNESS), "-o", str(exe)],
+        [*cc_flags, "-I", str(cdir), str(cdir / "mrd_policy.c"), str(C_HARNESS), "-o", str(exe)],
         check=True,
     )
     records = b"".join(b"\x00" + row.astype("<f4").tobytes() for row in states)

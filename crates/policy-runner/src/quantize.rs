@@ -105,7 +105,7 @@ pub fn encode_int_weights(spec: &IntPolicySpec) -> Vec<u8> {
 /// `M` as `(m, shift)` with `M ≈ m / 2^shift`, `m` in `[2^30, 2^31)` when `M` allows it;
 /// `(0, 1)` for `M <= 0`. `shift` stays in [`SHIFT_RANGE`].
 pub fn quantize_multiplier(real: f64) -> (i32, u8) {
-    if !(real > 0.0) || !real.is_finite() {
+    if real.is_nan() || real <= 0.0 || !real.is_finite() {
         return (0, 1);
     }
     let (lo, hi) = (f64::from(1u32 << 30), f64::from(1u32 << 31));

@@ -16,7 +16,7 @@ pub enum Model<'b> {
     /// Format v1.
     V1(Box<Policy>),
     /// Format v2 (borrows the file's bytes).
-    V2(IntPolicy<'b>),
+    V2(Box<IntPolicy<'b>>),
 }
 
 impl<'b> Model<'b> {
@@ -25,7 +25,7 @@ impl<'b> Model<'b> {
         let refused =
             |e: crate::WeightsError| CliError::BadWeights(format!("{}: weights file refused: {e}", path.display()));
         if file_version(bytes) == Some(crate::int_policy::INT_FORMAT_VERSION) {
-            return IntPolicy::parse(bytes).map(Model::V2).map_err(refused);
+            return IntPolicy::parse(bytes).map(|p| Model::V2(Box::new(p))).map_err(refused);
         }
         let mut policy = Box::new(Policy::new());
         policy.load(bytes).map_err(refused)?;
