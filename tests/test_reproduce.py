@@ -4,6 +4,7 @@ wheel in an empty directory (no source checkout, no policy-runner binary on PATH
 from __future__ import annotations
 
 import json
+import tomllib
 import os
 import subprocess
 
@@ -44,6 +45,13 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
     assert set(on_disk["training"]) == {"agent_a", "agent_a2", "agent_b"}
     ident = on_disk["identification"]
     assert ident["equals_default_damper"] is True
+    # The pipeline is connected: the identified damper is written and every agent trains on it.
+    written = tomllib.loads((tmp_path / ident["file"]).read_text())["damper"]
+    assert all(written[k] == v for k, v in ident["params"].items())
+    for name in ("agent_a", "agent_a2", "agent_b"):
+        assert on_disk["training"][name]["damper_is_identified"] is True
+        run_damper = tomllib.loads((tmp_path / name / "config.toml").read_text())["damper"]
+        assert all(run_damper[k] == v for k, v in ident["params"].items())
     assert ident["relative_fitness"] <= 0.04
     assert set(on_disk["skyhook_tuning"]["best_gain_nspm"]) == {"skyhook", "skyhook-ideal"}
     assert "skyhook_tuning.png" in (tmp_path / "report.md").read_text()
@@ -77,3 +85,11 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
     assert on_disk["deployment"]["export"]["weights"]
     # Agent B is exported and its own evaluation log replayed: every f32 decision agrees.
     assert on_disk["deployment"]["replay_f32"]["agreement_fraction"] == 1.0
+    # The integer-only file and its C are part of the deployment, and the runner replays it.
+    dep = on_disk["deployment"]
+    assert dep["export"]["weights"]["int8q"]["format_version"] == 2
+    assert dep["replay_int8q"]["rows"] == dep["replay_f32"]["rows"]
+    assert 0.0 < dep["replay_int8q"]["agreement_fraction"] <= 1.0
+    for name in ("mrd_policy.h", "mrd_policy.c"):
+        assert (tmp_path / "export_agent_b" / "c" / name).stat().st_size > 0
+    assert "Damper used" in report and "integer-only" in report

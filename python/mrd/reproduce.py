@@ -2,7 +2,7 @@
 
 identification (MRFO on the shipped rig data) -> Skyhook tuning -> baseline comparison ->
 PPO Agent A (nominal plant) and Agent B (±20 % randomisation) -> evaluation (Tables 4-5,
-Figures 7-11, robustness) -> export of Agent B (ONNX, f32 and int8 weights) -> replay of its
+Figures 7-11, robustness) -> export of Agent B (ONNX, f32, int8 and integer-only weights, C99) -> replay of its
 evaluation log through ``policy-runner`` -> ``report.md`` and ``results.json``.
 
 The budget sets the training length and the evaluation size (:data:`BUDGETS`)."""
@@ -79,10 +79,14 @@ def markdown_table(table: dict[str, dict[str, dict[str, float]]]) -> str:
     return "\n".join(lines)
 
 
+#: The identified damper, written by the identification stage and used by every later one.
+DAMPER_FILE = "damper.toml"
+
+
 def _identification(out: Path, cfg: Config, progress: bool) -> dict[str, Any]:
     """Identify the damper from the shipped rig data (the documented default run), check it
     against the project's default damper, and draw Figure 3."""
-    from mrd.identify import PARAMETER_NAMES, identify, read_rig_csv
+    from mrd.identify import PARAMETER_NAMES, identify, read_rig_csv, write_damper_toml
     from mrd.plotting import plot_identification
     from mrd.rigdata import SHIPPED_FILE, shipped_rig_csv
 
@@ -94,7 +98,9 @@ def _identification(out: Path, cfg: Config, progress: bool) -> dict[str, Any]:
     fitted["damper"].update(result.params)
     plot_identification(tests, fitted, out / "identification.png")
     same = all(cfg["damper"][k] == result.params[k] for k in PARAMETER_NAMES)
-    return {**result.to_json(), "data": SHIPPED_FILE, "equals_default_damper": same}
+    # The fit as a file: what `mrd train --config damper.toml` (or any --config) reads.
+    write_damper_toml(out / DAMPER_FILE, result, cfg, f"mrd/data/{SHIPPED_FILE}")
+    return {**result.to_json(), "data": SHIPPED_FILE, "equals_default_damper": same, "file": DAMPER_FILE}
 
 
 @dataclass(frozen=True)
@@ -154,14 +160,20 @@ def _settings(run_config: str) -> list[str]:
 
 
 def _train_agent(
-    out: Path, agent: str, budget: Budget, seed: int, progress: bool, reward: dict[str, Any] | None = None
+    out: Path,
+    agent: str,
+    budget: Budget,
+    seed: int,
+    progress: bool,
+    damper: dict[str, float],
+    reward: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Train one agent into ``out`` (reusing a finished run of the same settings), with the
-    ``[reward]`` overrides ``reward``."""
+    """Train one agent into ``out`` (reusing a finished run of the same settings) on the
+    ``[damper]`` ``damper`` (the identified one), with the ``[reward]`` overrides ``reward``."""
     from mrd.train import run_toml, train, train_config_from_data
 
     tc, env_cfg = train_config_from_data(
-        {"reward": dict(reward or {})},
+        {"reward": dict(reward or {}), "damper": dict(damper)},
         f"agent {out.name}",
         agent=agent,
         timesteps=budget.timesteps,
@@ -173,6 +185,8 @@ def _train_agent(
         (out / "config.toml").read_text(encoding="utf-8")
     ) == _settings(run_toml(tc, env_cfg))
     setup = {
+        # The plant the agent is trained on is the identified damper (checked, not assumed).
+        "damper_is_identified": all(env_cfg["damper"][k] == v for k, v in damper.items()),
         "observation": env_cfg["env"]["observation"],
         "reward_form": env_cfg["reward"]["form"],
         "road_classes": env_cfg["env"]["road_classes"],
@@ -246,6 +260,10 @@ def reproduce(
     t_start = time.perf_counter()
     cfg = default_config()
     ident = _identification(out, cfg, progress)
+    # The identified damper is the plant of every later stage: the baselines and their tuning
+    # here, the agents' training (their config.toml), and through it the evaluation, the
+    # robustness study and the export.
+    cfg["damper"].update(ident["params"])
     # Tune on other road realisations than the comparison's (seeds offset by 100).
     tuning = tune_skyhook("CD", seeds=(seed + 100, seed + 101), config=cfg, progress=progress)
     plot_skyhook_tuning(tuning, out / "skyhook_tuning.png")
@@ -264,7 +282,8 @@ def reproduce(
         plot_histories(shown, out / f"histories_{road}.png", window_s=3.0)
 
     training = {
-        name: _train_agent(out / name, agent, b, seed, progress, reward) for name, (agent, reward) in AGENTS.items()
+        name: _train_agent(out / name, agent, b, seed, progress, cfg["damper"], reward)
+        for name, (agent, reward) in AGENTS.items()
     }
     for name in AGENTS:
         shutil.copyfile(out / name / "training_curve.png", out / f"fig7_training_{name}.png")
@@ -323,10 +342,14 @@ def reproduce(
         # A failure here is reported in results.json and report.md, not allowed to lose them.
         exp_dir = out / "export_agent_b"
         try:
-            deployment["export"] = export_all(out / "agent_b" / "model.zip", exp_dir)
+            # f32 and int8 (v1), and the integer-only v2 file with its generated C (issue 15).
+            deployment["export"] = export_all(out / "agent_b" / "model.zip", exp_dir, c_dir=exp_dir / "c")
             deployment["replay_f32"] = replay(exp_dir / "weights.bin", log, out / "agent_b_runner_actions.csv", runner)
             deployment["replay_int8"] = replay(
                 exp_dir / "weights-int8.bin", log, out / "agent_b_runner_actions_int8.csv", runner
+            )
+            deployment["replay_int8q"] = replay(
+                exp_dir / "weights-int8q.bin", log, out / "agent_b_runner_actions_int8q.csv", runner
             )
         except (RuntimeError, ConfigError, OSError) as e:
             deployment["error"] = str(e)
@@ -568,18 +591,26 @@ def _report(
     if "export" in dep:
         w = dep["export"]["weights"]
         dep_lines.append(
-            "Agent B exported to `export_agent_b/` (ONNX, f32 and int8 weights): "
+            "Agent B exported to `export_agent_b/` (ONNX, f32 and int8 weights, the integer-only v2 file "
+            "`weights-int8q.bin` and its C in `export_agent_b/c/`): "
             + ", ".join(f"{k} {v['bytes']} bytes" for k, v in w.items() if isinstance(v, dict) and "bytes" in v)
             + "."
         )
-        for k in ("replay_f32", "replay_int8"):
+        for k in ("replay_f32", "replay_int8", "replay_int8q"):
             if k in dep:
                 dep_lines.append(f"- `policy-runner` {k}: `{json.dumps(dep[k])}`")
+        q = w.get("int8q", {}).get("vs_f32")
+        if q:
+            ok = q["argmax_agreement"] >= 0.99
+            dep_lines.append(
+                f"- integer-only (v2) vs f32 argmax on the export's {q['states']} check states: "
+                f"{100 * q['argmax_agreement']:.2f} % (target 99 %{'' if ok else ', **missed**'})"
+            )
         if "error" in dep:
             dep_lines.append(f"- **failed**: {dep['error']}")
     else:
         dep_lines.append(f"Not completed: {dep.get('skipped') or dep.get('error')}")
-    for k, label in (("replay_f32", "f32"), ("replay_int8", "int8")):
+    for k, label in (("replay_f32", "f32"), ("replay_int8", "int8"), ("replay_int8q", "integer-only")):
         r = dep.get(k, {})
         if "agreement_fraction" in r:
             need = 1.0 if label == "f32" else 0.99
@@ -615,6 +646,14 @@ def _report(
             f"({ident['max_force_kn'] * 1e3:.0f} N; paper: 0.241 kN, about 4 %). The identified parameters "
             + ("are" if ident["equals_default_damper"] else "are **not**")
             + " the project's default damper.",
+            "",
+            f"**Damper used:** the identified one, written to `{ident.get('file', DAMPER_FILE)}`, is the plant "
+            "of every later stage: the baselines and their tuning, the training of "
+            + ", ".join(
+                f"{name} ({'its' if t.get('damper_is_identified') else '**not** its'} config.toml holds it)"
+                for name, t in results["training"].items()
+            )
+            + ", and through the agents' config the evaluation, the robustness study and the export.",
             "",
             "![identified model vs rig data](identification.png)",
             "",
