@@ -15,6 +15,7 @@ __all__ = [
     "RoadGenerator",
     "__version__",
     "comfort_reaction",
+    "config_docs",
     "controllers",
     "damper_force",
     "damper_summary",
@@ -59,6 +60,9 @@ class DivergedError(RuntimeError):
 
 def default_config() -> dict[str, dict[str, Any]]:
     """Every default parameter, by section."""
+
+def config_docs() -> dict[str, dict[str, str]]:
+    """The documentation (with unit) of every key, by section: the same schema as the defaults."""
 
 def validate_config(config: dict[str, dict[str, Any]]) -> None:
     """Check every section of ``config``; raises ``ValueError`` naming the field."""

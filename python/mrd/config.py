@@ -22,73 +22,10 @@ ConfigError = InputError
 
 Config = dict[str, dict[str, Any]]
 
-FIELD_DOCS: dict[str, dict[str, str]] = {
-    "car": {
-        "sprung_mass_kg": "body mass of the quarter car, kg",
-        "unsprung_mass_kg": "wheel mass, kg",
-        "suspension_stiffness_npm": "suspension spring k_s, N/m",
-        "tire_stiffness_npm": "tire stiffness k_t, N/m",
-        "passive_damping_nspm": "damping c_s of the passive baseline, N s/m",
-    },
-    "damper": {
-        "alpha_a_npm": "alpha at 0 A, N/m",
-        "alpha_b_npm_per_a": "slope of alpha with current, N/(m A)",
-        "c0_a_nspm": "c0 at 0 A, N s/m",
-        "c0_b_nspm_per_a": "slope of c0, N s/(m A)",
-        "c1_a_nspm": "c1 at 0 A, N s/m",
-        "c1_b_nspm_per_a": "slope of c1, N s/(m A)",
-        "beta_per_m2": "Bouc-Wen beta, 1/m^2",
-        "gamma_per_m2": "Bouc-Wen gamma (>= beta), 1/m^2",
-        "a_hysteresis": "Bouc-Wen A, dimensionless",
-        "max_current_a": "largest coil current, A",
-        "current_lag_s": "first-order current lag time constant, s (0 = none)",
-    },
-    "road": {
-        "class": "ISO 8608 class, one letter A-H",
-        "speed_mps": "vehicle speed, m/s (0 < v <= 40)",
-    },
-    "sim": {
-        "control_period_s": "control and road sample period, s",
-        "substeps": "integration substeps per control period",
-        "integrator": '"split" (implicit damper, default) or "rk4" (reference, tiny steps only)',
-        "warmup_s": "simulated time before metrics are recorded, s",
-    },
-    "control": {
-        "skyhook_nspm": "Skyhook gain c_sky, N s/m",
-        "groundhook_nspm": "groundhook gain c_gnd, N s/m",
-        "hybrid_sky_weight": "Skyhook share of the hybrid law, 0..1",
-        "constant_current_a": "current of the 'constant' controller, A",
-        "passive_part_nspm": "passive part c_p of skyhook-passive (c = c_p + c_sky zs'/(zs'-zu')), N s/m",
-        "add_crossover_radps": "crossover frequency alpha of sh-add (Skyhook if zs''^2 <= alpha^2 zs'^2), rad/s",
-        "lqr_body_acc_weight": "lqr-clipped cost weight on (body acc / 1.400 m/s^2)^2",
-        "lqr_deflection_weight": "lqr-clipped cost weight on (deflection / 10.87 mm)^2",
-        "lqr_tire_load_weight": "lqr-clipped cost weight on (dynamic tire load / 783.6 N)^2",
-        "lqr_force_weight": "lqr-clipped cost weight on (damper force / 381 N)^2",
-        "preview_horizon_s": "look-ahead of the preview-optimal bound, s",
-        "preview_replan_s": "time between re-optimisations of the preview bound, s",
-        "preview_sweeps": "coordinate-descent passes per re-optimisation of the preview bound",
-    },
-    "env": {
-        "episode_duration_s": "length of an RL episode, s",
-        "warmup_s": "simulated at 0 A before an episode's first observation, s",
-        "road_classes": 'ISO 8608 classes drawn from per episode, e.g. "C" or "BCD"',
-        "randomization": "half-width r of the uniform draw of m_s, m_u, k_s, k_t (0.2 = +-20 %)",
-        "current_levels_a": "action table: the current of each discrete action, A",
-        "observation": 'what the agent observes: "paper" (z_s acc, z_s vel, z_u vel, deflection), '
-        '"paper+current" (and the previous commanded current) '
-        'or "paper+current+wheel_acc" (and the wheel acceleration)',
-    },
-    "reward": {
-        "constant": "C in r = C - (K1 |a|/a_bar + K2 |x|/x_bar + K3 |F|/F_bar)",
-        "body_acc_weight": "K1",
-        "deflection_weight": "K2",
-        "tire_load_weight": "K3",
-        "body_acc_scale_mps2": "a_bar, m/s^2 (passive RMS on the training road)",
-        "deflection_scale_m": "x_bar, m (chosen by mrd sweep, docs/results.md)",
-        "tire_load_scale_n": "F_bar, N (chosen by mrd sweep, docs/results.md)",
-        "form": 'penalty of each normalised term: "absolute" |y| (the paper) or "squared" y^2 (mean squares, as RMS)',
-    },
-}
+#: The documentation (with unit) of every key, by section. It is declared in Rust next to the
+#: key's default and parser (``crates/mrd-py/src/config.rs``), so adding a key touches the core
+#: struct that holds it and that one file.
+FIELD_DOCS: dict[str, dict[str, str]] = _core.config_docs()
 
 
 # A configuration file or override that cannot be used is an InputError (alias ConfigError);

@@ -305,94 +305,165 @@ pub fn validate_config(config: &Bound<'_, PyDict>) -> PyResult<()> {
     parse_env(config).map(|_| ())
 }
 
-/// The defaults of every section, from the core's `Default` impls: the only copy.
-#[pyfunction]
-pub fn default_config(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
-    let out = PyDict::new(py);
+/// The config schema, one line per key: its section, name, default (from the core's `Default`
+/// impls, the only copy) and documentation with its unit. `default_config` and `config_docs`
+/// are two views of it, so a key's default and doc cannot drift apart.
+struct Schema<'py> {
+    defaults: Bound<'py, PyDict>,
+    docs: Bound<'py, PyDict>,
+}
+
+/// One section being declared.
+struct Section<'s, 'py> {
+    schema: &'s Schema<'py>,
+    name: &'static str,
+    values: Bound<'py, PyDict>,
+    docs: Bound<'py, PyDict>,
+}
+
+impl<'py> Schema<'py> {
+    fn section(&self, name: &'static str) -> Section<'_, 'py> {
+        let py = self.defaults.py();
+        Section { schema: self, name, values: PyDict::new(py), docs: PyDict::new(py) }
+    }
+}
+
+impl<'py> Section<'_, 'py> {
+    /// Declares `key` with its default `value` and its documentation `doc` (unit included).
+    fn put<V: IntoPyObject<'py>>(&self, key: &str, value: V, doc: &str) -> PyResult<()> {
+        self.values.set_item(key, value)?;
+        self.docs.set_item(key, doc)
+    }
+
+    fn finish(self) -> PyResult<()> {
+        self.schema.defaults.set_item(self.name, &self.values)?;
+        self.schema.docs.set_item(self.name, &self.docs)
+    }
+}
+
+/// Every section's keys, defaults and docs.
+fn schema(py: Python<'_>) -> PyResult<Schema<'_>> {
+    let schema = Schema { defaults: PyDict::new(py), docs: PyDict::new(py) };
     let car = QuarterCarParams::default();
-    let s = PyDict::new(py);
-    s.set_item("sprung_mass_kg", car.sprung_mass_kg)?;
-    s.set_item("unsprung_mass_kg", car.unsprung_mass_kg)?;
-    s.set_item("suspension_stiffness_npm", car.suspension_stiffness_npm)?;
-    s.set_item("tire_stiffness_npm", car.tire_stiffness_npm)?;
-    s.set_item("passive_damping_nspm", DEFAULT_PASSIVE_DAMPING_NSPM)?;
-    out.set_item("car", s)?;
+    let s = schema.section("car");
+    s.put("sprung_mass_kg", car.sprung_mass_kg, "body mass of the quarter car, kg")?;
+    s.put("unsprung_mass_kg", car.unsprung_mass_kg, "wheel mass, kg")?;
+    s.put("suspension_stiffness_npm", car.suspension_stiffness_npm, "suspension spring k_s, N/m")?;
+    s.put("tire_stiffness_npm", car.tire_stiffness_npm, "tire stiffness k_t, N/m")?;
+    s.put("passive_damping_nspm", DEFAULT_PASSIVE_DAMPING_NSPM, "damping c_s of the passive baseline, N s/m")?;
+    s.finish()?;
 
     let d = MrDamperParams::default();
-    let s = PyDict::new(py);
-    for (k, v) in [
-        ("alpha_a_npm", d.alpha_a_npm),
-        ("alpha_b_npm_per_a", d.alpha_b_npm_per_a),
-        ("c0_a_nspm", d.c0_a_nspm),
-        ("c0_b_nspm_per_a", d.c0_b_nspm_per_a),
-        ("c1_a_nspm", d.c1_a_nspm),
-        ("c1_b_nspm_per_a", d.c1_b_nspm_per_a),
-        ("beta_per_m2", d.beta_per_m2),
-        ("gamma_per_m2", d.gamma_per_m2),
-        ("a_hysteresis", d.a_hysteresis),
-        ("max_current_a", d.max_current_a),
-        ("current_lag_s", d.current_lag_s),
+    let s = schema.section("damper");
+    for (k, v, doc) in [
+        ("alpha_a_npm", d.alpha_a_npm, "alpha at 0 A, N/m"),
+        ("alpha_b_npm_per_a", d.alpha_b_npm_per_a, "slope of alpha with current, N/(m A)"),
+        ("c0_a_nspm", d.c0_a_nspm, "c0 at 0 A, N s/m"),
+        ("c0_b_nspm_per_a", d.c0_b_nspm_per_a, "slope of c0, N s/(m A)"),
+        ("c1_a_nspm", d.c1_a_nspm, "c1 at 0 A, N s/m"),
+        ("c1_b_nspm_per_a", d.c1_b_nspm_per_a, "slope of c1, N s/(m A)"),
+        ("beta_per_m2", d.beta_per_m2, "Bouc-Wen beta, 1/m^2"),
+        ("gamma_per_m2", d.gamma_per_m2, "Bouc-Wen gamma (>= beta), 1/m^2"),
+        ("a_hysteresis", d.a_hysteresis, "Bouc-Wen A, dimensionless"),
+        ("max_current_a", d.max_current_a, "largest coil current, A"),
+        ("current_lag_s", d.current_lag_s, "first-order current lag time constant, s (0 = none)"),
     ] {
-        s.set_item(k, v)?;
+        s.put(k, v, doc)?;
     }
-    out.set_item("damper", s)?;
+    s.finish()?;
 
-    let s = PyDict::new(py);
-    s.set_item("class", DEFAULT_ROAD_CLASS.letter().to_string())?;
-    s.set_item("speed_mps", DEFAULT_SPEED_MPS)?;
-    out.set_item("road", s)?;
+    let s = schema.section("road");
+    s.put("class", DEFAULT_ROAD_CLASS.letter().to_string(), "ISO 8608 class, one letter A-H")?;
+    s.put("speed_mps", DEFAULT_SPEED_MPS, "vehicle speed, m/s (0 < v <= 40)")?;
+    s.finish()?;
 
     let i = IntegratorParams::default();
-    let s = PyDict::new(py);
-    s.set_item("control_period_s", i.control_period_s)?;
-    s.set_item("substeps", i.substeps)?;
-    s.set_item("integrator", i.scheme.name())?;
-    s.set_item("warmup_s", DEFAULT_WARMUP_S)?;
-    out.set_item("sim", s)?;
+    let s = schema.section("sim");
+    s.put("control_period_s", i.control_period_s, "control and road sample period, s")?;
+    s.put("substeps", i.substeps, "integration substeps per control period")?;
+    s.put(
+        "integrator",
+        i.scheme.name(),
+        "\"split\" (implicit damper, default) or \"rk4\" (reference, tiny steps only)",
+    )?;
+    s.put("warmup_s", DEFAULT_WARMUP_S, "simulated time before metrics are recorded, s")?;
+    s.finish()?;
 
     let g = HookGains::default();
-    let s = PyDict::new(py);
-    s.set_item("skyhook_nspm", g.skyhook_nspm)?;
-    s.set_item("groundhook_nspm", g.groundhook_nspm)?;
-    s.set_item("hybrid_sky_weight", g.hybrid_sky_weight)?;
-    s.set_item("constant_current_a", 1.0)?;
+    let s = schema.section("control");
+    s.put("skyhook_nspm", g.skyhook_nspm, "Skyhook gain c_sky, N s/m")?;
+    s.put("groundhook_nspm", g.groundhook_nspm, "groundhook gain c_gnd, N s/m")?;
+    s.put("hybrid_sky_weight", g.hybrid_sky_weight, "Skyhook share of the hybrid law, 0..1")?;
+    s.put("constant_current_a", 1.0, "current of the 'constant' controller, A")?;
     let b = BaselineGains::default();
-    s.set_item("passive_part_nspm", b.passive_part_nspm)?;
-    s.set_item("add_crossover_radps", b.add_crossover_radps)?;
-    s.set_item("lqr_body_acc_weight", b.lqr.body_acc)?;
-    s.set_item("lqr_deflection_weight", b.lqr.deflection)?;
-    s.set_item("lqr_tire_load_weight", b.lqr.tire_load)?;
-    s.set_item("lqr_force_weight", b.lqr.force)?;
+    s.put(
+        "passive_part_nspm",
+        b.passive_part_nspm,
+        "passive part c_p of skyhook-passive (c = c_p + c_sky zs'/(zs'-zu')), N s/m",
+    )?;
+    s.put(
+        "add_crossover_radps",
+        b.add_crossover_radps,
+        "crossover frequency alpha of sh-add (Skyhook if zs''^2 <= alpha^2 zs'^2), rad/s",
+    )?;
+    s.put("lqr_body_acc_weight", b.lqr.body_acc, "lqr-clipped cost weight on (body acc / 1.400 m/s^2)^2")?;
+    s.put("lqr_deflection_weight", b.lqr.deflection, "lqr-clipped cost weight on (deflection / 10.87 mm)^2")?;
+    s.put("lqr_tire_load_weight", b.lqr.tire_load, "lqr-clipped cost weight on (dynamic tire load / 783.6 N)^2")?;
+    s.put("lqr_force_weight", b.lqr.force, "lqr-clipped cost weight on (damper force / 381 N)^2")?;
     let p = PreviewParams::default();
-    s.set_item("preview_horizon_s", p.horizon_s)?;
-    s.set_item("preview_replan_s", p.replan_s)?;
-    s.set_item("preview_sweeps", p.sweeps)?;
-    out.set_item("control", s)?;
+    s.put("preview_horizon_s", p.horizon_s, "look-ahead of the preview-optimal bound, s")?;
+    s.put("preview_replan_s", p.replan_s, "time between re-optimisations of the preview bound, s")?;
+    s.put("preview_sweeps", p.sweeps, "coordinate-descent passes per re-optimisation of the preview bound")?;
+    s.finish()?;
 
     let env = EnvParams::default_for(MrDamperParams::default()).map_err(|e| param_error("env", e))?;
-    let s = PyDict::new(py);
-    s.set_item("episode_duration_s", env.episode_steps as f64 * env.integrator.control_period_s)?;
-    s.set_item("warmup_s", env.warmup_steps as f64 * env.integrator.control_period_s)?;
+    let s = schema.section("env");
+    s.put(
+        "episode_duration_s",
+        env.episode_steps as f64 * env.integrator.control_period_s,
+        "length of an RL episode, s",
+    )?;
+    s.put(
+        "warmup_s",
+        env.warmup_steps as f64 * env.integrator.control_period_s,
+        "simulated at 0 A before an episode's first observation, s",
+    )?;
     let classes: String =
         mrd_core::road::RoadClass::ALL.iter().filter(|c| env.road_classes.contains(**c)).map(|c| c.letter()).collect();
-    s.set_item("road_classes", classes)?;
-    s.set_item("randomization", env.randomization)?;
-    s.set_item("current_levels_a", env.levels.levels().to_vec())?;
-    s.set_item("observation", env.observation.name())?;
-    out.set_item("env", s)?;
+    s.put("road_classes", classes, "ISO 8608 classes drawn from per episode, e.g. \"C\" or \"BCD\"")?;
+    s.put("randomization", env.randomization, "half-width r of the uniform draw of m_s, m_u, k_s, k_t (0.2 = +-20 %)")?;
+    s.put("current_levels_a", env.levels.levels().to_vec(), "action table: the current of each discrete action, A")?;
+    s.put("observation", env.observation.name(), "what the agent observes: \"paper\" (z_s acc, z_s vel, z_u vel, deflection), \"paper+current\" (and the previous commanded current) or \"paper+current+wheel_acc\" (and the wheel acceleration)")?;
+    s.finish()?;
 
     let r = env.reward;
-    let s = PyDict::new(py);
-    s.set_item("constant", r.constant)?;
-    s.set_item("body_acc_weight", r.body_acc_weight)?;
-    s.set_item("deflection_weight", r.deflection_weight)?;
-    s.set_item("tire_load_weight", r.tire_load_weight)?;
-    s.set_item("body_acc_scale_mps2", r.body_acc_scale_mps2)?;
-    s.set_item("deflection_scale_m", r.deflection_scale_m)?;
-    s.set_item("tire_load_scale_n", r.tire_load_scale_n)?;
-    s.set_item("form", r.form.name())?;
-    out.set_item("reward", s)?;
-    Ok(out)
+    let s = schema.section("reward");
+    s.put("constant", r.constant, "C in r = C - (K1 |a|/a_bar + K2 |x|/x_bar + K3 |F|/F_bar)")?;
+    s.put("body_acc_weight", r.body_acc_weight, "K1")?;
+    s.put("deflection_weight", r.deflection_weight, "K2")?;
+    s.put("tire_load_weight", r.tire_load_weight, "K3")?;
+    s.put("body_acc_scale_mps2", r.body_acc_scale_mps2, "a_bar, m/s^2 (passive RMS on the training road)")?;
+    s.put("deflection_scale_m", r.deflection_scale_m, "x_bar, m (chosen by mrd sweep, docs/results.md)")?;
+    s.put("tire_load_scale_n", r.tire_load_scale_n, "F_bar, N (chosen by mrd sweep, docs/results.md)")?;
+    s.put(
+        "form",
+        r.form.name(),
+        "penalty of each normalised term: \"absolute\" |y| (the paper) or \"squared\" y^2 (mean squares, as RMS)",
+    )?;
+    s.finish()?;
+    Ok(schema)
+}
+
+/// The defaults of every section (`mrd.config.default_config`).
+#[pyfunction]
+pub fn default_config(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    Ok(schema(py)?.defaults)
+}
+
+/// `{section: {key: documentation with unit}}` of every key (`mrd config` prints it).
+#[pyfunction]
+pub fn config_docs(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    Ok(schema(py)?.docs)
 }
 
 /// Passive damping of MODEL.md §1, N·s/m.
