@@ -4,9 +4,9 @@ wheel in an empty directory (no source checkout, no policy-runner binary on PATH
 from __future__ import annotations
 
 import json
-import tomllib
 import os
 import subprocess
+import tomllib
 
 from conftest import ROOT, make_venv
 from mrd.reproduce import BASELINES, BUDGETS
