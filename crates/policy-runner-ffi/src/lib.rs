@@ -33,18 +33,9 @@ const ERROR_BYTES: usize = 256;
 /// Marks storage that holds a runner written by a successful [`mrd_runner_init`].
 const READY: u64 = 0x4D52_445F_5255_4E31; // "MRD_RUN1"
 
-/// Status codes of `mrd_runner.h` (the first five are those of `mrd_policy.h`).
+/// Status codes of `mrd_runner.h`: the five of `mrd_policy.h` and the ABI's own.
 pub mod status {
-    /// The network decided.
-    pub const OK: i32 = 0;
-    /// A float input was NaN or infinite: fallback level.
-    pub const NON_FINITE: i32 = 1;
-    /// A float input was beyond its limit: fallback level.
-    pub const OUT_OF_RANGE: i32 = 2;
-    /// An int16 input was the invalid marker -32768: fallback level.
-    pub const INVALID_INPUT: i32 = 3;
-    /// A null pointer.
-    pub const NULL_POINTER: i32 = -1;
+    pub use policy_runner::status::{INVALID_INPUT, NON_FINITE, NULL_POINTER, OK, OUT_OF_RANGE};
     /// `mrd_runner_init` refused the file.
     pub const BAD_WEIGHTS: i32 = -2;
     /// The storage holds no runner.

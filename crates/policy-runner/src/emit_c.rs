@@ -18,31 +18,7 @@ pub const HEADER_FILE: &str = "mrd_policy.h";
 /// Name of the generated source.
 pub const SOURCE_FILE: &str = "mrd_policy.c";
 
-/// Status codes of the C API (also [`status_code`] of a Rust decision).
-pub mod status {
-    /// The network decided.
-    pub const OK: i32 = 0;
-    /// A float input was NaN or infinite: fallback level.
-    pub const NON_FINITE: i32 = 1;
-    /// A float input was beyond its limit: fallback level.
-    pub const OUT_OF_RANGE: i32 = 2;
-    /// An int16 input was the invalid marker -32768: fallback level.
-    pub const INVALID_INPUT: i32 = 3;
-    /// A null pointer was passed (`level` is not written when it is the null one).
-    pub const NULL_POINTER: i32 = -1;
-}
-
-/// The C status of a Rust decision's fallback reason.
-pub fn status_code(fallback: Option<crate::FallbackReason>) -> i32 {
-    use crate::FallbackReason as F;
-    match fallback {
-        None => status::OK,
-        Some(F::NonFinite { .. }) => status::NON_FINITE,
-        Some(F::OutOfRange { .. }) => status::OUT_OF_RANGE,
-        Some(F::InvalidQuantized { .. }) => status::INVALID_INPUT,
-        Some(_) => status::NULL_POINTER,
-    }
-}
+pub use crate::status::{self, status_code};
 
 fn c_array(out: &mut String, decl: &str, values: impl Iterator<Item = String>) {
     let _ = write!(out, "{decl} = {{");

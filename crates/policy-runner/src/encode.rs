@@ -109,24 +109,53 @@ pub struct PolicySpec {
     pub layers: Vec<LayerSpec>,
 }
 
-fn len_u16(n: usize) -> u16 {
+pub(crate) fn len_u16(n: usize) -> u16 {
     u16::try_from(n).unwrap_or(u16::MAX)
+}
+
+/// The header and tables both versions share: magic, `version`, byte order, the counts,
+/// `fallback_level`, `control_period_s`, then `obs_scale`, `obs_limit` and `levels_a`.
+pub(crate) struct Header<'s> {
+    pub version: u16,
+    pub n_layers: usize,
+    pub fallback_level: u16,
+    pub control_period_s: f64,
+    pub obs_scale: &'s [f64],
+    pub obs_limit: &'s [f64],
+    pub levels_a: &'s [f64],
+}
+
+impl Header<'_> {
+    /// The header's bytes, as given (no validation).
+    pub(crate) fn bytes(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        out.extend_from_slice(&MAGIC);
+        out.extend_from_slice(&self.version.to_le_bytes());
+        out.extend_from_slice(&BYTE_ORDER_MARK.to_le_bytes());
+        for n in [self.obs_scale.len(), self.n_layers, self.levels_a.len()] {
+            out.extend_from_slice(&len_u16(n).to_le_bytes());
+        }
+        out.extend_from_slice(&self.fallback_level.to_le_bytes());
+        out.extend_from_slice(&self.control_period_s.to_le_bytes());
+        for v in self.obs_scale.iter().chain(self.obs_limit).chain(self.levels_a) {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        out
+    }
 }
 
 /// The weights file of `spec` (format v1, CRC included).
 pub fn encode_weights(spec: &PolicySpec) -> Vec<u8> {
-    let mut out = Vec::new();
-    out.extend_from_slice(&MAGIC);
-    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    out.extend_from_slice(&BYTE_ORDER_MARK.to_le_bytes());
-    for n in [spec.obs_scale.len(), spec.layers.len(), spec.levels_a.len()] {
-        out.extend_from_slice(&len_u16(n).to_le_bytes());
+    let mut out = Header {
+        version: FORMAT_VERSION,
+        n_layers: spec.layers.len(),
+        fallback_level: spec.fallback_level,
+        control_period_s: spec.control_period_s,
+        obs_scale: &spec.obs_scale,
+        obs_limit: &spec.obs_limit,
+        levels_a: &spec.levels_a,
     }
-    out.extend_from_slice(&spec.fallback_level.to_le_bytes());
-    out.extend_from_slice(&spec.control_period_s.to_le_bytes());
-    for v in spec.obs_scale.iter().chain(&spec.obs_limit).chain(&spec.levels_a) {
-        out.extend_from_slice(&v.to_le_bytes());
-    }
+    .bytes();
     for layer in &spec.layers {
         out.extend_from_slice(&layer.n_in.to_le_bytes());
         out.extend_from_slice(&layer.n_out.to_le_bytes());

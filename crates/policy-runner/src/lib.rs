@@ -59,6 +59,7 @@ pub mod inference;
 pub mod int_policy;
 pub mod log;
 pub mod simulate;
+pub mod status;
 pub mod weights;
 
 #[cfg(feature = "std")]

@@ -17,8 +17,9 @@
 //!   normalised Q31 multiplier), computed in f64.
 
 use crate::crc32::crc32;
+use crate::encode::{len_u16, Header};
 use crate::int_policy::{INT8_REQUANT, INT_FORMAT_VERSION, MAX_BIAS_MAGNITUDE, MAX_INPUT_Q, SHIFT_RANGE};
-use crate::weights::{Activation, Policy, BYTE_ORDER_MARK, MAGIC};
+use crate::weights::{Activation, Policy};
 use std::string::String;
 use std::vec::Vec;
 use std::{format, vec};
@@ -65,24 +66,18 @@ pub struct IntPolicySpec {
     pub layers: Vec<IntLayerSpec>,
 }
 
-fn len_u16(n: usize) -> u16 {
-    u16::try_from(n).unwrap_or(u16::MAX)
-}
-
 /// The bytes of `spec` (format v2, CRC included), written as given (no validation).
 pub fn encode_int_weights(spec: &IntPolicySpec) -> Vec<u8> {
-    let mut out = Vec::new();
-    out.extend_from_slice(&MAGIC);
-    out.extend_from_slice(&INT_FORMAT_VERSION.to_le_bytes());
-    out.extend_from_slice(&BYTE_ORDER_MARK.to_le_bytes());
-    for n in [spec.obs_scale.len(), spec.layers.len(), spec.levels_a.len()] {
-        out.extend_from_slice(&len_u16(n).to_le_bytes());
+    let mut out = Header {
+        version: INT_FORMAT_VERSION,
+        n_layers: spec.layers.len(),
+        fallback_level: spec.fallback_level,
+        control_period_s: spec.control_period_s,
+        obs_scale: &spec.obs_scale,
+        obs_limit: &spec.obs_limit,
+        levels_a: &spec.levels_a,
     }
-    out.extend_from_slice(&spec.fallback_level.to_le_bytes());
-    out.extend_from_slice(&spec.control_period_s.to_le_bytes());
-    for v in spec.obs_scale.iter().chain(&spec.obs_limit).chain(&spec.levels_a) {
-        out.extend_from_slice(&v.to_le_bytes());
-    }
+    .bytes();
     for v in spec.obs_quant_mult.iter().chain(&spec.input_scale) {
         out.extend_from_slice(&v.to_le_bytes());
     }
