@@ -19,7 +19,7 @@
    closed-loop check states, from which ``c_dir`` gets the generated C99
    (``mrd_policy.h``, ``mrd_policy.c``, :func:`mrd._core.emit_c`).
 3. :func:`export_all` does both and writes ``export_check.json`` with every figure; it is what
-   ``mrd export`` (:mod:`mrd.export_cli`) and later ``mrd reproduce`` call.
+   ``mrd export`` (:mod:`mrd.commands.export`) and later ``mrd reproduce`` call.
 
 Every bad input (missing or unreadable model, an architecture or observation size the format
 cannot hold, an ONNX graph that is not the expected chain) is a :class:`~mrd.config.ConfigError`

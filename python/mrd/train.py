@@ -86,7 +86,7 @@ class TrainConfig:
     agent: str = "A"
     """Which agent: "A" (nominal plant) or "B" (±20 % randomisation)."""
     timesteps: int = 200_000
-    """Environment steps to train for (chosen; one step is one 1 ms control period)."""
+    """Environment steps to train for (chosen; one step is one control period, ``control_period_s``)."""
     seed: int = 1
     """Seed of the env batch and of torch/NumPy."""
     num_envs: int = 16
@@ -215,6 +215,34 @@ class TrainConfig:
                 f"[train] hidden_sizes: expected 1 to 16 layer widths in 1..=4096, got {self.hidden_sizes!r}"
             )
         return self
+
+
+def field_docs(cls: type = TrainConfig) -> dict[str, str]:
+    """The documentation of each field of the dataclass ``cls`` (by default :class:`TrainConfig`):
+    the string literal that follows the field in the class body, with its indentation removed.
+    ``mrd train`` builds its options' help from it. Empty when the source is not available."""
+    import ast
+    import inspect
+    import textwrap
+
+    try:
+        source = textwrap.dedent(inspect.getsource(cls))
+    except (OSError, TypeError):
+        return {}
+    node = ast.parse(source).body[0]
+    if not isinstance(node, ast.ClassDef):
+        return {}
+    docs: dict[str, str] = {}
+    for stmt, after in zip(node.body, node.body[1:], strict=False):
+        if (
+            isinstance(stmt, ast.AnnAssign)
+            and isinstance(stmt.target, ast.Name)
+            and isinstance(after, ast.Expr)
+            and isinstance(after.value, ast.Constant)
+            and isinstance(after.value.value, str)
+        ):
+            docs[stmt.target.id] = inspect.cleandoc(after.value.value)
+    return docs
 
 
 def load_train_config(path: str | Path | None, **overrides: Any) -> tuple[TrainConfig, Config]:

@@ -6,6 +6,8 @@ import argparse
 import json
 from typing import Any
 
+from mrd.commands._args import FORMATTER
+
 _DESCRIPTION = """\
 Convert a trained PPO policy (the model.zip of `mrd train`) into the deployment files, in DIR:
 
@@ -87,7 +89,7 @@ def _level(text: str) -> int:
     return v
 
 
-def cmd_export(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     from mrd.export import C_FILES, CHECK_FILE, ONNX_FILE, WEIGHTS_FILES, _model_path, export_all
     from mrd.io import check_output_dir
 
@@ -142,14 +144,14 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
-    """Register the deployment subcommands on the ``mrd`` sub-parser set."""
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """Register ``mrd export``."""
     from mrd.export import CHECK_STATES, DEFAULT_FALLBACK_LEVEL, OPSET
 
-    ex = sub.add_parser(
+    ex: argparse.ArgumentParser = sub.add_parser(
         "export",
         help="convert a trained policy into actor.onnx and the weights files policy-runner reads",
-        formatter_class=formatter,
+        formatter_class=FORMATTER,
         description=_DESCRIPTION.format(opset=OPSET, states=CHECK_STATES),
     )
     ex.add_argument(
@@ -215,4 +217,5 @@ def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
         "(default: [sim] control_period_s of config.toml beside the model)",
     )
     ex.add_argument("--json", action="store_true", help="print export_check.json's figures as JSON")
-    ex.set_defaults(func=cmd_export, extra="train")
+    ex.set_defaults(extra="train")
+    return ex

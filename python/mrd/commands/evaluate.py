@@ -1,4 +1,5 @@
-"""``mrd evaluate``: the command-line front end of :mod:`mrd.evaluate`."""
+"""``mrd evaluate``: the command-line front end of :mod:`mrd.evaluate` (paper Tables 4-5,
+Figures 8-11, the Pareto comparison, ISO 2631 comfort, robustness)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from mrd.cli_args import positive_int
+from mrd.commands._args import FORMATTER, positive_int, roads
 from mrd.config import load_config
 from mrd.errors import ConfigError
 from mrd.evaluate import BOUND_WEIGHTINGS
@@ -66,13 +67,6 @@ exit codes: 0 done, 2 bad input (file, option, config), 3 a run diverged.
 """
 
 
-def _roads(text: str) -> str:
-    letters = "".join(c for c in text.upper() if c not in ", ")
-    if not letters or any(c not in "ABCDEFGH" for c in letters) or len(set(letters)) != len(letters):
-        raise argparse.ArgumentTypeError(f"expected distinct ISO 8608 classes A-H such as B,C,D, got {text!r}")
-    return letters
-
-
 def _duration(text: str) -> float:
     try:
         v = float(text)
@@ -97,12 +91,12 @@ def _weightings(text: str) -> list[str]:
     return names
 
 
-def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
+def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``mrd evaluate``."""
-    ev = sub.add_parser(
+    ev: argparse.ArgumentParser = sub.add_parser(
         "evaluate",
         help="agents vs passive and tuned Skyhook on common roads (paper Tables 4-5, Figures 8-11)",
-        formatter_class=formatter,
+        formatter_class=FORMATTER,
         description="Evaluate trained PPO agents (model.zip from `mrd train`, which needs mrd[train], or an\n"
         "exported actor.onnx from `mrd export`, which runs under onnxruntime in the core install) on\n"
         "the nominal plant.",
@@ -115,7 +109,7 @@ def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
         metavar="DIR/model.zip",
         help=f"a trained agent (model.zip, actor.onnx) or its run dir (repeat; at most {MAX_MODEL_BYTES >> 20} MiB)",
     )
-    ev.add_argument("--roads", type=_roads, default="BCD", help="road classes, e.g. B,C,D (default)")
+    ev.add_argument("--roads", type=roads, default="BCD", help="road classes, e.g. B,C,D (default)")
     ev.add_argument("--seeds", type=positive_int, default=5, help="road seeds 1..N per class (default 5)")
     ev.add_argument("--duration", type=_duration, default=100.0, help="recorded seconds per run (default 100)")
     ev.add_argument(
@@ -136,7 +130,7 @@ def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
         "about 30 s of CPU per weighting for 5 seeds x 100 s of one road; 'none' skips it)",
     )
     ev.add_argument("--robustness", type=positive_int, default=None, metavar="N", help="also N plants within +-20 %%")
-    ev.add_argument("--robustness-road", type=_roads, default="C", help="road class of the robustness study")
+    ev.add_argument("--robustness-road", type=roads, default="C", help="road class of the robustness study")
     ev.add_argument("--robustness-duration", type=_duration, default=30.0, help="seconds per plant (default 30)")
     ev.add_argument("--plot", default=None, metavar="DIR", help="write Figures 8-11 (and box plots) into DIR")
     ev.add_argument(
@@ -149,10 +143,10 @@ def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
     )
     ev.add_argument("--json", action="store_true", help="print the result as JSON")
     ev.add_argument("--quiet", action="store_true", help="no progress bars")
-    ev.set_defaults(func=cmd_evaluate)
+    return ev
 
 
-def cmd_evaluate(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     from mrd.evaluate import evaluate, pareto_baselines, pareto_text, robust_baselines, robustness, tables_text
     from mrd.tuning import tune_baselines, tune_skyhook
 

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from mrd.cli_args import positive_float, positive_int
+from mrd.commands._args import FORMATTER, positive_float, positive_int
 from mrd.errors import ConfigError
 
 _DESCRIPTION = """\
@@ -59,12 +59,12 @@ starts); 3 some trials failed (each is listed with its error); 130 interrupted (
 """
 
 
-def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
+def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``mrd sweep``."""
-    sw = sub.add_parser(
+    sw: argparse.ArgumentParser = sub.add_parser(
         "sweep",
         help="grid or random search over training settings x seeds, on Ray Tune",
-        formatter_class=formatter,
+        formatter_class=FORMATTER,
         description=_DESCRIPTION,
         epilog=_EPILOG,
     )
@@ -105,7 +105,8 @@ def add_parsers(sub: Any, formatter: type[argparse.HelpFormatter]) -> None:
     sw.add_argument("--num-cpus", type=positive_int, default=None, help="CPUs of the local Ray (default: all)")
     sw.add_argument("--json", action="store_true", help="print the rows as JSON")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
-    sw.set_defaults(func=cmd_sweep, extra="sweep")
+    sw.set_defaults(extra="sweep")
+    return sw
 
 
 def _spec_from_args(args: argparse.Namespace) -> Any:
@@ -139,7 +140,7 @@ def _spec_from_args(args: argparse.Namespace) -> Any:
     return SweepSpec.from_dict(sweep, base, source)
 
 
-def cmd_sweep(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     from mrd.sweep import load_spec, require_ray, run_sweep
 
     require_ray()

@@ -1,0 +1,42 @@
+"""``mrd reproduce``: the whole pipeline (identification, Skyhook tuning, Agents A and B,
+evaluation, export, replay) into one report."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from mrd.commands._args import FORMATTER, RUNNER_HELP, seed
+from mrd.io import check_output_dir
+
+
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    rp: argparse.ArgumentParser = sub.add_parser(
+        "reproduce",
+        help="the whole pipeline: identification, Skyhook tuning, Agents A and B, evaluation, export, replay",
+        formatter_class=FORMATTER,
+        description="Runs every stage and writes OUT/report.md (every table and figure) and OUT/results.json\n"
+        "(every number). Budgets: quick (2 000 episodes = 2e6 steps of 5 ms per agent, about 15 min on\n"
+        "2 cores), paper (5 000 episodes = 5e6 steps per agent), smoke (seconds; for tests). A finished\n"
+        "agent with the same settings in OUT is reused; an interrupted one is resumed.",
+    )
+    rp.add_argument("--out", default="report", help="output directory (default report/)")
+    rp.add_argument("--budget", choices=["quick", "paper", "smoke"], default="quick")
+    rp.add_argument("--seed", type=seed, default=1)
+    rp.add_argument("--quiet", action="store_true", help="no progress bars")
+    rp.add_argument("--runner", default=None, help=RUNNER_HELP)
+    rp.set_defaults(extra="train")
+    return rp
+
+
+def run(args: argparse.Namespace) -> int:
+    from mrd.evaluate import tables_text
+    from mrd.reproduce import markdown_table, reproduce
+
+    check_output_dir("--out", args.out)
+    results = reproduce(args.out, budget=args.budget, seed=args.seed, progress=not args.quiet, runner=args.runner)
+    print(markdown_table(results["baselines"]["roads"]))
+    print()
+    print(tables_text(results["evaluation"]))
+    print(f"\nwrote {args.out}/report.md, {args.out}/results.json and figures")
+    return 0
