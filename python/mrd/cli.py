@@ -8,45 +8,33 @@ import argparse
 import os
 import sys
 from collections.abc import Sequence
+from importlib import import_module
+from types import ModuleType
 
-from mrd.commands import (
-    bench,
-    config,
-    damper,
-    evaluate,
-    export,
-    identify,
-    reproduce,
-    rig_data,
-    road,
-    runner,
-    simulate,
-    sweep,
-    train,
-    tune_skyhook,
-)
 from mrd.commands._args import FORMATTER
 from mrd.errors import ConfigError
 from mrd.train import TrainingInterrupted
 
-#: The command modules, in the order ``mrd --help`` lists them. Each has
-#: ``add_parser(subparsers) -> ArgumentParser`` and ``run(args) -> int`` (the exit code).
-COMMANDS = (
-    simulate,
-    road,
-    damper,
-    config,
-    bench,
-    identify,
-    train,
-    tune_skyhook,
-    rig_data,
-    reproduce,
-    runner,
-    evaluate,
-    export,
-    sweep,
+#: The command modules of :mod:`mrd.commands`, in the order ``mrd --help`` lists them: adding a
+#: command is its module plus its name here. Each has ``add_parser(subparsers) ->
+#: ArgumentParser`` and ``run(args) -> int`` (the exit code); heavy imports stay inside ``run``.
+COMMAND_NAMES = (
+    "simulate",
+    "road",
+    "damper",
+    "config",
+    "bench",
+    "identify",
+    "train",
+    "tune_skyhook",
+    "rig_data",
+    "reproduce",
+    "runner",
+    "evaluate",
+    "export",
+    "sweep",
 )
+COMMANDS: tuple[ModuleType, ...] = tuple(import_module(f"mrd.commands.{name}") for name in COMMAND_NAMES)
 
 DESCRIPTION = """\
 Semi-active MR-damper suspension, from rig data to an embedded controller:
