@@ -601,10 +601,14 @@ def _report(
                 dep_lines.append(f"- `policy-runner` {k}: `{json.dumps(dep[k])}`")
         q = w.get("int8q", {}).get("vs_f32")
         if q:
-            ok = q["argmax_agreement"] >= 0.99
+            # The target is on closed-loop states (what the controller meets); the export's
+            # uniform random states, far outside them, are a stress test reported beside it.
+            policy = q["by_source"].get("closed_loop_policy", q["argmax_agreement"])
+            ok = policy >= 0.99
             dep_lines.append(
-                f"- integer-only (v2) vs f32 argmax on the export's {q['states']} check states: "
-                f"{100 * q['argmax_agreement']:.2f} % (target 99 %{'' if ok else ', **missed**'})"
+                f"- integer-only (v2) vs f32 argmax on the export's closed-loop states of the policy: "
+                f"{100 * policy:.2f} % (target 99 %{'' if ok else ', **missed**'}); on all {q['states']} check "
+                f"states, uniform random ones included: {100 * q['argmax_agreement']:.2f} %"
             )
         if "error" in dep:
             dep_lines.append(f"- **failed**: {dep['error']}")
