@@ -18,10 +18,10 @@
 //! range).
 
 use crate::controller::{Decision, FallbackReason};
-use crate::crc32::crc32;
 use crate::weights::{
-    array, count, positive, read_f64s, Activation, Field, Loc, Reader, WeightsError, WeightsErrorKind, BYTE_ORDER_MARK,
-    CONTROL_PERIOD_OFFSET, MAGIC, MAX_CONTROL_PERIOD_S, MAX_INPUTS, MAX_LAYERS, MAX_LEVELS, MAX_WIDTH,
+    array, positive, read_f64s, read_header, read_layer_head, read_trailer, Activation, Field, HeaderCounts, Loc,
+    Reader, WeightsError, WeightsErrorKind, CONTROL_PERIOD_OFFSET, MAX_CONTROL_PERIOD_S, MAX_INPUTS, MAX_LAYERS,
+    MAX_LEVELS, MAX_WIDTH,
 };
 
 /// The version of the integer-only format.
@@ -191,44 +191,8 @@ impl<'a> IntPolicy<'a> {
     /// Parses and validates the v2 file `bytes` (every refusal names the field, layer and byte
     /// offset); the policy borrows them.
     pub fn parse(bytes: &'a [u8]) -> Result<Self, WeightsError> {
-        let magic = Loc::header(Field::Magic);
-        let prefix = bytes.get(..MAGIC.len()).unwrap_or(bytes);
-        if !MAGIC.starts_with(prefix) {
-            return Err(magic.err(0, None, WeightsErrorKind::BadMagic));
-        }
-        let mut r = Reader::at(bytes, 0);
-        r.take(MAGIC.len(), magic, None)?;
-        let version = r.u16(Loc::header(Field::Version))?;
-        if version != INT_FORMAT_VERSION {
-            return Err(Loc::header(Field::Version).err(
-                8,
-                None,
-                WeightsErrorKind::UnsupportedVersion { found: version },
-            ));
-        }
-        let bom_loc = Loc::header(Field::ByteOrder);
-        match r.u16(bom_loc)? {
-            BYTE_ORDER_MARK => {}
-            0xFFFE => return Err(bom_loc.err(10, None, WeightsErrorKind::BigEndian)),
-            found => return Err(bom_loc.err(10, None, WeightsErrorKind::BadByteOrder { found })),
-        }
-        let mut header_count = |field: Field, max: usize| -> Result<usize, WeightsError> {
-            let offset = r.pos;
-            let loc = Loc::header(field);
-            count(r.u16(loc)?, 1, max as u32, loc, offset)
-        };
-        let n_inputs = header_count(Field::NInputs, MAX_INPUTS)?;
-        let n_layers = header_count(Field::NLayers, MAX_LAYERS)?;
-        let n_levels = header_count(Field::NLevels, MAX_LEVELS)?;
-        let fallback = usize::from(r.u16(Loc::header(Field::FallbackLevel))?);
-        if fallback >= n_levels {
-            return Err(Loc::header(Field::FallbackLevel).err(
-                18,
-                None,
-                WeightsErrorKind::FallbackOutOfRange { value: fallback as u16, n_levels: n_levels as u16 },
-            ));
-        }
-        r.take(8, Loc::header(Field::ControlPeriodS), None)?;
+        let (mut r, counts) = read_header(bytes, INT_FORMAT_VERSION)?;
+        let HeaderCounts { n_inputs, n_layers, n_levels, fallback_level: fallback } = counts;
         let tables_at = r.pos;
         r.skip_array(n_inputs, 8, Loc::header(Field::ObsScale))?;
         r.skip_array(n_inputs, 8, Loc::header(Field::ObsLimit))?;
@@ -239,40 +203,13 @@ impl<'a> IntPolicy<'a> {
         let mut layers = [EMPTY; MAX_LAYERS];
         let mut expected_in = n_inputs;
         for (l, slot) in layers.iter_mut().enumerate().take(n_layers) {
-            let last = l + 1 == n_layers;
-            let off = r.pos;
-            let loc = Loc::layer(Field::NIn, l);
-            let n_in = count(r.u16(loc)?, 1, MAX_WIDTH as u32, loc, off)?;
-            if n_in != expected_in {
-                return Err(loc.err(
-                    off,
-                    None,
-                    WeightsErrorKind::DoesNotChain { value: n_in as u32, expected: expected_in as u32 },
-                ));
-            }
-            let off = r.pos;
-            let loc = Loc::layer(Field::NOut, l);
-            let n_out = count(r.u16(loc)?, 1, MAX_WIDTH as u32, loc, off)?;
-            if last && n_out != n_levels {
-                return Err(loc.err(
-                    off,
-                    None,
-                    WeightsErrorKind::LastLayerMismatch { value: n_out as u32, n_levels: n_levels as u32 },
-                ));
-            }
-            let off = r.pos;
-            let loc = Loc::layer(Field::Activation, l);
-            let code = r.u8(loc)?;
-            let activation =
-                Activation::from_code(code).ok_or(loc.err(off, None, WeightsErrorKind::UnknownCode { value: code }))?;
-            if last && activation != Activation::None {
-                return Err(loc.err(off, None, WeightsErrorKind::LastLayerActivation { value: code }));
-            }
-            let off = r.pos;
-            let loc = Loc::layer(Field::WeightType, l);
-            let code = r.u8(loc)?;
+            let (n_in, n_out, activation, code, off) = read_layer_head(&mut r, l, expected_in, &counts)?;
             if code != INT8_REQUANT {
-                return Err(loc.err(off, None, WeightsErrorKind::UnknownCode { value: code }));
+                return Err(Loc::layer(Field::WeightType, l).err(
+                    off,
+                    None,
+                    WeightsErrorKind::UnknownCode { value: code },
+                ));
             }
             let scale_at = r.pos;
             r.skip_array(1, 4, Loc::layer(Field::OutputScale, l))?;
@@ -296,16 +233,7 @@ impl<'a> IntPolicy<'a> {
             };
             expected_in = n_out;
         }
-        let crc_offset = r.pos;
-        let crc_loc = Loc::header(Field::Crc32);
-        let stored = r.u32(crc_loc)?;
-        if r.pos < bytes.len() {
-            return Err(crc_loc.err(r.pos, None, WeightsErrorKind::TrailingBytes { extra: bytes.len() - r.pos }));
-        }
-        let computed = crc32(bytes.get(..crc_offset).unwrap_or(&[]));
-        if stored != computed {
-            return Err(crc_loc.err(crc_offset, None, WeightsErrorKind::ChecksumMismatch { stored, computed }));
-        }
+        read_trailer(bytes, &mut r)?;
 
         // Pass 2: the values, behind the checksum.
         let mut p = IntPolicy {

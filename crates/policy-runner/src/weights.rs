@@ -660,8 +660,19 @@ pub(crate) fn count(value: u16, min: u32, max: u32, loc: Loc, offset: usize) -> 
     Ok(usize::from(value))
 }
 
-/// Pass 1: header, layer headers, length and checksum.
-fn structure(bytes: &[u8]) -> Result<Layout, WeightsError> {
+/// The counts of a file's fixed header (both versions).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct HeaderCounts {
+    pub n_inputs: usize,
+    pub n_layers: usize,
+    pub n_levels: usize,
+    pub fallback_level: usize,
+}
+
+/// The fixed header both versions share, checked for a file of format `version`: magic,
+/// version, byte order, the counts and the fallback level; the reader is left after
+/// `control_period_s` (a value, read and checked in pass 2, behind the checksum).
+pub(crate) fn read_header(bytes: &[u8], version: u16) -> Result<(Reader<'_>, HeaderCounts), WeightsError> {
     let magic = Loc::header(Field::Magic);
     let prefix = bytes.get(..MAGIC.len()).unwrap_or(bytes);
     if !MAGIC.starts_with(prefix) {
@@ -670,16 +681,16 @@ fn structure(bytes: &[u8]) -> Result<Layout, WeightsError> {
     let mut r = Reader::at(bytes, 0);
     r.take(MAGIC.len(), magic, None)?;
 
-    let version = r.u16(Loc::header(Field::Version))?;
+    let found_version = r.u16(Loc::header(Field::Version))?;
     let bom_offset = r.pos;
     let bom = r.u16(Loc::header(Field::ByteOrder));
     match bom {
         Ok(0xFFFE) => return Err(Loc::header(Field::ByteOrder).err(bom_offset, None, WeightsErrorKind::BigEndian)),
-        _ if version != FORMAT_VERSION => {
+        _ if found_version != version => {
             return Err(Loc::header(Field::Version).err(
                 8,
                 None,
-                WeightsErrorKind::UnsupportedVersion { found: version },
+                WeightsErrorKind::UnsupportedVersion { found: found_version },
             ))
         }
         Err(e) => return Err(e),
@@ -706,8 +717,73 @@ fn structure(bytes: &[u8]) -> Result<Layout, WeightsError> {
             WeightsErrorKind::FallbackOutOfRange { value: fallback, n_levels: n_levels as u16 },
         ));
     }
-    // A value: read and checked in pass 2, behind the checksum.
     r.take(8, Loc::header(Field::ControlPeriodS), None)?;
+    Ok((r, HeaderCounts { n_inputs, n_layers, n_levels, fallback_level: usize::from(fallback) }))
+}
+
+/// The head of layer record `l` (both versions): `n_in` (chained to `expected_in`), `n_out`
+/// (`n_levels` for the last layer), the activation (none for the last) and the raw
+/// `weight_type` code with its offset, which the version's reader interprets.
+pub(crate) fn read_layer_head(
+    r: &mut Reader<'_>,
+    l: usize,
+    expected_in: usize,
+    counts: &HeaderCounts,
+) -> Result<(usize, usize, Activation, u8, usize), WeightsError> {
+    let last = l + 1 == counts.n_layers;
+    let off = r.pos;
+    let loc = Loc::layer(Field::NIn, l);
+    let n_in = count(r.u16(loc)?, 1, MAX_WIDTH as u32, loc, off)?;
+    if n_in != expected_in {
+        return Err(loc.err(
+            off,
+            None,
+            WeightsErrorKind::DoesNotChain { value: n_in as u32, expected: expected_in as u32 },
+        ));
+    }
+    let off = r.pos;
+    let loc = Loc::layer(Field::NOut, l);
+    let n_out = count(r.u16(loc)?, 1, MAX_WIDTH as u32, loc, off)?;
+    if last && n_out != counts.n_levels {
+        return Err(loc.err(
+            off,
+            None,
+            WeightsErrorKind::LastLayerMismatch { value: n_out as u32, n_levels: counts.n_levels as u32 },
+        ));
+    }
+    let off = r.pos;
+    let loc = Loc::layer(Field::Activation, l);
+    let code = r.u8(loc)?;
+    let activation =
+        Activation::from_code(code).ok_or(loc.err(off, None, WeightsErrorKind::UnknownCode { value: code }))?;
+    if last && activation != Activation::None {
+        return Err(loc.err(off, None, WeightsErrorKind::LastLayerActivation { value: code }));
+    }
+    let type_offset = r.pos;
+    let type_code = r.u8(Loc::layer(Field::WeightType, l))?;
+    Ok((n_in, n_out, activation, type_code, type_offset))
+}
+
+/// The trailer (both versions): the CRC-32 of everything before it, and nothing after it.
+/// Returns the stored checksum.
+pub(crate) fn read_trailer(bytes: &[u8], r: &mut Reader<'_>) -> Result<u32, WeightsError> {
+    let crc_offset = r.pos;
+    let crc_loc = Loc::header(Field::Crc32);
+    let stored = r.u32(crc_loc)?;
+    if r.pos < bytes.len() {
+        return Err(crc_loc.err(r.pos, None, WeightsErrorKind::TrailingBytes { extra: bytes.len() - r.pos }));
+    }
+    let computed = crc32(bytes.get(..crc_offset).unwrap_or(&[]));
+    if stored != computed {
+        return Err(crc_loc.err(crc_offset, None, WeightsErrorKind::ChecksumMismatch { stored, computed }));
+    }
+    Ok(stored)
+}
+
+/// Pass 1: header, layer headers, length and checksum.
+fn structure(bytes: &[u8]) -> Result<Layout, WeightsError> {
+    let (mut r, counts) = read_header(bytes, FORMAT_VERSION)?;
+    let HeaderCounts { n_inputs, n_layers, n_levels, fallback_level } = counts;
     r.skip_array(n_inputs, 8, Loc::header(Field::ObsScale))?;
     r.skip_array(n_inputs, 8, Loc::header(Field::ObsLimit))?;
     r.skip_array(n_levels, 8, Loc::header(Field::LevelsA))?;
@@ -716,38 +792,8 @@ fn structure(bytes: &[u8]) -> Result<Layout, WeightsError> {
     let mut layers = [empty; MAX_LAYERS];
     let mut expected_in = n_inputs;
     for (l, slot) in layers.iter_mut().enumerate().take(n_layers) {
-        let last = l + 1 == n_layers;
-        let off = r.pos;
-        let loc = Loc::layer(Field::NIn, l);
-        let n_in = count(r.u16(loc)?, 1, MAX_WIDTH as u32, loc, off)?;
-        if n_in != expected_in {
-            return Err(loc.err(
-                off,
-                None,
-                WeightsErrorKind::DoesNotChain { value: n_in as u32, expected: expected_in as u32 },
-            ));
-        }
-        let off = r.pos;
-        let loc = Loc::layer(Field::NOut, l);
-        let n_out = count(r.u16(loc)?, 1, MAX_WIDTH as u32, loc, off)?;
-        if last && n_out != n_levels {
-            return Err(loc.err(
-                off,
-                None,
-                WeightsErrorKind::LastLayerMismatch { value: n_out as u32, n_levels: n_levels as u32 },
-            ));
-        }
-        let off = r.pos;
-        let loc = Loc::layer(Field::Activation, l);
-        let code = r.u8(loc)?;
-        let activation =
-            Activation::from_code(code).ok_or(loc.err(off, None, WeightsErrorKind::UnknownCode { value: code }))?;
-        if last && activation != Activation::None {
-            return Err(loc.err(off, None, WeightsErrorKind::LastLayerActivation { value: code }));
-        }
-        let off = r.pos;
+        let (n_in, n_out, activation, code, off) = read_layer_head(&mut r, l, expected_in, &counts)?;
         let loc = Loc::layer(Field::WeightType, l);
-        let code = r.u8(loc)?;
         let weight_type =
             WeightType::from_code(code).ok_or(loc.err(off, None, WeightsErrorKind::UnknownCode { value: code }))?;
         let values_offset = r.pos;
@@ -760,18 +806,8 @@ fn structure(bytes: &[u8]) -> Result<Layout, WeightsError> {
         *slot = LayerLayout { info: LayerInfo { n_in, n_out, activation, weight_type }, values_offset };
         expected_in = n_out;
     }
-
-    let crc_offset = r.pos;
-    let crc_loc = Loc::header(Field::Crc32);
-    let stored = r.u32(crc_loc)?;
-    if r.pos < bytes.len() {
-        return Err(crc_loc.err(r.pos, None, WeightsErrorKind::TrailingBytes { extra: bytes.len() - r.pos }));
-    }
-    let computed = crc32(bytes.get(..crc_offset).unwrap_or(&[]));
-    if stored != computed {
-        return Err(crc_loc.err(crc_offset, None, WeightsErrorKind::ChecksumMismatch { stored, computed }));
-    }
-    Ok(Layout { n_inputs, n_layers, n_levels, fallback_level: usize::from(fallback), layers, crc32: stored })
+    let crc32 = read_trailer(bytes, &mut r)?;
+    Ok(Layout { n_inputs, n_layers, n_levels, fallback_level, layers, crc32 })
 }
 
 /// Reads an f64 array of `dst.len()` elements at the reader, each finite and then checked by
