@@ -22,6 +22,7 @@ __all__ = [
     "default_config",
     "emit_c",
     "encode_weights",
+    "identification_bounds",
     "identified_parameter_names",
     "int_policy_levels",
     "iso_psd_m3",
@@ -158,6 +159,9 @@ def reward_term_names() -> list[str]:
     """Names of the reward terms in the order of the ``terms`` arrays."""
 
 _RigTestTuple = tuple[float, npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]
+
+def identification_bounds() -> list[tuple[float, float]]:
+    """The default search box (lower, upper) of each identified parameter, in θ's order."""
 
 def identified_parameter_names() -> list[str]:
     """Names of the identified vector theta, in order."""

@@ -324,9 +324,11 @@ def bench_train(timesteps: int = 400_000, seed: int = 1) -> dict[str, Any]:
 def bench_runner(
     model_zip: str, iterations: int = 200_000, batch: int = 256, runner: str | None = None
 ) -> dict[str, Any]:
-    """Per-decision latency of ``policy-runner`` (f32 and int8, one observation per call)
-    against onnxruntime from Python (one observation per call, and ``batch`` per call), and
-    the file sizes, for the model ``model_zip`` (exported into a temporary directory). The
+    """Per-decision latency of ``policy-runner`` (f32, int8 and the integer-only v2 file, one
+    observation per call; the integer-only one timed against f32 in the same runner run, its
+    RAM beyond the file beside it) against onnxruntime from Python (one observation per call,
+    and ``batch`` per call), and the file sizes, for the model ``model_zip`` (exported into a
+    temporary directory). The
     runner is the binary ``runner``, else ``policy-runner`` on PATH, else the built-in one
     (:mod:`mrd.runner`; the same Rust code, timed in process)."""
     import json as _json
@@ -340,10 +342,12 @@ def bench_runner(
     from mrd.runner import RunnerFailed, run_runner
 
     with tempfile.TemporaryDirectory() as tmp:
-        export_all(model_zip, tmp)
+        export_all(model_zip, tmp, precisions=("f32", "int8", "int8q"))
         out: dict[str, Any] = {"benchmark": "runner", "date": date.today().isoformat(), "model": str(model_zip)}
-        for name in ("weights.bin", "weights-int8.bin"):
+        for name in ("weights.bin", "weights-int8.bin", "weights-int8q.bin"):
             argv = ["bench", "--weights", str(Path(tmp) / name), "--iterations", str(iterations), "--json"]
+            if name == "weights-int8q.bin":
+                argv += ["--baseline", str(Path(tmp) / "weights.bin")]
             result = run_runner(argv, runner)
             if result.code != 0:
                 raise RunnerFailed(f"policy-runner failed (exit {result.code}): {result.stderr.strip()}")
@@ -351,8 +355,9 @@ def bench_runner(
         sess = ort.InferenceSession(str(Path(tmp) / "actor.onnx"), providers=["CPUExecutionProvider"])
         feed = sess.get_inputs()[0].name
         rng = np.random.default_rng(0)
-        x1 = rng.normal(size=(1, 4)).astype(np.float32)
-        xb = rng.normal(size=(batch, 4)).astype(np.float32)
+        n_inputs = int(out["weights.bin"]["layers"].split("-")[0])
+        x1 = rng.normal(size=(1, n_inputs)).astype(np.float32)
+        xb = rng.normal(size=(batch, n_inputs)).astype(np.float32)
         for _ in range(200):
             sess.run(None, {feed: x1})
         n = 20_000

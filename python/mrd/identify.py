@@ -30,18 +30,9 @@ from mrd.io import MAX_RIG_BYTES, atomic_write_text, read_text
 #: Names of the identified vector θ, in order.
 PARAMETER_NAMES: tuple[str, ...] = tuple(_core.identified_parameter_names())
 
-#: Search box of each parameter (chosen wide around the values MODEL.md §2 suggests).
-DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
-    "alpha_a_npm": (0.0, 60_000.0),
-    "alpha_b_npm_per_a": (0.0, 120_000.0),
-    "c0_a_nspm": (10.0, 3_000.0),
-    "c0_b_nspm_per_a": (0.0, 3_000.0),
-    "c1_a_nspm": (100.0, 50_000.0),
-    "c1_b_nspm_per_a": (0.0, 50_000.0),
-    "beta_per_m2": (1e4, 1e7),
-    "gamma_per_m2": (1e4, 1e7),
-    "a_hysteresis": (10.0, 2_000.0),
-}
+#: Search box of each parameter (chosen wide around the values MODEL.md §2 suggests), declared
+#: in Rust with the parameter itself (``mrd_core::identify::fit``).
+DEFAULT_BOUNDS: dict[str, tuple[float, float]] = dict(zip(PARAMETER_NAMES, _core.identification_bounds(), strict=True))
 
 REQUIRED_COLUMNS = ("test_id", "t_s", "displacement_m", "current_a", "force_n")
 

@@ -4,7 +4,9 @@
 use crate::config::parse;
 use crate::errors::{param_error, value_error};
 use mrd_core::damper::{MrDamper, MrDamperParams};
-use mrd_core::identify::fit::{from_vector, replay, rms_force_error, RigTest, PARAMETER_COUNT, PARAMETER_NAMES};
+use mrd_core::identify::fit::{
+    from_vector, replay, rms_force_error, RigTest, PARAMETER_BOUNDS, PARAMETER_COUNT, PARAMETER_NAMES,
+};
 use mrd_core::identify::mrfo::{minimize, BatchObjective, MrfoParams, MrfoWorkspace};
 use mrd_core::identify::rig::{sinusoid_test, SpencerParams};
 use mrd_core::rng::Xoshiro256PlusPlus;
@@ -93,6 +95,12 @@ impl BatchObjective for ParallelObjective<'_> {
 #[pyfunction]
 pub fn identified_parameter_names() -> Vec<&'static str> {
     PARAMETER_NAMES.to_vec()
+}
+
+/// The default search box `(lower, upper)` of each parameter, in θ's order.
+#[pyfunction]
+pub fn identification_bounds() -> Vec<(f64, f64)> {
+    PARAMETER_BOUNDS.to_vec()
 }
 
 /// Pooled RMS force error (N) of each row θ of `thetas` (shape `(S, 9)`) over `tests`

@@ -48,6 +48,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(env::observation_limit, m)?)?;
     m.add_function(wrap_pyfunction!(env::reward_term_names, m)?)?;
     m.add_function(wrap_pyfunction!(identify::identified_parameter_names, m)?)?;
+    m.add_function(wrap_pyfunction!(identify::identification_bounds, m)?)?;
     m.add_function(wrap_pyfunction!(identify::rig_fitness, m)?)?;
     m.add_function(wrap_pyfunction!(identify::mrfo_identify, m)?)?;
     m.add_function(wrap_pyfunction!(identify::model_force, m)?)?;

@@ -3,55 +3,48 @@
 
 use crate::damper::{Damper, MrDamper, MrDamperParams};
 
-/// Names of the identified vector θ, in order (the `[damper]` keys they fill).
-pub const PARAMETER_NAMES: [&str; 9] = [
-    "alpha_a_npm",
-    "alpha_b_npm_per_a",
-    "c0_a_nspm",
-    "c0_b_nspm_per_a",
-    "c1_a_nspm",
-    "c1_b_nspm_per_a",
-    "beta_per_m2",
-    "gamma_per_m2",
-    "a_hysteresis",
-];
+/// Declares the identified vector θ once: each entry is a field of [`MrDamperParams`] (its
+/// `[damper]` key) with its search box. The macro gives the names, the box, and the
+/// conversions both ways, all in this one order.
+macro_rules! identified_parameters {
+    ($($field:ident: $lower:expr, $upper:expr;)+) => {
+        /// Number of identified parameters.
+        pub const PARAMETER_COUNT: usize = [$(stringify!($field)),+].len();
 
-/// Number of identified parameters.
-pub const PARAMETER_COUNT: usize = PARAMETER_NAMES.len();
+        /// Names of the identified vector θ, in order (the `[damper]` keys they fill).
+        pub const PARAMETER_NAMES: [&str; PARAMETER_COUNT] = [$(stringify!($field)),+];
+
+        /// The default search box `(lower, upper)` of each parameter, in θ's order (chosen wide
+        /// around the values MODEL.md §2 suggests).
+        pub const PARAMETER_BOUNDS: [(f64, f64); PARAMETER_COUNT] = [$(($lower, $upper)),+];
+
+        /// θ of `p`.
+        pub fn to_vector(p: &MrDamperParams) -> [f64; PARAMETER_COUNT] {
+            [$(p.$field),+]
+        }
+
+        /// The damper with θ = `theta` and the other fields (current range, lag) of `template`.
+        pub fn from_vector(theta: &[f64; PARAMETER_COUNT], template: &MrDamperParams) -> MrDamperParams {
+            let [$($field),+] = *theta;
+            MrDamperParams { $($field,)+ ..*template }
+        }
+    };
+}
+
+identified_parameters! {
+    alpha_a_npm: 0.0, 60_000.0;
+    alpha_b_npm_per_a: 0.0, 120_000.0;
+    c0_a_nspm: 10.0, 3_000.0;
+    c0_b_nspm_per_a: 0.0, 3_000.0;
+    c1_a_nspm: 100.0, 50_000.0;
+    c1_b_nspm_per_a: 0.0, 50_000.0;
+    beta_per_m2: 1e4, 1e7;
+    gamma_per_m2: 1e4, 1e7;
+    a_hysteresis: 10.0, 2_000.0;
+}
 
 /// Implicit damper steps per sample interval when replaying a test.
 pub const SUBSTEPS_PER_SAMPLE: u32 = 2;
-
-/// θ of `p`.
-pub fn to_vector(p: &MrDamperParams) -> [f64; PARAMETER_COUNT] {
-    [
-        p.alpha_a_npm,
-        p.alpha_b_npm_per_a,
-        p.c0_a_nspm,
-        p.c0_b_nspm_per_a,
-        p.c1_a_nspm,
-        p.c1_b_nspm_per_a,
-        p.beta_per_m2,
-        p.gamma_per_m2,
-        p.a_hysteresis,
-    ]
-}
-
-/// The damper with θ = `theta` and the other fields (current range, lag) of `template`.
-pub fn from_vector(theta: &[f64; PARAMETER_COUNT], template: &MrDamperParams) -> MrDamperParams {
-    MrDamperParams {
-        alpha_a_npm: theta[0],
-        alpha_b_npm_per_a: theta[1],
-        c0_a_nspm: theta[2],
-        c0_b_nspm_per_a: theta[3],
-        c1_a_nspm: theta[4],
-        c1_b_nspm_per_a: theta[5],
-        beta_per_m2: theta[6],
-        gamma_per_m2: theta[7],
-        a_hysteresis: theta[8],
-        ..*template
-    }
-}
 
 /// One rig test: a motion at one constant current with the measured force.
 #[derive(Debug, Clone, Copy)]
