@@ -386,6 +386,32 @@ impl<M: ForceMap> Controller for ClippedLqr<M> {
     }
 }
 
+/// The baseline controllers by name, with what each is (`mrd simulate --controller NAME`);
+/// the names the bindings dispatch on.
+pub const BASELINE_CONTROLLERS: [(&str, &str); 18] = [
+    ("passive", "linear passive damper c_s"),
+    ("mrd-min", "MR damper at 0 A"),
+    ("mrd-max", "MR damper at maximum current"),
+    ("constant", "MR damper at [control] constant_current_a"),
+    ("skyhook-onoff", "Karnopp on-off Skyhook on the MR damper (0 A / max)"),
+    ("skyhook", "continuous Skyhook on the MR damper through c_eq(I)"),
+    ("skyhook-ideal", "paper-style Skyhook on an ideal variable damper c in [c_eq(0), c_eq(max)]"),
+    ("groundhook", "continuous groundhook on the MR damper"),
+    ("hybrid", "hybrid Skyhook-groundhook on the MR damper"),
+    ("skyhook-onoff-ideal", "on-off Skyhook between c_min and c_max of the ideal variable damper"),
+    ("groundhook-ideal", "continuous groundhook on the ideal variable damper"),
+    ("hybrid-ideal", "hybrid Skyhook-groundhook on the ideal variable damper"),
+    ("skyhook-passive", "Skyhook plus a passive part c_p on the MR damper (post-yield force inversion)"),
+    ("skyhook-passive-ideal", "Skyhook plus a passive part c_p on the ideal variable damper"),
+    ("sh-add", "Mixed Skyhook-ADD (Savaresi & Spelta 2007), two-state on the MR damper (0 A / max)"),
+    ("sh-add-ideal", "Mixed Skyhook-ADD, two-state c_min / c_max on the ideal variable damper"),
+    ("lqr-clipped", "clipped-optimal LQR (Tseng & Hedrick 1994), full-state feedback, MR damper (force inversion)"),
+    ("lqr-clipped-ideal", "clipped-optimal LQR, full-state feedback, on the ideal variable damper"),
+];
+
+/// Current of the `constant` controller by default, A.
+pub const DEFAULT_CONSTANT_CURRENT_A: f64 = 1.0;
+
 #[cfg(test)]
 mod tests {
     use super::*;

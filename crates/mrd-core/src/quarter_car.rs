@@ -147,6 +147,9 @@ pub struct Outputs {
     pub dynamic_tire_load_n: f64,
 }
 
+/// Passive damping c_s of MODEL.md §1 (the linear passive baseline), N·s/m.
+pub const DEFAULT_PASSIVE_DAMPING_NSPM: f64 = 1_500.0;
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,13 +3,14 @@
 
 use crate::errors::{param_error, value_error};
 use mrd_core::closed_loop::DEFAULT_WARMUP_S;
-use mrd_core::control::{BaselineGains, ClippedLqr, HookGains};
+use mrd_core::control::{BaselineGains, ClippedLqr, HookGains, DEFAULT_CONSTANT_CURRENT_A};
 use mrd_core::damper::MrDamperParams;
 use mrd_core::env::{CurrentLevels, EnvParams, ObservationKind, RewardForm, RewardParams, RoadClassSet};
 use mrd_core::integrate::{IntegratorParams, Scheme};
 use mrd_core::lqr::LqrWeights;
 use mrd_core::preview::PreviewParams;
 use mrd_core::quarter_car::QuarterCarParams;
+use mrd_core::quarter_car::DEFAULT_PASSIVE_DAMPING_NSPM;
 use mrd_core::road::{IsoRoadParams, RoadClass, DEFAULT_ROAD_CLASS, DEFAULT_SPEED_MPS};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
@@ -394,7 +395,7 @@ fn schema(py: Python<'_>) -> PyResult<Schema<'_>> {
     s.put("skyhook_nspm", g.skyhook_nspm, "Skyhook gain c_sky, N s/m")?;
     s.put("groundhook_nspm", g.groundhook_nspm, "groundhook gain c_gnd, N s/m")?;
     s.put("hybrid_sky_weight", g.hybrid_sky_weight, "Skyhook share of the hybrid law, 0..1")?;
-    s.put("constant_current_a", 1.0, "current of the 'constant' controller, A")?;
+    s.put("constant_current_a", DEFAULT_CONSTANT_CURRENT_A, "current of the 'constant' controller, A")?;
     let b = BaselineGains::default();
     s.put(
         "passive_part_nspm",
@@ -465,6 +466,3 @@ pub fn default_config(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 pub fn config_docs(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     Ok(schema(py)?.docs)
 }
-
-/// Passive damping of MODEL.md §1, N·s/m.
-pub const DEFAULT_PASSIVE_DAMPING_NSPM: f64 = 1_500.0;
