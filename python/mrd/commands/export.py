@@ -1,4 +1,5 @@
-"""``mrd export``: the command-line front end of :mod:`mrd.export` (issue 6)."""
+"""``mrd export``: the command-line front end of :mod:`mrd.export` (the package; :func:`mrd.export.export_all`
+does the work, issue 6)."""
 
 from __future__ import annotations
 
@@ -90,7 +91,8 @@ def _level(text: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mrd.export import C_FILES, CHECK_FILE, ONNX_FILE, WEIGHTS_FILES, _model_path, export_all
+    from mrd.export import C_FILES, CHECK_FILE, ONNX_FILE, WEIGHTS_FILES, export_all
+    from mrd.export.actor import _model_path
     from mrd.io import check_output_dir
 
     model = _model_path(args.model)

@@ -1,0 +1,176 @@
+"""The whole export (``mrd export``): ``actor.onnx``, every weights file converted from it, the
+integer-only ``weights-int8q.bin`` and its generated C, and ``export_check.json`` with every figure."""
+
+from __future__ import annotations
+
+import json
+import zlib
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mrd import _core
+from mrd.errors import ConfigError
+from mrd.export.files import C_FILES, CHECK_FILE, ONNX_FILE, WEIGHTS_FILES, _writer
+from mrd.export.layers import F32
+from mrd.export.limits import DEFAULT_FALLBACK_LEVEL, _obs_limit, check_control_period
+from mrd.export.onnx_io import _export_onnx, _Exported, _versions
+from mrd.export.onnx_reader import read_onnx_actor
+from mrd.export.states import compare_decisions
+from mrd.export.weights import (
+    WEIGHT_TYPES,
+    encode_weights,
+    f32_error_bound,
+    layer_types,
+    onnx_to_weights,
+    scale_observations,
+    weights_logits,
+)
+from mrd.io import atomic_save, atomic_write_text
+
+#: Check-state sources the integer file is calibrated on (closed-loop states, not the uniform draws).
+CALIBRATION_SOURCES = ("closed_loop_policy", "closed_loop_random")
+
+
+def export_all(
+    model_zip: str | Path,
+    out_dir: str | Path,
+    precisions: Sequence[str] = ("f32", "int8"),
+    fallback_level: int = DEFAULT_FALLBACK_LEVEL,
+    input_layer: str = "int8",
+    obs_limit: Sequence[float] | None = None,
+    levels_a: Sequence[float] | None = None,
+    seed: int = 0,
+    control_period_s: float | None = None,
+    c_dir: str | Path | None = None,
+) -> dict[str, Any]:
+    """Export ``model_zip`` (or its directory) into ``out_dir``: ``actor.onnx``, one weights file
+    per precision (``weights.bin``, ``weights-int8.bin``, ``weights-int16.bin``) converted from
+    the ONNX file, and ``export_check.json`` with the figures this returns:
+
+    * ``onnx.ort_vs_torch``: onnxruntime vs torch logits on the check states;
+    * ``weights.<precision>``: the file's layout and size, its decisions and logits (computed with
+      the format's arithmetic) against onnxruntime, and for quantised files against the f32 file
+      and the size ratio to it.
+
+    ``input_layer`` (``int8`` or ``int16``) is the type of the first layer of the int8 file.
+    ``int8q`` (implied by ``c_dir``) writes the integer-only v2 file and compares its integer
+    decisions with the f32 file's; ``c_dir`` receives ``mrd_policy.h`` and ``mrd_policy.c``.
+    The control period (written into ``actor.onnx``'s metadata and every weights file) is the
+    ``[sim] control_period_s`` of ``config.toml`` beside the model unless ``control_period_s``
+    is given. Raises ``RuntimeError`` when the ONNX or the f32 check fails (the JSON is written first)."""
+    if not precisions:
+        raise ConfigError("precision: give at least one of " + ", ".join(WEIGHT_TYPES))
+    for p in precisions:
+        if p not in WEIGHTS_FILES:
+            raise ConfigError(f"precision: expected some of {', '.join(WEIGHTS_FILES)}, got {p!r}")
+    if input_layer not in ("int8", "int16"):
+        raise ConfigError(f"input_layer: expected int8 or int16, got {input_layer!r}")
+    if c_dir is not None and "int8q" not in precisions:
+        precisions = [*precisions, "int8q"]
+    out = Path(out_dir)
+    if control_period_s is not None:
+        control_period_s = check_control_period(control_period_s, "control_period_s")
+    exported = _export_onnx(model_zip, out, levels_a, seed, fallback_level, control_period_s)
+    result: dict[str, Any] = {"onnx": exported.check, "weights": {}, "versions": _versions()}
+    onnx_file = out / ONNX_FILE
+    graph = read_onnx_actor(onnx_file)
+    period = exported.check["control_period_s"]
+    limit = _obs_limit(obs_limit, len(graph.obs_scale), str(onnx_file))
+    x = scale_observations(exported.states, graph.obs_scale)
+    levels = tuple(levels_a) if levels_a is not None else (graph.levels_a or ())
+    f32_file = encode_weights(
+        graph.layers, layer_types(len(graph.layers), "f32"), graph.obs_scale, limit, levels, fallback_level, period
+    )
+    f32_logits = weights_logits(f32_file, x)
+    f32_bytes: int | None = None
+    failures: list[str] = []
+    if not exported.check["ort_vs_torch"]["passed"]:
+        failures.append("ONNX (onnxruntime vs torch)")
+    for precision in sorted(set(precisions), key=list(WEIGHTS_FILES).index):
+        if precision == "int8q":
+            result["weights"][precision] = _write_int8q(out, f32_file, f32_logits, exported, c_dir)
+            continue
+        first = input_layer if precision == "int8" else None
+        info = onnx_to_weights(
+            onnx_file,
+            out / WEIGHTS_FILES[precision],
+            precision,
+            levels_a=levels_a,
+            fallback_level=fallback_level,
+            obs_limit=limit,
+            input_layer=first,
+        )
+        # The file as written is what the runner will load: its logits, by the runner's code.
+        logits = weights_logits((out / WEIGHTS_FILES[precision]).read_bytes(), x)
+        info["vs_onnxruntime"] = compare_decisions(exported.ort_logits, logits)
+        if precision == "f32":
+            f32_bytes = info["bytes"]
+            check = info["vs_onnxruntime"]
+            bound = 2 * f32_error_bound(graph.layers, x)  # both runtimes err by at most the bound
+            diff = np.abs(exported.ort_logits.astype(np.float64) - logits.astype(np.float64))
+            check["max_diff_over_f32_bound"] = float(np.max(diff / bound))
+            check["passed"] = bool(np.all(diff <= bound) and check["disagreements_outside_ties"] == 0)
+            if not check["passed"]:
+                failures.append("f32 weights (format arithmetic vs onnxruntime)")
+        else:
+            vs = compare_decisions(f32_logits, logits)
+            vs["by_source"] = {
+                name: float(np.mean(np.argmax(f32_logits[a:b], 1) == np.argmax(logits[a:b], 1)))
+                for name, (a, b) in exported.sources.items()
+            }
+            info["vs_f32"] = vs
+        result["weights"][precision] = info
+    if f32_bytes is None:  # the ratio is to the f32 file that would have been written
+        f32_bytes = len(f32_file)
+    for precision, info in result["weights"].items():
+        if precision != "f32":
+            info["size_ratio_vs_f32"] = info["bytes"] / f32_bytes
+    atomic_write_text(out / CHECK_FILE, json.dumps(result, indent=2) + "\n")
+    if failures:
+        raise RuntimeError(f"export check failed ({', '.join(failures)}); figures in {out / CHECK_FILE}")
+    return result
+
+
+def _write_int8q(
+    out: Path, f32_file: bytes, f32_logits: F32, exported: _Exported, c_dir: str | Path | None
+) -> dict[str, Any]:
+    """Writes ``weights-int8q.bin`` (and the C into ``c_dir``): the f32 file quantised by the
+    runner on the closed-loop check states; returns its figures against the f32 file."""
+    states = np.asarray(exported.states, dtype=np.float64)
+    rows = [np.arange(*exported.sources[k]) for k in CALIBRATION_SOURCES if k in exported.sources]
+    calibration = np.ascontiguousarray(states[np.concatenate(rows)] if rows else states)
+    data = _core.quantize_weights(f32_file, calibration)
+    atomic_save(out / WEIGHTS_FILES["int8q"], _writer(data))
+    levels = _core.int_policy_levels(data, np.ascontiguousarray(states))
+    f32_levels = np.argmax(f32_logits, axis=1)
+    agree = levels == f32_levels
+    info: dict[str, Any] = {
+        "file": WEIGHTS_FILES["int8q"],
+        "bytes": len(data),
+        "crc32": f"{zlib.crc32(data[:-4]) & 0xFFFFFFFF:08x}",
+        "precision": "int8q",
+        "format_version": 2,
+        "layer_types": ["int8q"],
+        "calibration_states": int(calibration.shape[0]),
+        "vs_f32": {
+            "states": int(agree.size),
+            "argmax_agree": int(agree.sum()),
+            "argmax_agreement": float(agree.mean()),
+            "by_source": {name: float(np.mean(agree[a:b])) for name, (a, b) in exported.sources.items()},
+        },
+    }
+    if c_dir is not None:
+        header, source = _core.emit_c(data, WEIGHTS_FILES["int8q"])
+        cdir = Path(c_dir)
+        cdir.mkdir(parents=True, exist_ok=True)
+        for name, text in zip(C_FILES, (header, source), strict=True):
+            atomic_write_text(cdir / name, text)
+        info["c"] = [str(cdir / name) for name in C_FILES]
+    return info
+
+
+#: Alias: the one call that converts a trained model into every deployment file.
+convert = export_all
