@@ -17,7 +17,7 @@ from mrd.config import Config
 from mrd.errors import ConfigError
 from mrd.io import MAX_MODEL_BYTES, check_size
 
-#: metadata_props keys of ``actor.onnx`` (written by :mod:`mrd.export`).
+#: metadata_props keys of ``actor.onnx`` (written by :mod:`mrd.export.onnx_io`).
 META_LEVELS = "mrd.levels_a"
 META_CONTROL_PERIOD = "mrd.control_period_s"
 
