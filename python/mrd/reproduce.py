@@ -143,7 +143,7 @@ BUDGETS = {
 #: The second trained weighting (issue 11): Agent A with reward scales that weigh deflection and
 #: tire load more (``[reward]`` overrides; K1..K3 and C stay the paper's), trained as
 #: ``agent_a2``. See docs/results.md for the sweep behind it.
-SECOND_WEIGHTING: dict[str, Any] = {"deflection_scale_m": 0.02, "tire_load_scale_n": 500.0}
+SECOND_WEIGHTING: dict[str, Any] = {"deflection_scale_m": 0.04, "tire_load_scale_n": 600.0}
 #: The agents ``mrd reproduce`` trains: directory -> (agent, ``[reward]`` overrides). Agent B is
 #: last: its evaluation log is the one replayed through the runner.
 AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
