@@ -284,14 +284,11 @@ pub unsafe extern "C" fn mrd_runner_decide(
 ) -> i32 {
     // SAFETY: the function's contract.
     let Some(s) = (unsafe { storage(runner) }) else { return status::NULL_POINTER };
-    let obs = if obs.is_null() || n_inputs > MAX_INPUTS {
-        if obs.is_null() {
-            None
-        } else {
-            Some(&[0f32; MAX_INPUTS + 1][..]) // any wrong length: INPUT_COUNT
-        }
+    let obs = if obs.is_null() {
+        None
     } else {
-        // SAFETY: non-null with `n_inputs` (≤ 16) readable floats by the contract.
+        // SAFETY: non-null with `n_inputs` readable floats by the contract; a length other
+        // than the file's is refused (INPUT_COUNT) before any value is read.
         Some(unsafe { core::slice::from_raw_parts(obs, n_inputs) })
     };
     let (code, value) = s.decide(obs);
@@ -314,10 +311,9 @@ pub unsafe extern "C" fn mrd_runner_decide_q(
     let Some(s) = (unsafe { storage(runner) }) else { return status::NULL_POINTER };
     let obs_q = if obs_q.is_null() {
         None
-    } else if n_inputs > MAX_INPUTS {
-        Some(&[0i16; MAX_INPUTS + 1][..])
     } else {
-        // SAFETY: non-null with `n_inputs` (≤ 16) readable int16 values by the contract.
+        // SAFETY: non-null with `n_inputs` readable int16 values by the contract; a length
+        // other than the file's is refused (INPUT_COUNT) before any value is read.
         Some(unsafe { core::slice::from_raw_parts(obs_q, n_inputs) })
     };
     let (code, value) = s.decide_q(obs_q);

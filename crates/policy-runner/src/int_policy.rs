@@ -19,8 +19,8 @@
 
 use crate::controller::{Decision, FallbackReason};
 use crate::weights::{
-    array, positive, read_f64s, read_header, read_layer_head, read_trailer, Activation, Field, HeaderCounts, Loc,
-    Reader, WeightsError, WeightsErrorKind, CONTROL_PERIOD_OFFSET, MAX_CONTROL_PERIOD_S, MAX_INPUTS, MAX_LAYERS,
+    array, positive, read_control_period, read_f64s, read_header, read_layer_head, read_trailer, Activation, Field,
+    HeaderCounts, Loc, Reader, WeightsError, WeightsErrorKind, CONTROL_PERIOD_OFFSET, MAX_INPUTS, MAX_LAYERS,
     MAX_LEVELS, MAX_WIDTH,
 };
 
@@ -250,22 +250,7 @@ impl<'a> IntPolicy<'a> {
             levels_a: [0.0; MAX_LEVELS],
             layers,
         };
-        let loc = Loc::header(Field::ControlPeriodS);
-        let period =
-            f64::from_le_bytes(array(bytes.get(CONTROL_PERIOD_OFFSET..CONTROL_PERIOD_OFFSET + 8).unwrap_or(&[])));
-        let kind = if !period.is_finite() {
-            Some(WeightsErrorKind::NonFinite { value: period })
-        } else if period <= 0.0 {
-            Some(WeightsErrorKind::NotPositive { value: period })
-        } else if period > MAX_CONTROL_PERIOD_S {
-            Some(WeightsErrorKind::TooLarge { value: period, max: MAX_CONTROL_PERIOD_S })
-        } else {
-            None
-        };
-        if let Some(kind) = kind {
-            return Err(loc.err(CONTROL_PERIOD_OFFSET, None, kind));
-        }
-        p.control_period_s = period;
+        p.control_period_s = read_control_period(&mut Reader::at(bytes, CONTROL_PERIOD_OFFSET))?;
         let mut r = Reader::at(bytes, tables_at);
         read_f64s(&mut r, &mut p.obs_scale[..n_inputs], Loc::header(Field::ObsScale), positive)?;
         read_f64s(&mut r, &mut p.obs_limit[..n_inputs], Loc::header(Field::ObsLimit), positive)?;

@@ -810,6 +810,27 @@ fn structure(bytes: &[u8]) -> Result<Layout, WeightsError> {
     Ok(Layout { n_inputs, n_layers, n_levels, fallback_level, layers, crc32 })
 }
 
+/// `control_period_s` at the reader (both versions: finite, `> 0`, at most
+/// [`MAX_CONTROL_PERIOD_S`]).
+pub(crate) fn read_control_period(r: &mut Reader<'_>) -> Result<f64, WeightsError> {
+    let loc = Loc::header(Field::ControlPeriodS);
+    let offset = r.pos;
+    let period = f64::from_le_bytes(array(r.take(8, loc, None)?));
+    let kind = if !period.is_finite() {
+        Some(WeightsErrorKind::NonFinite { value: period })
+    } else if period <= 0.0 {
+        Some(WeightsErrorKind::NotPositive { value: period })
+    } else if period > MAX_CONTROL_PERIOD_S {
+        Some(WeightsErrorKind::TooLarge { value: period, max: MAX_CONTROL_PERIOD_S })
+    } else {
+        None
+    };
+    match kind {
+        Some(kind) => Err(loc.err(offset, None, kind)),
+        None => Ok(period),
+    }
+}
+
 /// Reads an f64 array of `dst.len()` elements at the reader, each finite and then checked by
 /// `check` (which may compare with the previous element).
 pub(crate) fn read_f64s(
@@ -898,21 +919,7 @@ impl Policy {
     /// Pass 2: every value, validated and stored.
     fn store(&mut self, bytes: &[u8], layout: &Layout) -> Result<(), WeightsError> {
         let mut r = Reader::at(bytes, CONTROL_PERIOD_OFFSET);
-        let loc = Loc::header(Field::ControlPeriodS);
-        let period = f64::from_le_bytes(array(r.take(8, loc, None)?));
-        let kind = if !period.is_finite() {
-            Some(WeightsErrorKind::NonFinite { value: period })
-        } else if period <= 0.0 {
-            Some(WeightsErrorKind::NotPositive { value: period })
-        } else if period > MAX_CONTROL_PERIOD_S {
-            Some(WeightsErrorKind::TooLarge { value: period, max: MAX_CONTROL_PERIOD_S })
-        } else {
-            None
-        };
-        if let Some(kind) = kind {
-            return Err(loc.err(CONTROL_PERIOD_OFFSET, None, kind));
-        }
-        self.control_period_s = period;
+        self.control_period_s = read_control_period(&mut r)?;
         let n = layout.n_inputs;
         let m = layout.n_levels;
         read_f64s(&mut r, self.obs_scale.get_mut(..n).unwrap_or(&mut []), Loc::header(Field::ObsScale), positive)?;
