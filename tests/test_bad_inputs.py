@@ -179,7 +179,11 @@ def _interrupt_and_resume(tmp_path: Path, reference_run: tuple[Path, Path], sign
     cfg, whole = reference_run
     out = tmp_path / "split"
     seed = int.from_bytes(os.urandom(4), "little")
-    delay = random.Random(seed).uniform(0.0, 1.5)
+    # The run writes a checkpoint after every one of its 40 updates: the signal goes after a
+    # random one of the first 20 writes (plus a random fraction of an update), so it lands
+    # mid-run however fast or loaded the machine is.
+    rng = random.Random(seed)
+    writes, delay = rng.randint(1, 20), rng.uniform(0.0, 0.02)
     args = ["train", "--config", str(cfg), "--out", str(out), "--timesteps", str(64 * 4 * 40)]
     proc = subprocess.Popen(
         [sys.executable, "-m", "mrd.cli", *args, "--num-envs", "4", "--seed", "3", "--quiet"],
@@ -189,16 +193,23 @@ def _interrupt_and_resume(tmp_path: Path, reference_run: tuple[Path, Path], sign
         text=True,
     )
     try:
-        deadline = time.monotonic() + 60
-        while not (out / "checkpoint.zip").exists() and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
+        deadline = time.monotonic() + 120
+        seen, last = 0, None
+        while seen < writes and proc.poll() is None and time.monotonic() < deadline:
+            try:
+                stamp = (out / "checkpoint.zip").stat().st_mtime_ns
+            except FileNotFoundError:
+                stamp = None
+            if stamp is not None and stamp != last:
+                seen, last = seen + 1, stamp
+            time.sleep(0.002)
         time.sleep(delay)
         proc.send_signal(signum)
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
-    why = f"signal {signum} after {delay:.2f} s (seed {seed}): {err}"
+    why = f"signal {signum} after checkpoint write {writes} + {delay:.3f} s (seed {seed}): {err}"
     assert "Traceback" not in err, why
     # The run takes several seconds after its first checkpoint: the signal interrupts it.
     assert proc.returncode == 128 + signum, why

@@ -27,7 +27,7 @@ extern "C" {
 #endif
 
 /* Bytes of caller storage one runner needs (checked against mrd_runner_storage_bytes()). */
-#define MRD_RUNNER_STORAGE_BYTES 2048
+#define MRD_RUNNER_STORAGE_BYTES 2560
 
 /* Largest observation length a weights file may declare. */
 #define MRD_RUNNER_MAX_INPUTS 16

@@ -25,7 +25,7 @@ use policy_runner::weights::MAX_INPUTS;
 use policy_runner::{FallbackReason, IntPolicy};
 
 /// `MRD_RUNNER_STORAGE_BYTES` of the header.
-pub const STORAGE_BYTES: usize = 2048;
+pub const STORAGE_BYTES: usize = 2560;
 /// `MRD_RUNNER_MAX_INPUTS` of the header.
 pub const MAX_INPUTS_C: usize = MAX_INPUTS;
 /// Bytes kept of a refusal's message (NUL included).

@@ -10,7 +10,7 @@
 //!   fallback level.
 
 use crate::inference::Scratch;
-use crate::weights::{Policy, MAX_INPUTS};
+use crate::weights::{Policy, MAX_INPUTS, MAX_WEIGHT_SLOTS};
 use mrd_core::control::Measurement;
 use mrd_core::env::{observables, MAX_OBSERVATION_SIZE};
 
@@ -117,8 +117,8 @@ pub fn argmax(logits: &[f32]) -> Result<usize, FallbackReason> {
 /// A policy with its working memory and counters: one [`PolicyController::decide`] per control
 /// period, no allocation, no panic on any input.
 #[derive(Debug, Clone)]
-pub struct PolicyController<'p> {
-    policy: &'p Policy,
+pub struct PolicyController<'p, const SLOTS: usize = MAX_WEIGHT_SLOTS> {
+    policy: &'p Policy<SLOTS>,
     scratch: Scratch,
     x: [f32; MAX_INPUTS],
     decisions: u64,
@@ -130,14 +130,14 @@ pub struct PolicyController<'p> {
     last_current_a: f64,
 }
 
-impl<'p> PolicyController<'p> {
+impl<'p, const SLOTS: usize> PolicyController<'p, SLOTS> {
     /// A controller of `policy` with zeroed counters.
-    pub fn new(policy: &'p Policy) -> Self {
+    pub fn new(policy: &'p Policy<SLOTS>) -> Self {
         Self { policy, scratch: Scratch::new(), x: [0.0; MAX_INPUTS], decisions: 0, fallbacks: 0, last_current_a: 0.0 }
     }
 
     /// The policy.
-    pub fn policy(&self) -> &'p Policy {
+    pub fn policy(&self) -> &'p Policy<SLOTS> {
         self.policy
     }
 
@@ -208,7 +208,7 @@ pub trait Decide {
     fn fallbacks(&self) -> u64;
 }
 
-impl Decide for PolicyController<'_> {
+impl<const SLOTS: usize> Decide for PolicyController<'_, SLOTS> {
     fn n_inputs(&self) -> usize {
         self.policy.n_inputs()
     }
@@ -244,7 +244,7 @@ pub fn raw_observation(m: &Measurement, previous_current_a: f64) -> [f64; MAX_OB
     observables(m, previous_current_a)
 }
 
-impl mrd_core::control::Controller for PolicyController<'_> {
+impl<const SLOTS: usize> mrd_core::control::Controller for PolicyController<'_, SLOTS> {
     fn current_a(&mut self, measurement: &Measurement) -> f64 {
         let raw = raw_observation(measurement, self.last_current_a);
         let n = self.policy.n_inputs().min(MAX_OBSERVATION_SIZE);

@@ -149,7 +149,10 @@ pub fn emit_c(policy: &IntPolicy<'_>, source_name: &str) -> (String, String) {
         c_array(
             &mut c,
             &format!("static const int8_t W{l}[{}]", info.n_in * info.n_out),
-            a.weights.iter().map(|&b| (b as i8).to_string()),
+            // Row-major (out, in) whatever the file's layout: the C loop reads rows.
+            (0..info.n_out)
+                .flat_map(|o| (0..info.n_in).map(move |i| (o, i)))
+                .map(|(o, i)| policy.weight(l, o, i).unwrap_or(0).to_string()),
         );
         c_array(&mut c, &format!("static const int32_t B{l}[{}]", info.n_out), le_i32s(a.bias).into_iter().map(c_i32));
         c_array(

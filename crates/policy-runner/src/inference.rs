@@ -5,8 +5,8 @@
 //! FMA); the dequantisation scale multiplies the finished sum, then the bias is added, then the
 //! activation. The weights are stored in blocks of [`LANES`] outputs (`[block][input][lane]`),
 //! so the loop body `acc[lane] += w[i][lane] · x[i]` is the same scalar recurrence for every
-//! lane and the compiler vectorises it across outputs (SSE2 on x86-64) without changing any
-//! output's order of operations.
+//! lane and the compiler vectorises it across outputs (SSE2 on x86-64, or AVX2 where the CPU
+//! has it, chosen at run time) without changing any output's order of operations.
 
 use crate::weights::{Activation, Policy, MAX_WIDTH};
 
@@ -38,7 +38,7 @@ impl Scratch {
 ///
 /// `w` holds `ceil(n_out / LANES)` blocks of `n_in × LANES` weights; `y`, `scale` and `bias`
 /// hold `n_out` values. Lanes beyond `n_out` are computed on zero padding and dropped.
-#[inline]
+#[inline(always)]
 fn dense(w: &[f32], x: &[f32], quantised: bool, scale: &[f32], bias: &[f32], relu: bool, y: &mut [f32]) {
     let n_in = x.len();
     if n_in == 0 {
@@ -60,7 +60,7 @@ fn dense(w: &[f32], x: &[f32], quantised: bool, scale: &[f32], bias: &[f32], rel
     }
 }
 
-impl Policy {
+impl<const SLOTS: usize> Policy<SLOTS> {
     /// The logits (one per level) for the scaled observation `x`, or `None` when no policy is
     /// loaded or `x` does not have `n_inputs()` components.
     pub fn forward<'s>(&self, x: &[f32], scratch: &'s mut Scratch) -> Option<&'s [f32]> {
@@ -78,7 +78,7 @@ impl Policy {
             let (n_in, n_out) = (info.n_in, info.n_out);
             let size = n_out.div_ceil(LANES).checked_mul(LANES)?.checked_mul(n_in)?;
             let w = self.weights.get(start..start.checked_add(size)?)?;
-            dense(
+            dense_dispatch(
                 w,
                 src.get(..n_in)?,
                 info.weight_type.is_quantised(),
@@ -92,4 +92,33 @@ impl Policy {
         let out: &'s [f32; MAX_WIDTH] = src;
         out.get(..self.n_levels)
     }
+}
+
+/// [`dense`] compiled for AVX2 when the CPU has it (run-time detection, with `std`), else for
+/// the build's target. Both compute the same bits: each output is the same scalar recurrence
+/// whatever the vector width, and Rust never fuses the multiply and the add.
+#[allow(unsafe_code)]
+#[inline]
+fn dense_dispatch(w: &[f32], x: &[f32], quantised: bool, scale: &[f32], bias: &[f32], relu: bool, y: &mut [f32]) {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    if crate::int_kernels::avx2_available() {
+        #[target_feature(enable = "avx2")]
+        fn dense_avx2(w: &[f32], x: &[f32], quantised: bool, scale: &[f32], bias: &[f32], relu: bool, y: &mut [f32]) {
+            dense(w, x, quantised, scale, bias, relu, y);
+        }
+        // SAFETY: `dense_avx2` requires only that the CPU supports AVX2, which
+        // `avx2_available` (run-time CPUID detection) has just confirmed; its body is safe Rust.
+        unsafe { dense_avx2(w, x, quantised, scale, bias, relu, y) };
+        return;
+    }
+    dense(w, x, quantised, scale, bias, relu, y);
+}
+
+/// The f32 forward pass's instruction set on this CPU: `avx2` or the build's target (`baseline`).
+pub fn f32_kernel_name() -> &'static str {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    if crate::int_kernels::avx2_available() {
+        return "f32 avx2";
+    }
+    "f32 baseline"
 }

@@ -18,6 +18,10 @@
 //! range).
 
 use crate::controller::{Decision, FallbackReason};
+use crate::int_kernels::{
+    dense, InputRange, Kernel, LayerInput, Requantization, WeightLayout, BLOCK_INPUTS, BLOCK_OUTPUTS,
+};
+pub use crate::int_kernels::{requantize, SHIFT_RANGE};
 use crate::weights::{
     array, positive, read_control_period, read_f64s, read_header, read_layer_head, read_trailer, Activation, Field,
     HeaderCounts, Loc, Reader, WeightsError, WeightsErrorKind, CONTROL_PERIOD_OFFSET, MAX_INPUTS, MAX_LAYERS,
@@ -26,15 +30,16 @@ use crate::weights::{
 
 /// The version of the integer-only format.
 pub const INT_FORMAT_VERSION: u16 = 2;
-/// `weight_type` of every v2 layer: int8 weights with int32 bias and per-channel multiplier
-/// and shift.
+/// `weight_type` of a v2 layer with int8 weights in row-major `(out, in)` order, int32 bias
+/// and per-channel multiplier and shift (the first v2 files; still read).
 pub const INT8_REQUANT: u8 = 3;
+/// `weight_type` of a v2 layer as [`INT8_REQUANT`] but with the weights in the blocked order
+/// of [`crate::int_kernels`] (what the encoder writes).
+pub const INT8_REQUANT_BLOCKED: u8 = 4;
 /// Largest magnitude of a stored bias: with at most 128 inputs of `|q_w · q_x| ≤ 127 · 255` (the first layer:
 /// at most 16 inputs of `127 · 32767`), an accumulator stays below `2^30 + 2^26 < 2^31` (hidden ReLU activations are
 /// unsigned 8-bit), so int32 never overflows.
 pub const MAX_BIAS_MAGNITUDE: i32 = 1 << 30;
-/// Smallest and largest `shift`.
-pub const SHIFT_RANGE: (u8, u8) = (1, 62);
 /// The int16 observation value that marks an invalid sensor reading in
 /// [`IntPolicy::decide_quantized`] (the quantiser itself saturates to `-32767..=32767`).
 pub const INVALID_INPUT_Q: i16 = i16::MIN;
@@ -53,9 +58,11 @@ pub struct IntLayer {
     pub n_out: usize,
     /// ReLU after the requantisation.
     pub relu: bool,
+    /// The order of the weights.
+    pub layout: WeightLayout,
     /// Offset of `output_scale`.
     scale_at: usize,
-    /// Offset of the int8 weights (row-major `(out, in)`).
+    /// Offset of the int8 weights (in `layout` order).
     weights_at: usize,
     /// Offset of the int32 biases.
     bias_at: usize,
@@ -65,8 +72,17 @@ pub struct IntLayer {
     shift_at: usize,
 }
 
-const EMPTY: IntLayer =
-    IntLayer { n_in: 0, n_out: 0, relu: false, scale_at: 0, weights_at: 0, bias_at: 0, mult_at: 0, shift_at: 0 };
+const EMPTY: IntLayer = IntLayer {
+    n_in: 0,
+    n_out: 0,
+    relu: false,
+    layout: WeightLayout::Blocked,
+    scale_at: 0,
+    weights_at: 0,
+    bias_at: 0,
+    mult_at: 0,
+    shift_at: 0,
+};
 
 /// A v2 (integer-only) policy read in place from its file.
 #[derive(Debug, Clone)]
@@ -83,16 +99,16 @@ pub struct IntPolicy<'a> {
     input_scale: [f32; MAX_INPUTS],
     levels_a: [f64; MAX_LEVELS],
     layers: [IntLayer; MAX_LAYERS],
+    kernel: Kernel,
 }
 
-/// Working memory of one integer forward pass: two activation buffers of the widest layer the
-/// format allows (the 8-bit values, signed or unsigned, held as i16, which the host vectorises with 16-bit
-/// multiply-adds) and the int32 logits: 576 bytes.
+/// Working memory of one integer forward pass: two buffers of the widest layer the format
+/// allows, each a layer's int32 outputs (the 8-bit activations, or at the end the logits) and
+/// so the next layer's input: 1 KB.
 #[derive(Debug, Clone)]
 pub struct IntScratch {
-    a: [i16; MAX_WIDTH],
-    b: [i16; MAX_WIDTH],
-    logits: [i32; MAX_LEVELS],
+    a: [i32; MAX_WIDTH],
+    b: [i32; MAX_WIDTH],
 }
 
 impl Default for IntScratch {
@@ -104,42 +120,12 @@ impl Default for IntScratch {
 impl IntScratch {
     /// Zeroed buffers.
     pub const fn new() -> Self {
-        Self { a: [0; MAX_WIDTH], b: [0; MAX_WIDTH], logits: [0; MAX_LEVELS] }
+        Self { a: [0; MAX_WIDTH], b: [0; MAX_WIDTH] }
     }
 }
 
 fn le_i32(bytes: &[u8], at: usize) -> i32 {
     i32::from_le_bytes(array(bytes.get(at..at.saturating_add(4)).unwrap_or(&[])))
-}
-
-/// `Σ w_i · x_i` of int8 weights (the file's bytes) and 8-bit activations held as i16, in i32
-/// (exact: at most 128 terms of magnitude ≤ 127 · 255, or 16 of ≤ 127 · 32767). Integer addition is associative, so the compiler may
-/// vectorise the sum in any order without changing it.
-#[inline]
-fn dot(w: &[u8], x: &[i16]) -> i32 {
-    let mut acc = [0i32; 8];
-    let mut wc = w.chunks_exact(8);
-    let mut xc = x.chunks_exact(8);
-    for (wb, xb) in (&mut wc).zip(&mut xc) {
-        for ((a, &wv), &xv) in acc.iter_mut().zip(wb).zip(xb) {
-            *a += i32::from(i16::from(wv as i8)) * i32::from(xv);
-        }
-    }
-    let tail: i32 =
-        wc.remainder().iter().zip(xc.remainder()).map(|(&a, &b)| i32::from(i16::from(a as i8)) * i32::from(b)).sum();
-    acc.iter().sum::<i32>() + tail
-}
-
-/// `round(acc · m / 2^shift)`, half away from zero, saturated to i32 (`shift` in `1..=62`).
-#[inline]
-pub fn requantize(acc: i32, m: i32, shift: u8) -> i32 {
-    // |acc · m| < 2^62: neither the product, its magnitude nor the rounding term overflows.
-    let p = i64::from(acc) * i64::from(m);
-    let sh = u32::from(shift.clamp(SHIFT_RANGE.0, SHIFT_RANGE.1));
-    let r = (p.unsigned_abs() + (1u64 << (sh - 1))) >> sh;
-    let r = i64::try_from(r).unwrap_or(i64::MAX);
-    let v = if p < 0 { -r } else { r };
-    v.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
 }
 
 /// The int16 value of the raw observation component `raw`: `Err` when it is NaN, infinite or
@@ -148,11 +134,14 @@ pub fn requantize(acc: i32, m: i32, shift: u8) -> i32 {
 /// `|f| ≥ 0.5`).
 #[inline]
 pub fn quantize_input(raw: f64, limit: f64, mult: f32, input: usize) -> Result<i16, FallbackReason> {
-    if !raw.is_finite() {
-        return Err(FallbackReason::NonFinite { input });
-    }
-    if !(-limit <= raw && raw <= limit) {
-        return Err(FallbackReason::OutOfRange { input });
+    // One comparison passes every valid value (NaN compares false); the reason only on failure.
+    let valid = raw.abs() <= limit;
+    if !valid {
+        return Err(if raw.is_finite() {
+            FallbackReason::OutOfRange { input }
+        } else {
+            FallbackReason::NonFinite { input }
+        });
     }
     let v = (raw as f32) * mult;
     let lim = f32::from(MAX_INPUT_Q);
@@ -163,13 +152,7 @@ pub fn quantize_input(raw: f64, limit: f64, mult: f32, input: usize) -> Result<i
     } else {
         let t = v as i32;
         let f = v - t as f32;
-        if f >= 0.5 {
-            t + 1
-        } else if f <= -0.5 {
-            t - 1
-        } else {
-            t
-        }
+        t + i32::from(f >= 0.5) - i32::from(f <= -0.5)
     };
     Ok(q as i16)
 }
@@ -204,17 +187,21 @@ impl<'a> IntPolicy<'a> {
         let mut expected_in = n_inputs;
         for (l, slot) in layers.iter_mut().enumerate().take(n_layers) {
             let (n_in, n_out, activation, code, off) = read_layer_head(&mut r, l, expected_in, &counts)?;
-            if code != INT8_REQUANT {
-                return Err(Loc::layer(Field::WeightType, l).err(
-                    off,
-                    None,
-                    WeightsErrorKind::UnknownCode { value: code },
-                ));
-            }
+            let layout = match code {
+                INT8_REQUANT => WeightLayout::RowMajor,
+                INT8_REQUANT_BLOCKED => WeightLayout::Blocked,
+                _ => {
+                    return Err(Loc::layer(Field::WeightType, l).err(
+                        off,
+                        None,
+                        WeightsErrorKind::UnknownCode { value: code },
+                    ))
+                }
+            };
             let scale_at = r.pos;
             r.skip_array(1, 4, Loc::layer(Field::OutputScale, l))?;
             let weights_at = r.pos;
-            r.skip_array(n_out * n_in, 1, Loc::layer(Field::Weights, l))?;
+            r.skip_array(layout.len(n_in, n_out), 1, Loc::layer(Field::Weights, l))?;
             let bias_at = r.pos;
             r.skip_array(n_out, 4, Loc::layer(Field::Bias, l))?;
             let mult_at = r.pos;
@@ -225,6 +212,7 @@ impl<'a> IntPolicy<'a> {
                 n_in,
                 n_out,
                 relu: activation == Activation::Relu,
+                layout,
                 scale_at,
                 weights_at,
                 bias_at,
@@ -249,6 +237,7 @@ impl<'a> IntPolicy<'a> {
             input_scale: [1.0; MAX_INPUTS],
             levels_a: [0.0; MAX_LEVELS],
             layers,
+            kernel: Kernel::detect(),
         };
         p.control_period_s = read_control_period(&mut Reader::at(bytes, CONTROL_PERIOD_OFFSET))?;
         let mut r = Reader::at(bytes, tables_at);
@@ -277,6 +266,25 @@ impl<'a> IntPolicy<'a> {
                     Some(k),
                     WeightsErrorKind::QuantOutOfRange { value: -128, limit: 127 },
                 ));
+            }
+            if layer.layout == WeightLayout::Blocked {
+                // The padding is zero, so that a network has one blocked file.
+                let used = |k: usize| {
+                    let (groups, b) = (layer.n_in.div_ceil(BLOCK_INPUTS), BLOCK_OUTPUTS * BLOCK_INPUTS);
+                    let (block, within) = (k / b, k % b);
+                    let (o, i) = (
+                        block / groups * BLOCK_OUTPUTS + within / BLOCK_INPUTS,
+                        block % groups * BLOCK_INPUTS + within % BLOCK_INPUTS,
+                    );
+                    o < layer.n_out && i < layer.n_in
+                };
+                if let Some(k) = w.iter().enumerate().position(|(k, &b)| b != 0 && !used(k)) {
+                    return Err(Loc::layer(Field::Weights, l).err(
+                        layer.weights_at + k,
+                        Some(k),
+                        WeightsErrorKind::NonZeroPadding { value: i64::from(w[k] as i8) },
+                    ));
+                }
             }
             for o in 0..layer.n_out {
                 let check = |field: Field, at: usize, value: i64, min: i64, max: i64| {
@@ -343,6 +351,22 @@ impl<'a> IntPolicy<'a> {
     pub fn layers(&self) -> &[IntLayer] {
         &self.layers[..self.n_layers]
     }
+    /// The multiply-accumulate implementation in use ([`Kernel::detect`] when parsed).
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+    /// Uses `kernel` (the SIMD one only where the CPU has it): the same integers, another speed.
+    pub fn set_kernel(&mut self, kernel: Kernel) {
+        self.kernel = kernel;
+    }
+    /// The int8 weight of output `o` and input `i` of layer `l`, whatever the layout.
+    pub fn weight(&self, l: usize, o: usize, i: usize) -> Option<i8> {
+        let layer = self.layers().get(l)?;
+        if o >= layer.n_out || i >= layer.n_in {
+            return None;
+        }
+        self.bytes.get(layer.weights_at + layer.layout.index(layer.n_in, o, i)).map(|&b| b as i8)
+    }
     /// The file's bytes.
     pub fn bytes(&self) -> &'a [u8] {
         self.bytes
@@ -372,35 +396,40 @@ impl<'a> IntPolicy<'a> {
         if x_q.len() != self.n_inputs {
             return None;
         }
-        let IntScratch { a, b, logits } = scratch;
+        let IntScratch { a, b } = scratch;
         let (mut src, mut dst) = (a, b);
-        for (d, &q) in src.iter_mut().zip(x_q) {
-            *d = q;
+        // The inputs, zero padded to a whole group.
+        let padded = self.n_inputs.div_ceil(BLOCK_INPUTS) * BLOCK_INPUTS;
+        for (d, &q) in src.get_mut(..self.n_inputs)?.iter_mut().zip(x_q) {
+            *d = i32::from(q);
         }
+        src.get_mut(self.n_inputs..padded)?.fill(0);
         let bytes = self.bytes;
+        let mut range = InputRange::Int16;
         for (l, layer) in self.layers().iter().enumerate() {
             let last = l + 1 == self.n_layers;
             let (n_in, n_out) = (layer.n_in, layer.n_out);
-            let w = bytes.get(layer.weights_at..layer.weights_at + n_in * n_out)?;
+            let w = bytes.get(layer.weights_at..layer.bias_at)?;
             let bias = bytes.get(layer.bias_at..layer.bias_at + 4 * n_out)?;
             let mult = bytes.get(layer.mult_at..layer.mult_at + 4 * n_out)?;
             let shift = bytes.get(layer.shift_at..layer.shift_at + n_out)?;
-            let x = src.get(..n_in)?;
-            for (o, (((row, b4), m4), &sh)) in
-                w.chunks_exact(n_in).zip(bias.chunks_exact(4)).zip(mult.chunks_exact(4)).zip(shift).enumerate()
-            {
-                // |acc| < 2^30 + 2^26 < 2^31 (the reader's limits, MAX_BIAS_MAGNITUDE): no overflow.
-                let acc = i32::from_le_bytes(array(b4)) + dot(row, x);
-                let y = requantize(acc, i32::from_le_bytes(array(m4)), sh);
-                if last {
-                    *logits.get_mut(o)? = y;
-                } else {
-                    let (lo, hi) = if layer.relu { (0, 255) } else { (-127, 127) };
-                    *dst.get_mut(o)? = y.clamp(lo, hi) as i16;
-                }
+            let x = src.get(..n_in.div_ceil(BLOCK_INPUTS) * BLOCK_INPUTS)?;
+            let input = LayerInput { w, layout: layer.layout, n_in, n_out, x, range };
+            let (lo, hi) = match (last, layer.relu) {
+                (true, _) => (i32::MIN, i32::MAX),
+                (false, true) => (0, 255),
+                (false, false) => (-127, 127),
+            };
+            // Hidden outputs are the next layer's 8-bit inputs (in range by the clamp).
+            dense(self.kernel, &input, &Requantization { bias, multiplier: mult, shift, lo, hi }, dst)?;
+            if !last {
+                // Zero padding to a whole group (the SIMD kernels already wrote 0 there).
+                dst.get_mut(n_out..n_out.div_ceil(BLOCK_INPUTS) * BLOCK_INPUTS)?.fill(0);
             }
+            range = if layer.relu { InputRange::Unsigned8 } else { InputRange::Signed8 };
             core::mem::swap(&mut src, &mut dst);
         }
+        let logits: &'s [i32; MAX_WIDTH] = src;
         logits.get(..self.n_levels)
     }
 
@@ -449,7 +478,7 @@ fn read_positive_f32s(r: &mut Reader<'_>, dst: &mut [f32], loc: Loc) -> Result<(
 /// The raw arrays of one v2 layer, little-endian as in the file.
 #[derive(Debug, Clone, Copy)]
 pub struct LayerArrays<'a> {
-    /// int8 weights, row-major `(out, in)`.
+    /// int8 weights, in the layer's [`WeightLayout`] order ([`IntPolicy::weight`] reads one).
     pub weights: &'a [u8],
     /// int32 biases (4 bytes each).
     pub bias: &'a [u8],

@@ -11,6 +11,8 @@
 //! | [`crc32`] | the CRC-32 (IEEE) of the file trailer |
 //! | [`weights`] | the format constants and limits, [`Policy`] (parse + validation), [`WeightsError`] |
 //! | [`inference`] | the f32 forward pass (f32, int8 and int16 layers), [`Scratch`] |
+//! | [`int_policy`] | the integer-only v2 file, [`IntPolicy`] (parse, validation, decision) |
+//! | [`int_kernels`] | one v2 layer in integers: the portable kernel and the AVX2 / AVX-VNNI ones |
 //! | [`controller`] | the fail-safe decision, [`PolicyController`], [`Decision`] |
 //! | [`log`] | the closed-loop log CSV: header → columns, data line → observation |
 //! | [`simulate`] | the policy in mrd-core's closed loop (`ClosedLoopRun`) |
@@ -19,11 +21,14 @@
 //!
 //! # Memory
 //!
-//! [`Policy`] holds the largest model the limits allow (16 inputs, 8 layers, width 128,
-//! 16 levels): about 427 KB, whatever file is loaded. Do not put it on a small stack: box it on
-//! a host, or place it in a `static` on an embedded target (`Policy::new` is `const`), then
-//! [`Policy::load`] it in place. A [`PolicyController`] borrows the policy and owns 1 KB of
-//! scratch memory.
+//! [`Policy`] (= `Policy<MAX_WEIGHT_SLOTS>`) holds the largest model the limits allow (16
+//! inputs, 8 layers, width 128, 16 levels): about 427 KB, whatever file is loaded. Do not put
+//! it on a small stack: box it on a host, or place it in a `static` on an embedded target
+//! (`Policy::new` is `const`), then [`Policy::load`] it in place. A build for one network can
+//! size it with const generics: `Policy::<{ weights::weight_slots(&[4, 64, 64, 64, 7]) }>::sized()`
+//! is 50 KB. A [`PolicyController`] borrows the policy and owns 1 KB of scratch memory. The
+//! integer-only [`IntPolicy`] (format v2) reads its file in place: about 1 KB of tables, and
+//! its [`IntController`] 1 KB of scratch.
 //!
 //! # Determinism
 //!
@@ -47,7 +52,10 @@
 //! # Ok::<(), policy_runner::WeightsError>(())
 //! ```
 #![no_std]
-#![forbid(unsafe_code)]
+// `unsafe` is denied everywhere but in `int_kernels`' x86 module (the AVX2 call and its
+// 32-byte load and store), where each block states why it is sound.
+#![deny(unsafe_code)]
+#![deny(clippy::undocumented_unsafe_blocks)]
 #![deny(missing_docs)]
 
 #[cfg(any(test, feature = "std"))]
@@ -56,6 +64,7 @@ extern crate std;
 pub mod controller;
 pub mod crc32;
 pub mod inference;
+pub mod int_kernels;
 pub mod int_policy;
 pub mod log;
 pub mod simulate;

@@ -18,7 +18,10 @@
 
 use crate::crc32::crc32;
 use crate::encode::{len_u16, Header};
-use crate::int_policy::{INT8_REQUANT, INT_FORMAT_VERSION, MAX_BIAS_MAGNITUDE, MAX_INPUT_Q, SHIFT_RANGE};
+use crate::int_kernels::WeightLayout;
+use crate::int_policy::{
+    INT8_REQUANT, INT8_REQUANT_BLOCKED, INT_FORMAT_VERSION, MAX_BIAS_MAGNITUDE, MAX_INPUT_Q, SHIFT_RANGE,
+};
 use crate::weights::{Activation, Policy};
 use std::string::String;
 use std::vec::Vec;
@@ -66,8 +69,27 @@ pub struct IntPolicySpec {
     pub layers: Vec<IntLayerSpec>,
 }
 
-/// The bytes of `spec` (format v2, CRC included), written as given (no validation).
+/// The weights of `layer` in the blocked order (`weight_type` 4), zero padded.
+pub fn blocked_weights(layer: &IntLayerSpec) -> Vec<u8> {
+    let (n_in, n_out) = (usize::from(layer.n_in), usize::from(layer.n_out));
+    let mut w = vec![0u8; WeightLayout::Blocked.len(n_in, n_out)];
+    for (k, &v) in layer.weights.iter().enumerate().take(n_in * n_out) {
+        if let Some(slot) = w.get_mut(WeightLayout::Blocked.index(n_in, k / n_in, k % n_in)) {
+            *slot = v.to_le_bytes()[0];
+        }
+    }
+    w
+}
+
+/// The bytes of `spec` (format v2, CRC included), written as given (no validation), with the
+/// weights in the blocked order (`weight_type` 4).
 pub fn encode_int_weights(spec: &IntPolicySpec) -> Vec<u8> {
+    encode_int_weights_in(spec, WeightLayout::Blocked)
+}
+
+/// As [`encode_int_weights`], with the weights in `layout` (row-major is `weight_type` 3, the
+/// order of the first v2 files, which readers still take).
+pub fn encode_int_weights_in(spec: &IntPolicySpec, layout: WeightLayout) -> Vec<u8> {
     let mut out = Header {
         version: INT_FORMAT_VERSION,
         n_layers: spec.layers.len(),
@@ -85,9 +107,18 @@ pub fn encode_int_weights(spec: &IntPolicySpec) -> Vec<u8> {
         out.extend_from_slice(&layer.n_in.to_le_bytes());
         out.extend_from_slice(&layer.n_out.to_le_bytes());
         out.push(if layer.relu { Activation::Relu.code() } else { Activation::None.code() });
-        out.push(INT8_REQUANT);
-        out.extend_from_slice(&layer.output_scale.to_le_bytes());
-        out.extend(layer.weights.iter().map(|v| v.to_le_bytes()[0]));
+        match layout {
+            WeightLayout::Blocked => {
+                out.push(INT8_REQUANT_BLOCKED);
+                out.extend_from_slice(&layer.output_scale.to_le_bytes());
+                out.extend(blocked_weights(layer));
+            }
+            WeightLayout::RowMajor => {
+                out.push(INT8_REQUANT);
+                out.extend_from_slice(&layer.output_scale.to_le_bytes());
+                out.extend(layer.weights.iter().map(|v| v.to_le_bytes()[0]));
+            }
+        }
         layer.bias.iter().for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
         layer.multiplier.iter().for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
         out.extend_from_slice(&layer.shift);

@@ -295,6 +295,11 @@ pub enum WeightsErrorKind {
         /// 127 (int8) or 32767 (int16).
         limit: i32,
     },
+    /// A padding byte of a blocked v2 layer that is not zero.
+    NonZeroPadding {
+        /// The byte found, as int8.
+        value: i64,
+    },
     /// The stored CRC-32 differs from the one of the bytes before it.
     ChecksumMismatch {
         /// Stored in the file.
@@ -302,10 +307,13 @@ pub enum WeightsErrorKind {
         /// Computed.
         computed: u32,
     },
-    /// The model does not fit the fixed storage (cannot happen within the limits).
+    /// The model does not fit the storage: cannot happen within the limits for the default
+    /// [`Policy`]; a `Policy<SLOTS>` sized for another network refuses a larger one.
     ExceedsCapacity {
-        /// Weight slots needed.
+        /// Weight slots the model needs.
         needed: usize,
+        /// Weight slots this `Policy` holds.
+        capacity: usize,
     },
 }
 
@@ -384,11 +392,14 @@ impl core::fmt::Display for WeightsError {
             WeightsErrorKind::QuantOutOfRange { value, limit } => {
                 write!(f, "quantised weight {value} is outside -{limit}..={limit}")
             }
+            WeightsErrorKind::NonZeroPadding { value } => {
+                write!(f, "padding of the blocked layout must be 0, got {value}")
+            }
             WeightsErrorKind::ChecksumMismatch { stored, computed } => {
                 write!(f, "checksum mismatch (stored 0x{stored:08X}, computed 0x{computed:08X}): the file is damaged")
             }
-            WeightsErrorKind::ExceedsCapacity { needed } => {
-                write!(f, "the model needs {needed} weight slots, more than the {MAX_WEIGHT_SLOTS} available")
+            WeightsErrorKind::ExceedsCapacity { needed, capacity } => {
+                write!(f, "the model needs {needed} weight slots, more than the {capacity} this Policy holds")
             }
         }
     }
@@ -499,10 +510,14 @@ pub struct LayerInfo {
 const EMPTY_LAYER: LayerInfo =
     LayerInfo { n_in: 0, n_out: 0, activation: Activation::None, weight_type: WeightType::F32 };
 
-/// A parsed policy in fixed-capacity storage (no heap): about 427 KB (`4 × MAX_WEIGHT_SLOTS`
-/// bytes of weights plus the tables) whatever the model, because every limit-sized model must
-/// fit. Box it (`Box::new(Policy::new())`) or put it in a `static` (the constructor is
-/// `const`) rather than on a small stack; then [`Policy::load`] fills it in place.
+/// A parsed policy in fixed-capacity storage (no heap). The default, `Policy` =
+/// `Policy<MAX_WEIGHT_SLOTS>`, takes about 427 KB (`4 × MAX_WEIGHT_SLOTS` bytes of weights
+/// plus 12 KB of tables) whatever the model, because every limit-sized model must fit: box it
+/// (`Box::new(Policy::new())`) or put it in a `static` (the constructor is `const`) rather
+/// than on a small stack; then [`Policy::load`] fills it in place. For a network fixed at build
+/// time, `Policy::<{ weight_slots(&[4, 64, 64, 64, 7]) }>::sized()` holds just that network's
+/// weights ([`weight_slots`]; 50 KB for that one, 41 KB of it weights) and refuses a larger file with
+/// [`WeightsErrorKind::ExceedsCapacity`].
 ///
 /// Weights are held transposed into blocks of [`LANES`] outputs (`[block][input][lane]`,
 /// padded with zeros) so the forward pass vectorises across outputs while keeping the
@@ -510,7 +525,7 @@ const EMPTY_LAYER: LayerInfo =
 /// integers (exact for int8 and int16), so every weight type uses the same arithmetic:
 /// `q · x` in f32 is the same product whether `q` is read as an integer or as its f32 value.
 #[derive(Clone)]
-pub struct Policy {
+pub struct Policy<const SLOTS: usize = MAX_WEIGHT_SLOTS> {
     pub(crate) n_inputs: usize,
     pub(crate) n_layers: usize,
     pub(crate) n_levels: usize,
@@ -524,12 +539,12 @@ pub struct Policy {
     pub(crate) layer_start: [usize; MAX_LAYERS],
     pub(crate) scales: [[f32; MAX_WIDTH]; MAX_LAYERS],
     pub(crate) biases: [[f32; MAX_WIDTH]; MAX_LAYERS],
-    pub(crate) weights: [f32; MAX_WEIGHT_SLOTS],
+    pub(crate) weights: [f32; SLOTS],
     file_len: usize,
     crc32: u32,
 }
 
-impl core::fmt::Debug for Policy {
+impl<const SLOTS: usize> core::fmt::Debug for Policy<SLOTS> {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("Policy")
             .field("n_inputs", &self.n_inputs)
@@ -543,10 +558,22 @@ impl core::fmt::Debug for Policy {
     }
 }
 
-impl Default for Policy {
+impl<const SLOTS: usize> Default for Policy<SLOTS> {
     fn default() -> Self {
-        Self::new()
+        Self::sized()
     }
+}
+
+/// The weight slots a network of layer sizes `sizes` (`[n_inputs, hidden…, n_levels]`) needs
+/// in a [`Policy`]: each layer's outputs padded to whole blocks of [`LANES`], times its inputs.
+pub const fn weight_slots(sizes: &[usize]) -> usize {
+    let mut total = 0;
+    let mut k = 1;
+    while k < sizes.len() {
+        total += padded(sizes[k]) * sizes[k - 1];
+        k += 1;
+    }
+    total
 }
 
 /// Where in the file a value sits, for error messages.
@@ -649,6 +676,8 @@ struct Layout {
     n_levels: usize,
     fallback_level: usize,
     layers: [LayerLayout; MAX_LAYERS],
+    /// Weight slots the model needs in a [`Policy`] ([`weight_slots`] of its sizes).
+    weight_slots: usize,
     crc32: u32,
 }
 
@@ -791,8 +820,10 @@ fn structure(bytes: &[u8]) -> Result<Layout, WeightsError> {
     let empty = LayerLayout { info: EMPTY_LAYER, values_offset: 0 };
     let mut layers = [empty; MAX_LAYERS];
     let mut expected_in = n_inputs;
+    let mut slots = 0usize;
     for (l, slot) in layers.iter_mut().enumerate().take(n_layers) {
         let (n_in, n_out, activation, code, off) = read_layer_head(&mut r, l, expected_in, &counts)?;
+        slots += padded(n_out) * n_in;
         let loc = Loc::layer(Field::WeightType, l);
         let weight_type =
             WeightType::from_code(code).ok_or(loc.err(off, None, WeightsErrorKind::UnknownCode { value: code }))?;
@@ -807,7 +838,7 @@ fn structure(bytes: &[u8]) -> Result<Layout, WeightsError> {
         expected_in = n_out;
     }
     let crc32 = read_trailer(bytes, &mut r)?;
-    Ok(Layout { n_inputs, n_layers, n_levels, fallback_level, layers, crc32 })
+    Ok(Layout { n_inputs, n_layers, n_levels, fallback_level, layers, weight_slots: slots, crc32 })
 }
 
 /// `control_period_s` at the reader (both versions: finite, `> 0`, at most
@@ -869,9 +900,16 @@ pub(crate) fn positive(v: f64, _previous: Option<f64>) -> Option<WeightsErrorKin
 }
 
 impl Policy {
-    /// Empty storage: no layers, no levels (see [`Policy::is_loaded`]). `const`, so it can
-    /// initialise a `static`.
+    /// Empty storage of the default capacity (any model within the limits): no layers, no
+    /// levels (see [`Policy::is_loaded`]). `const`, so it can initialise a `static`.
     pub const fn new() -> Self {
+        Self::sized()
+    }
+}
+
+impl<const SLOTS: usize> Policy<SLOTS> {
+    /// Empty storage of `SLOTS` weight slots ([`weight_slots`] of the network it is for).
+    pub const fn sized() -> Self {
         Self {
             n_inputs: 0,
             n_layers: 0,
@@ -885,7 +923,7 @@ impl Policy {
             layer_start: [0; MAX_LAYERS],
             scales: [[1.0; MAX_WIDTH]; MAX_LAYERS],
             biases: [[0.0; MAX_WIDTH]; MAX_LAYERS],
-            weights: [0.0; MAX_WEIGHT_SLOTS],
+            weights: [0.0; SLOTS],
             file_len: 0,
             crc32: 0,
         }
@@ -961,7 +999,7 @@ impl Policy {
             let pool = self.weights.get_mut(start..end).ok_or(Loc::layer(Field::Weights, l).err(
                 ll.values_offset,
                 None,
-                WeightsErrorKind::ExceedsCapacity { needed: end },
+                WeightsErrorKind::ExceedsCapacity { needed: layout.weight_slots, capacity: SLOTS },
             ))?;
             pool.fill(0.0);
             let loc = Loc::layer(Field::Weights, l);

@@ -327,6 +327,13 @@ fn bench_reports_latency_and_size() {
     assert_eq!(json_value(&s, "layers"), "\"4-16-7\"");
     assert_eq!(json_value(&s, "weight_type"), "\"int8\"");
     assert!(json_value(&s, "ns_per_decision").parse::<f64>().unwrap() > 0.0);
+    assert!(json_value(&s, "kernel").starts_with("\"f32"), "{s}");
+    // --kernel picks the integer kernel (a v1 file has one f32 path); a bad name is refused.
+    let o = run(&["bench", "--weights", &w, "--iterations", "100", "--kernel", "portable", "--json"]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let o = run(&["bench", "--weights", &w, "--kernel", "neon"]);
+    assert_eq!(code(&o), 2);
+    assert!(stderr(&o).contains("--kernel: \"neon\" is not one of auto, avx2, portable"), "{}", stderr(&o));
 }
 
 /// Issue 12, defect 1: an output that is one of the inputs is refused (exit 2) before any

@@ -3,10 +3,13 @@
 //! memory the in-place policy needs.
 
 use policy_runner::encode::{encode_weights, fix_crc, random_policy};
+use policy_runner::int_kernels::{Kernel, WeightLayout};
 use policy_runner::int_policy::{
     quantize_input, requantize, IntController, IntPolicy, INT_FORMAT_VERSION, INVALID_INPUT_Q, MAX_INPUT_Q,
 };
-use policy_runner::quantize::{encode_int_weights, quantize_multiplier, quantize_policy, IntPolicySpec};
+use policy_runner::quantize::{
+    encode_int_weights, encode_int_weights_in, quantize_multiplier, quantize_policy, IntPolicySpec,
+};
 use policy_runner::weights::{Field, WeightType, WeightsErrorKind};
 use policy_runner::{FallbackReason, Policy};
 
@@ -67,7 +70,7 @@ fn refusals_name_the_field_layer_and_offset() {
     let mut s = good.clone();
     s.layers[1].relu = true;
     check(&s, Field::Activation, Some(1));
-    // A flipped weight byte is a checksum mismatch; a weight type other than 3 is refused.
+    // A flipped weight byte is a checksum mismatch; a weight type other than 3 or 4 is refused.
     let mut bytes = encode_int_weights(&good);
     let n = bytes.len();
     bytes[n - 40] ^= 0x10;
@@ -148,4 +151,57 @@ fn the_in_place_policy_and_its_controller_fit_in_4_kb() {
     // RAM beyond the file's bytes (which it borrows): the tables and the scratch.
     let ram = std::mem::size_of::<IntPolicy<'_>>() + std::mem::size_of::<IntController<'_, '_>>();
     assert!(ram <= 4096, "{ram} bytes");
+}
+
+/// Every kernel on every layout gives the same logits, to the bit, on the paper's network and
+/// on odd shapes (padding in every direction), and the row-major files of the first v2 version
+/// decide as their blocked re-encoding does.
+#[test]
+fn kernels_and_layouts_give_identical_logits() {
+    for sizes in [&[4usize, 64, 64, 64, 7][..], &[6, 64, 64, 64, 7], &[5, 13, 3], &[16, 128, 128, 16]] {
+        let s = spec(sizes);
+        let blocked = encode_int_weights(&s);
+        let rows = encode_int_weights_in(&s, WeightLayout::RowMajor);
+        assert_ne!(blocked, rows);
+        let mut policies: Vec<IntPolicy<'_>> = Vec::new();
+        for bytes in [&blocked, &rows] {
+            for kernel in [Kernel::Portable, Kernel::Avx2, Kernel::AvxVnni] {
+                let mut p = IntPolicy::parse(bytes).unwrap();
+                p.set_kernel(kernel);
+                policies.push(p);
+            }
+        }
+        let n = sizes[0];
+        let mut state = 11u64;
+        let mut scratch: Vec<_> = policies.iter().map(|_| policy_runner::int_policy::IntScratch::new()).collect();
+        for _ in 0..2000 {
+            let x: Vec<i16> = (0..n)
+                .map(|_| {
+                    state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+                    (((state >> 33) % 65_535) as i32 - i32::from(MAX_INPUT_Q)) as i16
+                    // -32767..=32767
+                })
+                .collect();
+            let reference = policies[0].forward(&x, &mut scratch[0]).unwrap().to_vec();
+            for (k, (p, sc)) in policies.iter().zip(scratch.iter_mut()).enumerate().skip(1) {
+                assert_eq!(p.forward(&x, sc).unwrap(), &reference[..], "{sizes:?} policy {k} ({:?})", p.kernel());
+            }
+        }
+    }
+}
+
+#[test]
+fn a_blocked_file_with_non_zero_padding_is_refused_at_the_padding_byte() {
+    let s = spec(&[6, 13, 7]); // 6 inputs pad to 8, 13 outputs to 16
+    let mut bytes = encode_int_weights(&s);
+    let p = IntPolicy::parse(&bytes).unwrap();
+    assert_eq!(p.layers()[0].layout, WeightLayout::Blocked);
+    // Layer 0's first padding byte: output 0, input 6 (group 1, lane 0, k 2).
+    let at = 28 + 8 * (6 + 6 + 7) + 4 * 6 + 4 * 6 + 10 + policy_runner::int_kernels::blocked_index(6, 0, 6);
+    assert_eq!(bytes[at], 0);
+    bytes[at] = 5;
+    fix_crc(&mut bytes);
+    let e = IntPolicy::parse(&bytes).unwrap_err();
+    assert_eq!((e.field, e.layer, e.offset), (Field::Weights, Some(0), at), "{e}");
+    assert!(matches!(e.kind, WeightsErrorKind::NonZeroPadding { value: 5 }), "{e}");
 }

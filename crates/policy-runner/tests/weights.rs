@@ -445,3 +445,33 @@ fn max_file_bytes_is_the_largest_valid_file() {
     assert_eq!(largest, MAX_FILE_BYTES);
     assert_eq!(MAX_FILE_BYTES, 413_712);
 }
+
+/// Issue 15: a `Policy` sized at build time for the paper's network holds only its weights,
+/// decides exactly as the default-capacity one, and refuses a larger network by name.
+#[test]
+fn a_policy_sized_for_the_network_decides_the_same_and_refuses_larger_ones() {
+    use policy_runner::weights::{weight_slots, MAX_WEIGHT_SLOTS};
+    use policy_runner::PolicyController;
+    const PAPER: usize = weight_slots(&[4, 64, 64, 64, 7]);
+    assert_eq!(PAPER, 64 * 4 + 64 * 64 + 64 * 64 + 32 * 64); // outputs padded to blocks of 32
+    assert_eq!(std::mem::size_of::<Policy<PAPER>>(), std::mem::size_of::<Policy<0>>() + 4 * PAPER);
+    assert!(std::mem::size_of::<Policy<PAPER>>() < 52 * 1024, "{}", std::mem::size_of::<Policy<PAPER>>());
+    assert_eq!(std::mem::size_of::<Policy>(), std::mem::size_of::<Policy<MAX_WEIGHT_SLOTS>>());
+
+    let bytes = encode_weights(&random_policy(&[4, 64, 64, 64, 7], WeightType::Int8, 5));
+    let full = load(&bytes).unwrap();
+    let mut sized = Box::new(Policy::<PAPER>::sized());
+    sized.load(&bytes).unwrap();
+    let (mut a, mut b) = (PolicyController::new(&full), PolicyController::new(&*sized));
+    for k in 0..500 {
+        let obs: Vec<f64> = (0..4).map(|i| ((k * 7 + i * 13) % 41) as f64 / 20.0 - 1.0).collect();
+        let scaled: Vec<f64> = obs.iter().zip(full.obs_scale()).map(|(v, s)| v * s).collect();
+        assert_eq!(a.decide(&scaled), b.decide(&scaled));
+    }
+    let wider = encode_weights(&random_policy(&[4, 64, 96, 64, 7], WeightType::F32, 5));
+    let e = sized.load(&wider).unwrap_err();
+    let needed = weight_slots(&[4, 64, 96, 64, 7]);
+    assert_eq!(e.kind, WeightsErrorKind::ExceedsCapacity { needed, capacity: PAPER }, "{e}");
+    assert!(e.to_string().contains(&format!("needs {needed} weight slots, more than the {PAPER}")), "{e}");
+    assert!(!sized.is_loaded());
+}

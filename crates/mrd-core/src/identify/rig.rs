@@ -85,7 +85,7 @@ pub fn sinusoid_test(
         let recorded = since_start >= -0.5 * step_s;
         if recorded {
             let k_rec = libm::round(since_start / step_s) as u64;
-            if k_rec % samples_every == 0 {
+            if k_rec.is_multiple_of(samples_every) {
                 emit(t, x_at(t), v_at(t), force(t, y, z));
             }
         }

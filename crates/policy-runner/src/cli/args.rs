@@ -1,6 +1,7 @@
 //! Hand-written argument parsing (no dependencies): `--flag value` or `--flag=value`.
 
 use super::CliError;
+use crate::int_kernels::Kernel;
 use mrd_core::road::{RoadClass, DEFAULT_ROAD_CLASS, DEFAULT_SPEED_MPS};
 use std::borrow::ToOwned;
 use std::format;
@@ -35,11 +36,20 @@ pub enum Command {
         json: bool,
     },
     /// `bench`: time decisions (and a baseline file's in the same run).
-    Bench { weights: PathBuf, baseline: Option<PathBuf>, iterations: u64, json: bool },
+    Bench { weights: PathBuf, baseline: Option<PathBuf>, iterations: u64, kernel: KernelChoice, json: bool },
     /// `quantize`: a v1 file → the integer-only v2 file, calibrated on a log.
     Quantize { weights: PathBuf, log: PathBuf, out: PathBuf },
     /// `emit-c`: a v2 file → `mrd_policy.h`, `mrd_policy.c` in a directory.
     EmitC { weights: PathBuf, out: PathBuf },
+}
+
+/// The integer kernel `bench` uses for v2 files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KernelChoice {
+    /// The fastest this CPU runs ([`Kernel::detect`]).
+    Auto,
+    /// This one (a SIMD kernel only where the CPU has it; portable otherwise).
+    Fixed(Kernel),
 }
 
 fn usage(msg: impl Into<String>) -> CliError {
@@ -51,7 +61,7 @@ fn number<T: std::str::FromStr>(flag: &str, text: &str, what: &str) -> Result<T,
 }
 
 /// Flags that take a value.
-const VALUE_FLAGS: [&str; 10] = [
+const VALUE_FLAGS: [&str; 11] = [
     "--weights",
     "--log",
     "--out",
@@ -62,6 +72,7 @@ const VALUE_FLAGS: [&str; 10] = [
     "--log-out",
     "--iterations",
     "--baseline",
+    "--kernel",
 ];
 /// Flags without a value.
 const SWITCHES: [&str; 4] = ["--json", "--simulate", "--help", "--version"];
@@ -149,7 +160,7 @@ pub fn parse(args: &[String]) -> Result<Command, CliError> {
         return Ok(Command::EmitC { weights, out });
     }
     if bench {
-        only(&["--weights", "--iterations", "--baseline"], "bench")?;
+        only(&["--weights", "--iterations", "--baseline", "--kernel"], "bench")?;
         let iterations = match value("--iterations") {
             Some(t) => number::<u64>("--iterations", &t, "a positive integer")?,
             None => DEFAULT_ITERATIONS,
@@ -158,7 +169,15 @@ pub fn parse(args: &[String]) -> Result<Command, CliError> {
             return Err(usage("--iterations: must be at least 1"));
         }
         let baseline = value("--baseline").map(PathBuf::from);
-        return Ok(Command::Bench { weights, baseline, iterations, json });
+        let kernel = match value("--kernel").as_deref() {
+            None | Some("auto") => KernelChoice::Auto,
+            Some("avx2") => KernelChoice::Fixed(Kernel::Avx2),
+            Some("portable") => KernelChoice::Fixed(Kernel::Portable),
+            Some(other) => {
+                return Err(usage(format!("--kernel: {other:?} is not one of auto, avx2, portable")));
+            }
+        };
+        return Ok(Command::Bench { weights, baseline, iterations, kernel, json });
     }
     if simulate {
         only(&["--weights", "--road", "--speed", "--duration", "--seed", "--log-out"], "--simulate")?;

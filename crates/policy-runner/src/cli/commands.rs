@@ -1,5 +1,6 @@
 //! The three modes: log replay, closed-loop simulation, latency benchmark.
 
+use super::args::KernelChoice;
 use super::model::Model;
 use super::output::{check_output, read_bounded, short, sig17, AtomicFile, JsonObject};
 use super::{CliError, Report};
@@ -13,13 +14,13 @@ use mrd_core::env::{ObservationKind, OBSERVATION_SCALE};
 use mrd_core::metrics::{SAMPLES_NAME, SUMMARY_NAMES};
 use mrd_core::road::RoadClass;
 use std::borrow::ToOwned;
-use std::format;
 use std::hint::black_box;
 use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
 use std::string::{String, ToString};
 use std::time::Instant;
 use std::vec::Vec;
+use std::{format, vec};
 
 /// The bytes of the weights file at `path` (exit 4 if unreadable, 3 if too long).
 fn read_weights(path: &Path) -> Result<Vec<u8>, CliError> {
@@ -337,36 +338,50 @@ struct Timing {
     fallbacks: u64,
 }
 
-fn time_model(model: &Model<'_>, observations: &[Vec<f64>], iterations: u64) -> Timing {
-    let mut controller = model.controller();
-    let n = model.n_inputs();
-    let mut checksum = 0usize;
-    for obs in observations.iter().cycle().take(10_000) {
-        checksum = checksum.wrapping_add(controller.decide(black_box(obs.get(..n).unwrap_or(obs))).level);
-    }
+/// Per-decision timings of each model on `observations`, `iterations` decisions each, in
+/// batches of 10 000 that alternate between the models, so that a slow spell of the machine
+/// falls on all of them alike.
+fn time_models(models: &[&Model<'_>], observations: &[Vec<f64>], iterations: u64) -> Vec<Timing> {
     const BATCH: u64 = 10_000;
-    let mut batch_ns: Vec<f64> = Vec::new();
+    let mut controllers: Vec<_> = models.iter().map(|m| m.controller()).collect();
+    let n: Vec<usize> = models.iter().map(|m| m.n_inputs()).collect();
+    let mut checksum = 0usize;
+    for (c, &n) in controllers.iter_mut().zip(&n) {
+        for obs in observations.iter().cycle().take(10_000) {
+            checksum = checksum.wrapping_add(c.decide(black_box(obs.get(..n).unwrap_or(obs))).level);
+        }
+    }
+    let mut batch_ns: Vec<Vec<f64>> = vec![Vec::new(); models.len()];
+    let mut total_ns = vec![0f64; models.len()];
     let mut done = 0u64;
-    let mut obs_iter = observations.iter().cycle();
-    let start = Instant::now();
     while done < iterations {
         let count = BATCH.min(iterations - done);
-        let t0 = Instant::now();
-        for _ in 0..count {
-            let obs = obs_iter.next().map(Vec::as_slice).unwrap_or(&[]);
-            checksum =
-                checksum.wrapping_add(black_box(controller.decide(black_box(obs.get(..n).unwrap_or(obs)))).level);
+        for (k, (c, &n)) in controllers.iter_mut().zip(&n).enumerate() {
+            let mut obs_iter = observations.iter().cycle().skip((done as usize) % observations.len().max(1));
+            let t0 = Instant::now();
+            for _ in 0..count {
+                let obs = obs_iter.next().map(Vec::as_slice).unwrap_or(&[]);
+                checksum = checksum.wrapping_add(black_box(c.decide(black_box(obs.get(..n).unwrap_or(obs)))).level);
+            }
+            let ns = t0.elapsed().as_nanos() as f64;
+            total_ns[k] += ns;
+            batch_ns[k].push(ns / count as f64);
         }
-        batch_ns.push(t0.elapsed().as_nanos() as f64 / count as f64);
         done += count;
     }
-    let total_ns = start.elapsed().as_nanos() as f64;
     black_box(checksum);
-    let mean = total_ns / iterations as f64;
-    batch_ns.sort_by(f64::total_cmp);
-    let best = batch_ns.first().copied().unwrap_or(mean);
-    let median = batch_ns.get(batch_ns.len() / 2).copied().unwrap_or(mean);
-    Timing { mean, median, best, fallbacks: controller.fallbacks() }
+    batch_ns
+        .into_iter()
+        .zip(total_ns)
+        .zip(&controllers)
+        .map(|((mut b, total), c)| {
+            let mean = total / iterations as f64;
+            b.sort_by(f64::total_cmp);
+            let best = b.first().copied().unwrap_or(mean);
+            let median = b.get(b.len() / 2).copied().unwrap_or(mean);
+            Timing { mean, median, best, fallbacks: c.fallbacks() }
+        })
+        .collect()
 }
 
 fn describe(o: &mut JsonObject, path: &Path, model: &Model<'_>, file_bytes: usize) {
@@ -377,7 +392,9 @@ fn describe(o: &mut JsonObject, path: &Path, model: &Model<'_>, file_bytes: usiz
         .str("weight_type", &model.weight_types())
         .int("multiply_adds", model.multiply_adds() as u64)
         .int("ram_bytes_beyond_file", model.ram_bytes_beyond_file() as u64)
-        .int("scratch_bytes", model.scratch_bytes() as u64);
+        .int("ram_bytes_sized_build", model.ram_bytes_sized_build() as u64)
+        .int("scratch_bytes", model.scratch_bytes() as u64)
+        .str("kernel", model.kernel_name());
 }
 
 /// `bench`: per-decision latency, one observation per call, of `weights` and (in the same run,
@@ -386,11 +403,15 @@ pub fn bench(
     weights: &Path,
     baseline: Option<&Path>,
     iterations: u64,
+    kernel: KernelChoice,
     json: bool,
     report: &mut Report,
 ) -> Result<(), CliError> {
     let bytes = read_weights(weights)?;
-    let policy = Model::load(&bytes, weights)?;
+    let mut policy = Model::load(&bytes, weights)?;
+    if let KernelChoice::Fixed(k) = kernel {
+        policy.set_kernel(k);
+    }
     let base_bytes = baseline.map(read_weights).transpose()?;
     let base = match (baseline, base_bytes.as_deref()) {
         (Some(p), Some(b)) => {
@@ -426,8 +447,14 @@ pub fn bench(
                 .collect()
         })
         .collect();
-    let t = time_model(&policy, &observations, iterations);
-    let tb = base.as_ref().map(|(_, m, _)| time_model(m, &observations, iterations));
+    let (t, tb) = match &base {
+        Some((_, m, _)) => {
+            let mut ts = time_models(&[&policy, m], &observations, iterations).into_iter();
+            (ts.next(), ts.next())
+        }
+        None => (time_models(&[&policy], &observations, iterations).into_iter().next(), None),
+    };
+    let t = t.ok_or_else(|| CliError::Io("bench: no timing".to_string()))?;
     if json {
         let mut o = JsonObject::new();
         describe(&mut o, weights, &policy, bytes.len());

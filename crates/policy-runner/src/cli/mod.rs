@@ -77,7 +77,8 @@ USAGE
   policy-runner --weights W.bin --log run.csv [--out actions.csv] [--json]
   policy-runner --weights W.bin --simulate [--road C] [--speed 20] [--duration 120]
                 [--seed 1] [--log-out FILE.csv] [--json]
-  policy-runner bench --weights W.bin [--baseline B.bin] [--iterations 1000000] [--json]
+  policy-runner bench --weights W.bin [--baseline B.bin] [--iterations 1000000]
+                [--kernel auto|avx2|portable] [--json]
   policy-runner quantize --weights W.bin --log calibration.csv --out W-int8q.bin
   policy-runner emit-c --weights W-int8q.bin --out DIR
   policy-runner --help | --version
@@ -117,9 +118,14 @@ MODES
                   clock; reports ns per decision (mean, median and best 10 000-decision batch),
                   the file size and the RAM the runner holds beyond the file (ram_bytes_beyond_file:
                   a v1 file is copied into fixed-capacity storage of about 427 KB; a v2 file is
-                  read in place, about 1.5 KB with the scratch). --baseline times a second file
-                  on the same observations in the same run and reports the latency ratio
-                  (median batch) to it, e.g. a v2 file against its f32 source.
+                  read in place, about 2 KB with the scratch). --baseline times a second file
+                  on the same observations in the same run, the two alternating batch by batch,
+                  and reports the latency ratio (median batch) to it, e.g. a v2 file against
+                  its f32 source. The kernel field says what computed the layers: the f32 pass's
+                  instruction set (AVX2 where the CPU has it, else the build's baseline), or the
+                  v2 integer kernel: --kernel auto (default: the fastest this CPU runs;
+                  avx2+avxvnni, avx2 or portable), avx2, or portable (plain Rust, as on targets
+                  without AVX2). Every kernel gives the same integers.
   quantize        Write the integer-only (v2) file of a v1 file: int8 weights, int32 biases and
                   per-channel requantisation multiplier and shift, the input quantisation
                   calibrated on the observations of --log (max |raw / obs_scale| per input, and
@@ -214,8 +220,8 @@ fn dispatch(argv: &[String], report: &mut Report) -> Result<(), CliError> {
             },
             report,
         )?,
-        Command::Bench { weights, baseline, iterations, json } => {
-            commands::bench(&weights, baseline.as_deref(), iterations, json, report)?
+        Command::Bench { weights, baseline, iterations, kernel, json } => {
+            commands::bench(&weights, baseline.as_deref(), iterations, kernel, json, report)?
         }
         Command::Quantize { weights, log, out } => commands::quantize(&weights, &log, &out, report)?,
         Command::EmitC { weights, out } => commands::emit_c(&weights, &out, report)?,

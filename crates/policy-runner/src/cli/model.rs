@@ -9,6 +9,7 @@ use crate::PolicyController;
 use std::boxed::Box;
 use std::format;
 use std::string::{String, ToString};
+use std::vec;
 use std::vec::Vec;
 
 /// A parsed weights file.
@@ -30,6 +31,22 @@ impl<'b> Model<'b> {
         let mut policy = Box::new(Policy::new());
         policy.load(bytes).map_err(refused)?;
         Ok(Model::V1(policy))
+    }
+
+    /// Uses `kernel` for a v2 file's layers (a v1 file has one f32 path).
+    pub fn set_kernel(&mut self, kernel: crate::int_kernels::Kernel) {
+        if let Model::V2(p) = self {
+            p.set_kernel(kernel);
+        }
+    }
+
+    /// What computes the layers on this CPU: the f32 pass's instruction set (v1), or the v2
+    /// integer kernel.
+    pub fn kernel_name(&self) -> &'static str {
+        match self {
+            Model::V1(_) => crate::inference::f32_kernel_name(),
+            Model::V2(p) => p.kernel().effective().name(),
+        }
     }
 
     /// A fresh controller.
@@ -118,6 +135,20 @@ impl<'b> Model<'b> {
         match self {
             Model::V1(_) => core::mem::size_of::<Policy>() + core::mem::size_of::<PolicyController<'_>>(),
             Model::V2(_) => core::mem::size_of::<IntPolicy<'_>>() + core::mem::size_of::<IntController<'_, '_>>(),
+        }
+    }
+    /// The same for a build whose storage is sized for this network (`Policy::<{
+    /// weight_slots(..) }>`, const generics; v2 as [`Model::ram_bytes_beyond_file`]).
+    pub fn ram_bytes_sized_build(&self) -> usize {
+        match self {
+            Model::V1(p) => {
+                let mut sizes = vec![p.n_inputs()];
+                sizes.extend(p.layers().iter().map(|l| l.n_out));
+                core::mem::size_of::<Policy<0>>()
+                    + core::mem::size_of::<f32>() * crate::weights::weight_slots(&sizes)
+                    + core::mem::size_of::<PolicyController<'_>>()
+            }
+            Model::V2(_) => self.ram_bytes_beyond_file(),
         }
     }
     /// Of which the per-decision working memory (activation buffers).
