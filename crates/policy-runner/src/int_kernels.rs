@@ -236,37 +236,63 @@ pub fn dense(kernel: Kernel, layer: &LayerInput<'_>, rq: &Requantization<'_>, y:
 
 /// The plain-Rust layer (the reference for the SIMD kernels, and the kernel of other targets).
 fn dense_portable(layer: &LayerInput<'_>, rq: &Requantization<'_>, y: &mut [i32; MAX_WIDTH]) {
-    let LayerInput { w, layout, n_in, n_out, x, .. } = *layer;
+    let LayerInput { w, layout, n_in, n_out, .. } = *layer;
+    // Every input is within i16 (`InputRange`).
+    let mut x16 = [0i16; MAX_WIDTH];
+    for (d, &v) in x16.iter_mut().zip(layer.x) {
+        *d = v as i16;
+    }
+    let x = &x16[..layer.x.len().min(MAX_WIDTH)];
     match layout {
         WeightLayout::RowMajor => {
             for ((out, row), o) in y.iter_mut().zip(w.chunks_exact(n_in.max(1))).zip(0..n_out) {
                 // |acc| < 2^30 + 2^26 < 2^31 (the reader's limits): no overflow.
-                let dot: i32 = row.iter().zip(x).map(|(&wv, &xv)| i32::from(wv as i8) * xv).sum();
-                *out = requantize_one(rq, o, dot);
+                *out = requantize_one(rq, o, dot(row, x.get(..n_in).unwrap_or(x)));
             }
         }
         WeightLayout::Blocked => {
             let groups = n_in.div_ceil(BLOCK_INPUTS);
             let block_bytes = groups * BLOCK_INPUTS * BLOCK_OUTPUTS;
+            let width = groups * BLOCK_INPUTS;
             let blocks = w.chunks_exact(block_bytes.max(1)).zip(y.chunks_exact_mut(BLOCK_OUTPUTS));
+            // Each block's 8 rows gathered row-major (4 bytes per output and group), so that
+            // each output is one contiguous dot product, which the compiler vectorises.
+            let mut rows = [[0u8; MAX_WIDTH]; BLOCK_OUTPUTS];
             for (b, (wb, yb)) in blocks.enumerate().take(n_out.div_ceil(BLOCK_OUTPUTS)) {
-                let mut acc = [0i32; BLOCK_OUTPUTS];
-                for (w32, xg) in wb.chunks_exact(BLOCK_OUTPUTS * BLOCK_INPUTS).zip(x.chunks_exact(BLOCK_INPUTS)) {
-                    let (Ok(w32), Ok(xs)) = (<&[u8; 32]>::try_from(w32), <&[i32; 4]>::try_from(xg)) else { continue };
-                    for (lane, a) in acc.iter_mut().enumerate() {
-                        let wv = |k: usize| i32::from(w32[4 * lane + k] as i8);
-                        *a += wv(0) * xs[0] + wv(1) * xs[1] + wv(2) * xs[2] + wv(3) * xs[3];
+                for (g, w32) in wb.chunks_exact(BLOCK_OUTPUTS * BLOCK_INPUTS).enumerate() {
+                    for (row, w4) in rows.iter_mut().zip(w32.chunks_exact(BLOCK_INPUTS)) {
+                        if let Some(d) = row.get_mut(BLOCK_INPUTS * g..BLOCK_INPUTS * (g + 1)) {
+                            d.copy_from_slice(w4);
+                        }
                     }
                 }
-                for (lane, (out, &dot)) in yb.iter_mut().zip(&acc).enumerate() {
+                for (lane, (out, row)) in yb.iter_mut().zip(&rows).enumerate() {
                     let o = b * BLOCK_OUTPUTS + lane;
                     if o < n_out {
-                        *out = requantize_one(rq, o, dot);
+                        *out = requantize_one(rq, o, dot(&row[..width], &x[..width]));
                     }
                 }
             }
         }
     }
+}
+
+/// `Σ w_i · x_i` of int8 weights and inputs that fit i16 (8-bit, or 16-bit for the first
+/// layer; i16 lets the compiler use 16-bit multiply-adds), in eight independent sums (exact: integer addition is associative, so the compiler may
+/// vectorise it in any order).
+#[inline]
+fn dot(w: &[u8], x: &[i16]) -> i32 {
+    debug_assert_eq!(w.len(), x.len());
+    let mut acc = [0i32; 8];
+    let (mut wc, mut xc) = (w.chunks_exact(8), x.chunks_exact(8));
+    for (w8, x8) in (&mut wc).zip(&mut xc) {
+        for ((a, &wv), &xv) in acc.iter_mut().zip(w8).zip(x8) {
+            *a += i32::from(i16::from(wv as i8)) * i32::from(xv);
+        }
+    }
+    let tail: i32 =
+        wc.remainder().iter().zip(xc.remainder()).map(|(&wv, &xv)| i32::from(wv as i8) * i32::from(xv)).sum();
+    acc.iter().sum::<i32>() + tail
 }
 
 /// Output `o` of a layer whose sum is `dot`.
