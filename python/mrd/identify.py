@@ -25,7 +25,7 @@ import numpy.typing as npt
 from mrd import _core
 from mrd.config import Config, default_config
 from mrd.errors import ConfigError
-from mrd.io import MAX_RIG_BYTES, atomic_write_text, read_text
+from mrd.io import MAX_RIG_BYTES, atomic_write_text, csv_number, read_text
 
 #: Names of the identified vector θ, in order.
 PARAMETER_NAMES: tuple[str, ...] = tuple(_core.identified_parameter_names())
@@ -109,13 +109,7 @@ def read_rig_csv(path: str | Path) -> list[RigTest]:
         elif order[-1] != tid:
             raise ConfigError(f"{path}:{lineno}: column test_id: rows of test {tid!r} are not contiguous")
         for c in numeric:
-            text = row[index[c]]
-            try:
-                value = float(text)
-            except ValueError:
-                raise ConfigError(f"{path}:{lineno}: column {c}: not a number: {text!r}") from None
-            if not np.isfinite(value):
-                raise ConfigError(f"{path}:{lineno}: column {c}: not finite: {text!r}")
+            value = csv_number(path, lineno, c, row[index[c]])
             values = rows[tid][c]
             if c == "t_s" and values and value <= values[-1]:
                 raise ConfigError(

@@ -286,6 +286,18 @@ def read_text(path: PathLike, what: str, max_bytes: int = MAX_CONFIG_BYTES) -> s
         raise ConfigError(f"{os.fspath(path)}: not UTF-8 text (byte {e.start})") from e
 
 
+def csv_number(path: PathLike, lineno: int, column: str, text: str) -> float:
+    """The CSV cell ``text`` (line ``lineno``, column ``column`` of ``path``) as a finite number;
+    anything else is a :class:`ConfigError` naming the file, line and column."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise ConfigError(f"{path}:{lineno}: column {column}: not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise ConfigError(f"{path}:{lineno}: column {column}: not finite: {text!r}")
+    return value
+
+
 def json_ready(obj: Any) -> Any:
     """``obj`` with NaN and infinities as None (JSON has neither), recursively."""
     if isinstance(obj, float):

@@ -56,51 +56,42 @@ class TrueDamper:
     displacement_lsb_m: float
 
 
-#: The damper behind ``mrd/data/mr_damper_rig.csv``.
-SHIPPED = TrueDamper(
-    name="shipped",
-    core={
-        "alpha_a_npm": 12_000.0,
-        "alpha_b_npm_per_a": 42_000.0,
-        "c0_a_nspm": 420.0,
-        "c0_b_nspm_per_a": 480.0,
-        "c1_a_nspm": 7_000.0,
-        "c1_b_nspm_per_a": 9_000.0,
-        "beta_per_m2": 2.5e6,
-        "gamma_per_m2": 4.0e6,
-        "a_hysteresis": 280.0,
-    },
-    k0_npm=800.0,
-    k1_npm=400.0,
-    x0_m=-0.05,
-    force_noise_n=10.0,
-    force_lsb_n=10_000.0 / 2**16,
-    displacement_noise_m=2e-6,
-    displacement_lsb_m=1e-6,
-)
+#: The two dampers side by side, ``key: (shipped, second)``: the core parameters (the
+#: ``[damper]`` keys of the identified model) ...
+_CORE: dict[str, tuple[float, float]] = {
+    "alpha_a_npm": (12_000.0, 20_000.0),
+    "alpha_b_npm_per_a": (42_000.0, 30_000.0),
+    "c0_a_nspm": (420.0, 300.0),
+    "c0_b_nspm_per_a": (480.0, 600.0),
+    "c1_a_nspm": (7_000.0, 5_000.0),
+    "c1_b_nspm_per_a": (9_000.0, 12_000.0),
+    "beta_per_m2": (2.5e6, 1.5e6),
+    "gamma_per_m2": (4.0e6, 5.0e6),
+    "a_hysteresis": (280.0, 350.0),
+}
+#: ... and the other fields of :class:`TrueDamper`: the stiffnesses and preload the model omits,
+#: and the rig's sensors (the second rig is noisier).
+_RIG: dict[str, tuple[float, float]] = {
+    "k0_npm": (800.0, 1_500.0),
+    "k1_npm": (400.0, 600.0),
+    "x0_m": (-0.05, -0.04),
+    "force_noise_n": (10.0, 20.0),
+    "force_lsb_n": (10_000.0 / 2**16, 10_000.0 / 2**14),
+    "displacement_noise_m": (2e-6, 5e-6),
+    "displacement_lsb_m": (1e-6, 2e-6),
+}
 
+
+def _true_damper(name: str, column: int) -> TrueDamper:
+    """Column ``column`` of :data:`_CORE` and :data:`_RIG` as a :class:`TrueDamper`."""
+    core = {key: values[column] for key, values in _CORE.items()}
+    return TrueDamper(name, core, **{key: values[column] for key, values in _RIG.items()})
+
+
+#: The damper behind ``mrd/data/mr_damper_rig.csv``.
+SHIPPED = _true_damper("shipped", 0)
 #: A second, different damper and noisier rig (``mrd/data/mr_damper_rig_second.csv``).
-SECOND = TrueDamper(
-    name="second",
-    core={
-        "alpha_a_npm": 20_000.0,
-        "alpha_b_npm_per_a": 30_000.0,
-        "c0_a_nspm": 300.0,
-        "c0_b_nspm_per_a": 600.0,
-        "c1_a_nspm": 5_000.0,
-        "c1_b_nspm_per_a": 12_000.0,
-        "beta_per_m2": 1.5e6,
-        "gamma_per_m2": 5.0e6,
-        "a_hysteresis": 350.0,
-    },
-    k0_npm=1_500.0,
-    k1_npm=600.0,
-    x0_m=-0.04,
-    force_noise_n=20.0,
-    force_lsb_n=10_000.0 / 2**14,
-    displacement_noise_m=5e-6,
-    displacement_lsb_m=2e-6,
-)
+SECOND = _true_damper("second", 1)
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ import numpy.typing as npt
 
 from mrd import _core
 from mrd.errors import ConfigError, check_seed
-from mrd.io import MAX_ROAD_BYTES, atomic_open, read_text
+from mrd.io import MAX_ROAD_BYTES, atomic_open, csv_number, read_text
 
 #: The ISO 8608 classes.
 ROAD_CLASSES = "ABCDEFGH"
@@ -146,13 +146,7 @@ def read_road_csv(path: str | Path) -> tuple[npt.NDArray[np.float64], npt.NDArra
         if len(row) < 2:
             raise ConfigError(f"{path}:{lineno}: expected 2 columns, got {len(row)}")
         for col, text in zip(("t_s", "z_m"), row[:2], strict=True):
-            try:
-                value = float(text)
-            except ValueError:
-                raise ConfigError(f"{path}:{lineno}: column {col}: not a number: {text!r}") from None
-            if not np.isfinite(value):
-                raise ConfigError(f"{path}:{lineno}: column {col}: not finite: {text!r}")
-            (ts if col == "t_s" else zs).append(value)
+            (ts if col == "t_s" else zs).append(csv_number(path, lineno, col, text))
         if len(ts) > 1 and ts[-1] <= ts[-2]:
             raise ConfigError(f"{path}:{lineno}: column t_s: time does not increase ({ts[-2]} then {ts[-1]})")
     if len(ts) < 2:

@@ -79,6 +79,21 @@ class _Stop(Exception):
 AGENT_RANDOMIZATION = {"A": 0.0, "B": 0.2}
 
 
+#: The :class:`TrainConfig` fields that are stable-baselines3 ``PPO`` arguments of the same name.
+PPO_SETTINGS = (
+    "learning_rate",
+    "n_steps",
+    "batch_size",
+    "n_epochs",
+    "gamma",
+    "gae_lambda",
+    "clip_range",
+    "ent_coef",
+    "vf_coef",
+    "max_grad_norm",
+)
+
+
 @dataclass
 class TrainConfig:
     """PPO settings. Fields marked (paper) come from the paper; the others are chosen."""
@@ -477,16 +492,7 @@ def _train(
         model = PPO(
             "MlpPolicy",
             env,
-            learning_rate=tc.learning_rate,
-            n_steps=tc.n_steps,
-            batch_size=tc.batch_size,
-            n_epochs=tc.n_epochs,
-            gamma=tc.gamma,
-            gae_lambda=tc.gae_lambda,
-            clip_range=tc.clip_range,
-            ent_coef=tc.ent_coef,
-            vf_coef=tc.vf_coef,
-            max_grad_norm=tc.max_grad_norm,
+            **{name: getattr(tc, name) for name in PPO_SETTINGS},
             policy_kwargs={
                 "net_arch": {"pi": list(tc.hidden_sizes), "vf": list(tc.hidden_sizes)},
                 "activation_fn": torch.nn.ReLU,

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from mrd.errors import InputError, check_seed
 from mrd.io import MAX_CONFIG_BYTES
@@ -21,31 +21,47 @@ RUNNER_HELP = (
 CONFIG_HELP = f"TOML config file (at most {MAX_CONFIG_BYTES >> 20} MiB; a run's config.toml is accepted)"
 
 
-def positive_float(text: str) -> float:
+def add_command(sub: Any, name: str, help: str, description: str, epilog: str | None = None) -> argparse.ArgumentParser:
+    """Register the command ``name`` in ``sub`` (the subparsers of ``mrd``): its one-line ``help``,
+    and its ``description`` and ``epilog`` laid out by hand (:data:`FORMATTER`)."""
+    parser: argparse.ArgumentParser = sub.add_parser(
+        name, help=help, formatter_class=FORMATTER, description=description, epilog=epilog
+    )
+    return parser
+
+
+#: An option's number type (int or float).
+_N = TypeVar("_N", int, float)
+
+
+def parsed(parse: Callable[[str], _N], text: str, error: str) -> _N:
+    """``parse(text)`` (``int`` or ``float``), or the option error ``error`` when ``text`` is not
+    such a number."""
     try:
-        v = float(text)
+        return parse(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not v > 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
-    return v
+        raise argparse.ArgumentTypeError(error) from None
+
+
+def checked(value: _N, ok: bool, error: str) -> _N:
+    """``value`` when ``ok``, else the option error ``error``."""
+    if not ok:
+        raise argparse.ArgumentTypeError(error)
+    return value
+
+
+def positive_float(text: str) -> float:
+    v = parsed(float, text, f"not a number: {text!r}")
+    return checked(v, v > 0 and v != float("inf"), f"must be a positive finite number, got {text!r}")
 
 
 def positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
-    return v
+    v = parsed(int, text, f"not an integer: {text!r}")
+    return checked(v, v >= 1, f"must be a positive integer, got {text}")
 
 
 def seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    v = parsed(int, text, f"not an integer: {text!r}")
     try:
         return check_seed(v)
     except InputError as e:
@@ -77,17 +93,11 @@ def int_list(text: str) -> list[int]:
     return values
 
 
-#: An option's number type (int or float).
-_N = TypeVar("_N", int, float)
-
-
 def at_most(parse: Callable[[str], _N], limit: _N) -> Callable[[str], _N]:
     """``parse`` (a positive-number option type) with an upper bound ``limit``."""
 
     def bounded(text: str) -> _N:
         v = parse(text)
-        if v > limit:
-            raise argparse.ArgumentTypeError(f"at most {limit:g}, got {text}")
-        return v
+        return checked(v, v <= limit, f"at most {limit:g}, got {text}")
 
     return bounded

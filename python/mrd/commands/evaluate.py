@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from mrd.commands._args import FORMATTER, positive_int, roads
+from mrd.commands._args import add_command, checked, parsed, positive_int, roads
 from mrd.config import load_config
 from mrd.errors import ConfigError
 from mrd.evaluate import BOUND_WEIGHTINGS
@@ -68,13 +68,8 @@ exit codes: 0 done, 2 bad input (file, option, config), 3 a run diverged.
 
 
 def _duration(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not 0 < v <= 3600:
-        raise argparse.ArgumentTypeError(f"expected 0 < seconds <= 3600, got {text!r}")
-    return v
+    v = parsed(float, text, f"expected seconds, got {text!r}")
+    return checked(v, 0 < v <= 3600, f"expected 0 < seconds <= 3600, got {text!r}")
 
 
 def _weightings(text: str) -> list[str]:
@@ -93,10 +88,10 @@ def _weightings(text: str) -> list[str]:
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``mrd evaluate``."""
-    ev: argparse.ArgumentParser = sub.add_parser(
+    ev = add_command(
+        sub,
         "evaluate",
         help="agents vs passive and tuned Skyhook on common roads (paper Tables 4-5, Figures 8-11)",
-        formatter_class=FORMATTER,
         description="Evaluate trained PPO agents (model.zip from `mrd train`, which needs mrd[train], or an\n"
         "exported actor.onnx from `mrd export`, which runs under onnxruntime in the core install) on\n"
         "the nominal plant.",

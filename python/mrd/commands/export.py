@@ -7,7 +7,7 @@ import argparse
 import json
 from typing import Any
 
-from mrd.commands._args import FORMATTER
+from mrd.commands._args import add_command, checked, parsed
 
 _DESCRIPTION = """\
 Convert a trained PPO policy (the model.zip of `mrd train`) into the deployment files, in DIR:
@@ -71,23 +71,16 @@ def _precisions(text: str) -> list[str]:
 def _period(text: str) -> float:
     from mrd.export import MAX_CONTROL_PERIOD_S
 
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not (0 < v <= MAX_CONTROL_PERIOD_S):  # NaN fails too; inf is above the limit
-        raise argparse.ArgumentTypeError(f"must be a period in s, > 0 and <= {MAX_CONTROL_PERIOD_S}, got {text!r}")
-    return v
+    v = parsed(float, text, f"expected a number of seconds, got {text!r}")
+    # NaN fails too; inf is above the limit.
+    return checked(
+        v, 0 < v <= MAX_CONTROL_PERIOD_S, f"must be a period in s, > 0 and <= {MAX_CONTROL_PERIOD_S}, got {text!r}"
+    )
 
 
 def _level(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be a level index >= 0, got {v}")
-    return v
+    v = parsed(int, text, f"not an integer: {text!r}")
+    return checked(v, v >= 0, f"must be a level index >= 0, got {v}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -150,10 +143,10 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``mrd export``."""
     from mrd.export import CHECK_STATES, DEFAULT_FALLBACK_LEVEL, OPSET
 
-    ex: argparse.ArgumentParser = sub.add_parser(
+    ex = add_command(
+        sub,
         "export",
         help="convert a trained policy into actor.onnx and the weights files policy-runner reads",
-        formatter_class=FORMATTER,
         description=_DESCRIPTION.format(opset=OPSET, states=CHECK_STATES),
     )
     ex.add_argument(

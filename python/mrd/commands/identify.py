@@ -6,16 +6,16 @@ import argparse
 import json
 from typing import Any
 
-from mrd.commands._args import CONFIG_HELP, FORMATTER, positive_int, seed
+from mrd.commands._args import CONFIG_HELP, add_command, positive_int, seed
 from mrd.config import load_config
 from mrd.io import MAX_RIG_BYTES, check_outputs
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
-    idp: argparse.ArgumentParser = sub.add_parser(
+    idp = add_command(
+        sub,
         "identify",
         help="fit the MR damper model to rig data (MRFO or differential evolution)",
-        formatter_class=FORMATTER,
         description="Fit the 9 parameters of the MR damper model to rig tests by minimising the pooled RMS\n"
         "force error (paper eq. 3). Rig CSV: test_id,t_s,displacement_m,current_a,force_n[,velocity_mps].",
     )

@@ -6,15 +6,15 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from mrd.commands._args import FORMATTER, RUNNER_HELP, seed
+from mrd.commands._args import RUNNER_HELP, add_command, seed
 from mrd.io import check_output_dir
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
-    rp: argparse.ArgumentParser = sub.add_parser(
+    rp = add_command(
+        sub,
         "reproduce",
         help="the whole pipeline: identification, Skyhook tuning, Agents A and B, evaluation, export, replay",
-        formatter_class=FORMATTER,
         description="Runs every stage and writes OUT/report.md (every table and figure) and OUT/results.json\n"
         "(every number). Budgets: quick (2 000 episodes = 2e6 steps of 5 ms per agent, about 15 min on\n"
         "2 cores), paper (5 000 episodes = 5e6 steps per agent), smoke (seconds; for tests). A finished\n"

@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-from mrd.commands._args import FORMATTER, positive_float, road_class, seed
+from mrd.commands._args import add_command, positive_float, road_class, seed
 from mrd.io import check_outputs
 
 #: Samples of the profile ``mrd road --plot`` draws (the first ones).
@@ -14,10 +14,10 @@ ROAD_PLOT_SAMPLES = 2_000_000
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
-    r: argparse.ArgumentParser = sub.add_parser(
+    r = add_command(
+        sub,
         "road",
         help="write a random ISO 8608 road profile as t_s,z_m CSV",
-        formatter_class=FORMATTER,
         description="Generates and writes the profile in chunks of 65 536 samples (constant memory, at\n"
         "most 1e9 samples); times are written to full precision. --plot draws the first 2e6 samples.",
     )

@@ -7,14 +7,14 @@ import argparse
 import sys
 from typing import Any
 
-from mrd.commands._args import FORMATTER, RUNNER_HELP
+from mrd.commands._args import RUNNER_HELP, add_command
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
-    rn: argparse.ArgumentParser = sub.add_parser(
+    rn = add_command(
+        sub,
         "runner",
         help="run policy-runner (the binary on PATH or --runner, else the same runner built into mrd)",
-        formatter_class=FORMATTER,
         description="Passes ARGS to policy-runner and exits with its code, e.g.\n"
         "  mrd runner -- --weights export/weights.bin --log eval_log.csv --out actions.csv --json\n"
         "`mrd runner -- --help` prints the runner's own help.",

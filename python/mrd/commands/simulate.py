@@ -7,7 +7,7 @@ import json
 from collections.abc import Sequence
 from typing import Any
 
-from mrd.commands._args import CONFIG_HELP, FORMATTER, positive_float, road_class, seed
+from mrd.commands._args import CONFIG_HELP, add_command, positive_float, road_class, seed
 from mrd.config import load_config
 from mrd.errors import ConfigError
 from mrd.io import MAX_ROAD_BYTES, check_outputs
@@ -19,10 +19,10 @@ MAX_RECORDED_S = 3600.0
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     ctrl_help = "\n".join(f"  {k:<14} {v}" for k, v in CONTROLLERS.items())
-    s: argparse.ArgumentParser = sub.add_parser(
+    s = add_command(
+        sub,
         "simulate",
         help="run a controller on a random ISO 8608 road and print RMS metrics",
-        formatter_class=FORMATTER,
         description="Closed-loop quarter-car run. Controllers:\n" + ctrl_help + "\n  all            every one of them",
     )
     s.add_argument("--controller", default="skyhook", choices=[*CONTROLLERS, "all"], metavar="NAME")

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from mrd.commands._args import FORMATTER, positive_float, positive_int
+from mrd.commands._args import add_command, positive_float, positive_int
 from mrd.errors import ConfigError
 
 _DESCRIPTION = """\
@@ -61,10 +61,10 @@ starts); 3 some trials failed (each is listed with its error); 130 interrupted (
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``mrd sweep``."""
-    sw: argparse.ArgumentParser = sub.add_parser(
+    sw = add_command(
+        sub,
         "sweep",
         help="grid or random search over training settings x seeds, on Ray Tune",
-        formatter_class=FORMATTER,
         description=_DESCRIPTION,
         epilog=_EPILOG,
     )

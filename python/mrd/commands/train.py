@@ -15,7 +15,7 @@ import re
 import sys
 from typing import Any
 
-from mrd.commands._args import FORMATTER, positive_int, seed
+from mrd.commands._args import add_command, positive_int, seed
 from mrd.errors import ConfigError
 from mrd.io import MAX_CONFIG_BYTES, check_output_dir
 from mrd.train import AGENT_RANDOMIZATION, MAX_NUM_ENVS, TrainConfig, TrainingInterrupted, field_docs
@@ -50,10 +50,10 @@ def field_help(f: dataclasses.Field[Any], doc: str, limit: str | None = None) ->
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
-    tr: argparse.ArgumentParser = sub.add_parser(
+    tr = add_command(
+        sub,
         "train",
         help="train a PPO agent (A: nominal plant, B: +-20 %% randomisation) on the Rust vector env",
-        formatter_class=FORMATTER,
         description="stable-baselines3 PPO with the paper's settings (see `python -m pydoc mrd.train.TrainConfig`).\n"
         "Writes DIR/model.zip, checkpoint.zip, config.toml, episodes.csv, training_curve.png and tb/\n"
         "(TensorBoard). A checkpoint is saved after every update (default checkpoint_every = 1), so\n"

@@ -13,21 +13,13 @@ import numpy as np
 
 from mrd import _core
 from mrd.errors import ConfigError
+from mrd.export import weights
 from mrd.export.files import C_FILES, CHECK_FILE, ONNX_FILE, WEIGHTS_FILES, _writer
 from mrd.export.layers import F32
 from mrd.export.limits import DEFAULT_FALLBACK_LEVEL, _obs_limit, check_control_period
 from mrd.export.onnx_io import _export_onnx, _Exported, _versions
 from mrd.export.onnx_reader import read_onnx_actor
 from mrd.export.states import compare_decisions
-from mrd.export.weights import (
-    WEIGHT_TYPES,
-    encode_weights,
-    f32_error_bound,
-    layer_types,
-    onnx_to_weights,
-    scale_observations,
-    weights_logits,
-)
 from mrd.io import atomic_save, atomic_write_text
 
 #: Check-state sources the integer file is calibrated on (closed-loop states, not the uniform draws).
@@ -62,7 +54,7 @@ def export_all(
     ``[sim] control_period_s`` of ``config.toml`` beside the model unless ``control_period_s``
     is given. Raises ``RuntimeError`` when the ONNX or the f32 check fails (the JSON is written first)."""
     if not precisions:
-        raise ConfigError("precision: give at least one of " + ", ".join(WEIGHT_TYPES))
+        raise ConfigError("precision: give at least one of " + ", ".join(weights.WEIGHT_TYPES))
     for p in precisions:
         if p not in WEIGHTS_FILES:
             raise ConfigError(f"precision: expected some of {', '.join(WEIGHTS_FILES)}, got {p!r}")
@@ -79,12 +71,11 @@ def export_all(
     graph = read_onnx_actor(onnx_file)
     period = exported.check["control_period_s"]
     limit = _obs_limit(obs_limit, len(graph.obs_scale), str(onnx_file))
-    x = scale_observations(exported.states, graph.obs_scale)
+    x = weights.scale_observations(exported.states, graph.obs_scale)
     levels = tuple(levels_a) if levels_a is not None else (graph.levels_a or ())
-    f32_file = encode_weights(
-        graph.layers, layer_types(len(graph.layers), "f32"), graph.obs_scale, limit, levels, fallback_level, period
-    )
-    f32_logits = weights_logits(f32_file, x)
+    f32_types = weights.layer_types(len(graph.layers), "f32")
+    f32_file = weights.encode_weights(graph.layers, f32_types, graph.obs_scale, limit, levels, fallback_level, period)
+    f32_logits = weights.weights_logits(f32_file, x)
     f32_bytes: int | None = None
     failures: list[str] = []
     if not exported.check["ort_vs_torch"]["passed"]:
@@ -94,7 +85,7 @@ def export_all(
             result["weights"][precision] = _write_int8q(out, f32_file, f32_logits, exported, c_dir)
             continue
         first = input_layer if precision == "int8" else None
-        info = onnx_to_weights(
+        info = weights.onnx_to_weights(
             onnx_file,
             out / WEIGHTS_FILES[precision],
             precision,
@@ -104,12 +95,12 @@ def export_all(
             input_layer=first,
         )
         # The file as written is what the runner will load: its logits, by the runner's code.
-        logits = weights_logits((out / WEIGHTS_FILES[precision]).read_bytes(), x)
+        logits = weights.weights_logits((out / WEIGHTS_FILES[precision]).read_bytes(), x)
         info["vs_onnxruntime"] = compare_decisions(exported.ort_logits, logits)
         if precision == "f32":
             f32_bytes = info["bytes"]
             check = info["vs_onnxruntime"]
-            bound = 2 * f32_error_bound(graph.layers, x)  # both runtimes err by at most the bound
+            bound = 2 * weights.f32_error_bound(graph.layers, x)  # both runtimes err by at most the bound
             diff = np.abs(exported.ort_logits.astype(np.float64) - logits.astype(np.float64))
             check["max_diff_over_f32_bound"] = float(np.max(diff / bound))
             check["passed"] = bool(np.all(diff <= bound) and check["disagreements_outside_ties"] == 0)
