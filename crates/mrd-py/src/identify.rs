@@ -8,7 +8,7 @@ use mrd_core::identify::fit::{
     from_vector, replay, rms_force_error, RigTest, PARAMETER_BOUNDS, PARAMETER_COUNT, PARAMETER_NAMES,
 };
 use mrd_core::identify::mrfo::{minimize, BatchObjective, MrfoParams, MrfoWorkspace};
-use mrd_core::identify::rig::{sinusoid_test, SpencerParams};
+use mrd_core::identify::rig::{sinusoid_test, SinusoidTest, SpencerParams};
 use mrd_core::rng::Xoshiro256PlusPlus;
 use numpy::{PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -229,7 +229,6 @@ pub fn model_force<'py>(
 #[pyo3(signature = (config, k0_npm, k1_npm, x0_m, current_a, amplitude_m, frequency_hz, duration_s, sample_period_s, preroll_s = 0.5, step_s = 1e-6))]
 #[allow(clippy::too_many_arguments, clippy::type_complexity)]
 pub fn spencer_sinusoid<'py>(
-    py: Python<'py>,
     config: &Bound<'py, PyDict>,
     k0_npm: f64,
     k1_npm: f64,
@@ -247,28 +246,20 @@ pub fn spencer_sinusoid<'py>(
     Bound<'py, PyArray1<f64>>,
     Bound<'py, PyArray1<f64>>,
 )> {
+    let py = config.py();
     let core = parse(config)?.damper;
     let params = SpencerParams { core, k0_npm, k1_npm, x0_m };
     if (duration_s + preroll_s) / step_s > 1e10 {
         return Err(value_error("spencer_sinusoid: too many integration steps"));
     }
+    let test = SinusoidTest { current_a, amplitude_m, frequency_hz, duration_s, sample_period_s, preroll_s, step_s };
     let mut cols: [Vec<f64>; 4] = Default::default();
     py.detach(|| {
-        sinusoid_test(
-            &params,
-            current_a,
-            amplitude_m,
-            frequency_hz,
-            duration_s,
-            sample_period_s,
-            preroll_s,
-            step_s,
-            |t, x, v, f| {
-                for (c, val) in cols.iter_mut().zip([t, x, v, f]) {
-                    c.push(val);
-                }
-            },
-        )
+        sinusoid_test(&params, &test, |t, x, v, f| {
+            for (c, val) in cols.iter_mut().zip([t, x, v, f]) {
+                c.push(val);
+            }
+        })
     })
     .map_err(|e| param_error("rig", e))?;
     let [t, x, v, f] = cols;

@@ -4,7 +4,7 @@
 
 use crate::errors::value_error;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
-use policy_runner::encode::{LayerSpec, LayerWeights, PolicySpec};
+use policy_runner::encode::{HeaderSpec, LayerSpec, LayerWeights, PolicySpec};
 use policy_runner::weights::{Activation, WeightType};
 use policy_runner::{IntController, IntPolicy, Policy, Scratch};
 use pyo3::prelude::*;
@@ -56,7 +56,8 @@ pub fn encode_weights<'py>(
             bias: b.as_array().iter().copied().collect(),
         });
     }
-    let spec = PolicySpec { obs_scale, obs_limit, levels_a, fallback_level, control_period_s, layers: specs };
+    let header = HeaderSpec { obs_scale, obs_limit, levels_a, fallback_level, control_period_s };
+    let spec = PolicySpec { header, layers: specs };
     let bytes = policy_runner::encode::encode_weights(&spec);
     loaded(&bytes, "encode_weights")?;
     Ok(PyBytes::new(py, &bytes))

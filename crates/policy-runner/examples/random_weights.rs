@@ -59,7 +59,7 @@ fn main() -> ExitCode {
         Some(level) => constant_policy(&layers, level),
         None => random_policy(&layers, weight_type, seed),
     };
-    spec.control_period_s = period;
+    spec.header.control_period_s = period;
     let bytes = encode_weights(&spec);
     if let Err(e) = std::fs::write(&out, &bytes) {
         eprintln!("{out}: {e}");

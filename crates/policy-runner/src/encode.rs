@@ -92,9 +92,11 @@ pub struct LayerSpec {
     pub bias: Vec<f32>,
 }
 
-/// A whole file's content; the counts are the lengths of the vectors.
+/// The header fields and tables both versions declare before their own: `fallback_level`,
+/// `control_period_s`, `obs_scale`, `obs_limit` and `levels_a` (the counts are the lengths of
+/// the vectors).
 #[derive(Debug, Clone, PartialEq)]
-pub struct PolicySpec {
+pub struct HeaderSpec {
     /// `obs_scale` (its length is `n_inputs`).
     pub obs_scale: Vec<f64>,
     /// `obs_limit`, raw units.
@@ -105,6 +107,35 @@ pub struct PolicySpec {
     pub fallback_level: u16,
     /// `control_period_s`, s.
     pub control_period_s: f64,
+}
+
+impl HeaderSpec {
+    /// The bytes of the header and these tables for a file of `version` with `n_layers`
+    /// layers: magic, `version`, byte order, the counts, `fallback_level`,
+    /// `control_period_s`, then `obs_scale`, `obs_limit` and `levels_a`, as given (no
+    /// validation).
+    pub(crate) fn bytes(&self, version: u16, n_layers: usize) -> Vec<u8> {
+        let mut out = Vec::new();
+        out.extend_from_slice(&MAGIC);
+        out.extend_from_slice(&version.to_le_bytes());
+        out.extend_from_slice(&BYTE_ORDER_MARK.to_le_bytes());
+        for n in [self.obs_scale.len(), n_layers, self.levels_a.len()] {
+            out.extend_from_slice(&len_u16(n).to_le_bytes());
+        }
+        out.extend_from_slice(&self.fallback_level.to_le_bytes());
+        out.extend_from_slice(&self.control_period_s.to_le_bytes());
+        for v in self.obs_scale.iter().chain(&self.obs_limit).chain(&self.levels_a) {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        out
+    }
+}
+
+/// A whole v1 file's content.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicySpec {
+    /// The header fields and tables.
+    pub header: HeaderSpec,
     /// The layers, input to output.
     pub layers: Vec<LayerSpec>,
 }
@@ -113,49 +144,9 @@ pub(crate) fn len_u16(n: usize) -> u16 {
     u16::try_from(n).unwrap_or(u16::MAX)
 }
 
-/// The header and tables both versions share: magic, `version`, byte order, the counts,
-/// `fallback_level`, `control_period_s`, then `obs_scale`, `obs_limit` and `levels_a`.
-pub(crate) struct Header<'s> {
-    pub version: u16,
-    pub n_layers: usize,
-    pub fallback_level: u16,
-    pub control_period_s: f64,
-    pub obs_scale: &'s [f64],
-    pub obs_limit: &'s [f64],
-    pub levels_a: &'s [f64],
-}
-
-impl Header<'_> {
-    /// The header's bytes, as given (no validation).
-    pub(crate) fn bytes(&self) -> Vec<u8> {
-        let mut out = Vec::new();
-        out.extend_from_slice(&MAGIC);
-        out.extend_from_slice(&self.version.to_le_bytes());
-        out.extend_from_slice(&BYTE_ORDER_MARK.to_le_bytes());
-        for n in [self.obs_scale.len(), self.n_layers, self.levels_a.len()] {
-            out.extend_from_slice(&len_u16(n).to_le_bytes());
-        }
-        out.extend_from_slice(&self.fallback_level.to_le_bytes());
-        out.extend_from_slice(&self.control_period_s.to_le_bytes());
-        for v in self.obs_scale.iter().chain(self.obs_limit).chain(self.levels_a) {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
-        out
-    }
-}
-
 /// The weights file of `spec` (format v1, CRC included).
 pub fn encode_weights(spec: &PolicySpec) -> Vec<u8> {
-    let mut out = Header {
-        version: FORMAT_VERSION,
-        n_layers: spec.layers.len(),
-        fallback_level: spec.fallback_level,
-        control_period_s: spec.control_period_s,
-        obs_scale: &spec.obs_scale,
-        obs_limit: &spec.obs_limit,
-        levels_a: &spec.levels_a,
-    }
-    .bytes();
+    let mut out = spec.header.bytes(FORMAT_VERSION, spec.layers.len());
     for layer in &spec.layers {
         out.extend_from_slice(&layer.n_in.to_le_bytes());
         out.extend_from_slice(&layer.n_out.to_le_bytes());
@@ -273,14 +264,14 @@ pub fn random_policy(sizes: &[usize], weight_type: WeightType, seed: u64) -> Pol
         .collect();
     let obs_scale = default_scale(n_inputs);
     let obs_limit = obs_scale.iter().map(|s| f64::from(mrd_core::env::OBSERVATION_LIMIT) * s).collect();
-    PolicySpec {
+    let header = HeaderSpec {
         obs_scale,
         obs_limit,
         levels_a: default_levels(n_levels),
         fallback_level: 0,
         control_period_s: DEFAULT_CONTROL_PERIOD_S,
-        layers,
-    }
+    };
+    PolicySpec { header, layers }
 }
 
 /// A model of widths `sizes` whose weights are all zero and whose last bias is 1 at `level`

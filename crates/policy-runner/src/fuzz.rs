@@ -173,7 +173,7 @@ pub fn seed_files() -> Vec<Vec<u8>> {
         .enumerate()
         .map(|(k, ((sizes, t), period))| {
             let mut spec = random_policy(sizes, *t, k as u64 + 1);
-            spec.control_period_s = period;
+            spec.header.control_period_s = period;
             encode_weights(&spec)
         })
         .collect()

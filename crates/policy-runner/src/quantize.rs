@@ -17,7 +17,7 @@
 //!   normalised Q31 multiplier), computed in f64.
 
 use crate::crc32::crc32;
-use crate::encode::{len_u16, Header};
+use crate::encode::{len_u16, HeaderSpec};
 use crate::int_kernels::WeightLayout;
 use crate::int_policy::{
     INT8_REQUANT, INT8_REQUANT_BLOCKED, INT_FORMAT_VERSION, MAX_BIAS_MAGNITUDE, MAX_INPUT_Q, SHIFT_RANGE,
@@ -51,16 +51,8 @@ pub struct IntLayerSpec {
 /// A whole v2 file's content.
 #[derive(Debug, Clone, PartialEq)]
 pub struct IntPolicySpec {
-    /// `obs_scale`.
-    pub obs_scale: Vec<f64>,
-    /// `obs_limit`, raw units.
-    pub obs_limit: Vec<f64>,
-    /// `levels_a`, A.
-    pub levels_a: Vec<f64>,
-    /// `fallback_level`.
-    pub fallback_level: u16,
-    /// `control_period_s`.
-    pub control_period_s: f64,
+    /// The header fields and tables, as in v1.
+    pub header: HeaderSpec,
     /// `obs_quant_mult`: raw → int8 multipliers.
     pub obs_quant_mult: Vec<f32>,
     /// `input_scale`: scaled value of one int8 input step.
@@ -90,16 +82,7 @@ pub fn encode_int_weights(spec: &IntPolicySpec) -> Vec<u8> {
 /// As [`encode_int_weights`], with the weights in `layout` (row-major is `weight_type` 3, the
 /// order of the first v2 files, which readers still take).
 pub fn encode_int_weights_in(spec: &IntPolicySpec, layout: WeightLayout) -> Vec<u8> {
-    let mut out = Header {
-        version: INT_FORMAT_VERSION,
-        n_layers: spec.layers.len(),
-        fallback_level: spec.fallback_level,
-        control_period_s: spec.control_period_s,
-        obs_scale: &spec.obs_scale,
-        obs_limit: &spec.obs_limit,
-        levels_a: &spec.levels_a,
-    }
-    .bytes();
+    let mut out = spec.header.bytes(INT_FORMAT_VERSION, spec.layers.len());
     for v in spec.obs_quant_mult.iter().chain(&spec.input_scale) {
         out.extend_from_slice(&v.to_le_bytes());
     }
@@ -292,14 +275,12 @@ pub fn quantize_policy(policy: &Policy, calibration: &[Vec<f64>]) -> Result<IntP
         s_x = s_y;
         layers.push(spec);
     }
-    Ok(IntPolicySpec {
+    let header = HeaderSpec {
         obs_scale: policy.obs_scale().to_vec(),
         obs_limit: policy.obs_limit().to_vec(),
         levels_a: policy.levels_a().to_vec(),
         fallback_level: u16::try_from(policy.fallback_level()).unwrap_or(0),
         control_period_s: policy.control_period_s(),
-        obs_quant_mult,
-        input_scale: input_scale.iter().map(|&v| v as f32).collect(),
-        layers,
-    })
+    };
+    Ok(IntPolicySpec { header, obs_quant_mult, input_scale: input_scale.iter().map(|&v| v as f32).collect(), layers })
 }

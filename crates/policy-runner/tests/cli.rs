@@ -246,7 +246,7 @@ fn simulate_matches_the_library_loop_and_its_log_replays() {
 fn simulate_runs_at_the_files_control_period() {
     let dir = workdir("simulate-period");
     let mut spec = random_policy(&[4, 16, 7], WeightType::Int8, 8);
-    spec.control_period_s = 0.004;
+    spec.header.control_period_s = 0.004;
     let bytes = encode_weights(&spec);
     let w = write(&dir, "w.bin", &bytes);
     let log_out = dir.join("sim.csv");
@@ -300,7 +300,7 @@ fn simulate_runs_at_the_files_control_period() {
     // Less than half a period (rounds to no period).
     assert_eq!(code(&run(&["--weights", &w, "--simulate", "--duration", "0.001"])), 2);
     // A valid file whose period the integrator refuses (below 1 µs): a weights problem.
-    spec.control_period_s = 1e-7;
+    spec.header.control_period_s = 1e-7;
     let w = write(&dir, "tiny.bin", &encode_weights(&spec));
     let o = run(&["--weights", &w, "--simulate", "--duration", "1"]);
     assert_eq!(code(&o), 3, "{}", stderr(&o));

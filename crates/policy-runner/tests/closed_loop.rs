@@ -99,8 +99,8 @@ fn closed_loop_run_at_another_period() {
 #[test]
 fn falling_back_commands_the_fallback_current() {
     let mut spec = constant_policy(&[4, 8, 7], 6);
-    spec.fallback_level = 1;
-    spec.obs_limit = vec![1e-9; 4];
+    spec.header.fallback_level = 1;
+    spec.header.obs_limit = vec![1e-9; 4];
     let policy = load(&encode_weights(&spec));
     let mut run = ClosedLoopRun::with_defaults(RoadClass::C, 20.0, 2).unwrap();
     let mut c = PolicyController::new(&policy);

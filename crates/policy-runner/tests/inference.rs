@@ -176,8 +176,8 @@ fn argmax_takes_the_first_largest() {
 #[test]
 fn fail_safe_takes_the_fallback_level_and_counts() {
     let mut spec = constant_policy(&[4, 8, 7], 3);
-    spec.fallback_level = 1;
-    spec.obs_limit = vec![10.0, 1.0, 2.0, 0.05];
+    spec.header.fallback_level = 1;
+    spec.header.obs_limit = vec![10.0, 1.0, 2.0, 0.05];
     let p = load(&spec);
     let mut c = PolicyController::new(&p);
     let ok = c.decide(&[10.0, -1.0, 2.0, -0.05]);
@@ -206,9 +206,9 @@ fn fail_safe_takes_the_fallback_level_and_counts() {
 #[test]
 fn overflow_inside_the_network_falls_back() {
     let mut spec = constant_policy(&[1, 2, 2], 0);
-    spec.obs_scale = vec![1.0];
-    spec.obs_limit = vec![f64::MAX];
-    spec.fallback_level = 1;
+    spec.header.obs_scale = vec![1.0];
+    spec.header.obs_limit = vec![f64::MAX];
+    spec.header.fallback_level = 1;
     spec.layers[0].weights = LayerWeights::F32(vec![3e38, -3e38]);
     spec.layers[1].weights = LayerWeights::F32(vec![1e38, 1e38, 1.0, 1.0]);
     let p = load(&spec);

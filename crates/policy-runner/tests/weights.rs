@@ -28,7 +28,7 @@ fn spec() -> PolicySpec {
 
 /// Offset of layer `l`'s record in a file of `spec`.
 fn layer_offset(spec: &PolicySpec, l: usize) -> usize {
-    let mut off = HEADER_BYTES + 16 * spec.obs_scale.len() + 8 * spec.levels_a.len();
+    let mut off = HEADER_BYTES + 16 * spec.header.obs_scale.len() + 8 * spec.header.levels_a.len();
     for layer in &spec.layers[..l] {
         let (n_in, n_out) = (usize::from(layer.n_in), usize::from(layer.n_out));
         let t = layer.weights.weight_type();
@@ -57,9 +57,9 @@ fn round_trip_every_type_and_shape() {
         assert_eq!(p.n_inputs(), sizes[0]);
         assert_eq!(p.n_levels(), *sizes.last().unwrap());
         assert_eq!(p.n_layers(), sizes.len() - 1);
-        assert_eq!(p.obs_scale(), &s.obs_scale[..]);
-        assert_eq!(p.obs_limit(), &s.obs_limit[..]);
-        assert_eq!(p.levels_a(), &s.levels_a[..]);
+        assert_eq!(p.obs_scale(), &s.header.obs_scale[..]);
+        assert_eq!(p.obs_limit(), &s.header.obs_limit[..]);
+        assert_eq!(p.levels_a(), &s.header.levels_a[..]);
         assert_eq!(p.fallback_level(), 0);
         assert_eq!(p.control_period_s().to_bits(), DEFAULT_CONTROL_PERIOD_S.to_bits());
         assert_eq!(p.file_len(), bytes.len());
@@ -207,7 +207,7 @@ fn layers_must_chain_and_end_in_the_levels() {
 
     // Last layer's outputs differ from n_levels.
     let mut s = spec();
-    s.levels_a.push(3.5);
+    s.header.levels_a.push(3.5);
     let e = err(&encode_weights(&s));
     assert_eq!((e.field, e.layer), (Field::NOut, Some(1)));
     assert_eq!(e.kind, WeightsErrorKind::LastLayerMismatch { value: 7, n_levels: 8 });
@@ -249,27 +249,27 @@ fn non_finite_and_out_of_range_values() {
         e
     };
     let mut s = base.clone();
-    s.obs_scale[2] = f64::NAN;
+    s.header.obs_scale[2] = f64::NAN;
     assert!(matches!(check(&s, Field::ObsScale, None, 2, obs + 16).kind, WeightsErrorKind::NonFinite { .. }));
     let mut s = base.clone();
-    s.obs_scale[0] = 0.0;
+    s.header.obs_scale[0] = 0.0;
     assert_eq!(check(&s, Field::ObsScale, None, 0, obs).kind, WeightsErrorKind::NotPositive { value: 0.0 });
     let mut s = base.clone();
-    s.obs_limit[3] = f64::INFINITY;
+    s.header.obs_limit[3] = f64::INFINITY;
     check(&s, Field::ObsLimit, None, 3, obs + 32 + 24);
     let mut s = base.clone();
-    s.obs_limit[1] = -1.0;
+    s.header.obs_limit[1] = -1.0;
     assert_eq!(check(&s, Field::ObsLimit, None, 1, obs + 40).kind, WeightsErrorKind::NotPositive { value: -1.0 });
     let mut s = base.clone();
-    s.levels_a[0] = -0.5;
+    s.header.levels_a[0] = -0.5;
     assert_eq!(check(&s, Field::LevelsA, None, 0, obs + 64).kind, WeightsErrorKind::Negative { value: -0.5 });
     let mut s = base.clone();
-    s.levels_a[4] = s.levels_a[3];
+    s.header.levels_a[4] = s.header.levels_a[3];
     let e = check(&s, Field::LevelsA, None, 4, obs + 64 + 32);
     assert!(matches!(e.kind, WeightsErrorKind::NotIncreasing { .. }));
     assert!(e.to_string().contains("strictly increasing"), "{e}");
     let mut s = base.clone();
-    s.levels_a[6] = f64::NAN;
+    s.header.levels_a[6] = f64::NAN;
     check(&s, Field::LevelsA, None, 6, obs + 64 + 48);
 
     let w_off = |s: &PolicySpec, l: usize| layer_offset(s, l) + LAYER_HEADER_BYTES;
@@ -320,11 +320,11 @@ fn non_finite_and_out_of_range_values() {
 #[test]
 fn fallback_level_must_exist() {
     let mut s = spec();
-    s.fallback_level = 7;
+    s.header.fallback_level = 7;
     let e = err(&encode_weights(&s));
     assert_eq!((e.field, e.offset), (Field::FallbackLevel, 18));
     assert_eq!(e.kind, WeightsErrorKind::FallbackOutOfRange { value: 7, n_levels: 7 });
-    s.fallback_level = 6;
+    s.header.fallback_level = 6;
     assert_eq!(load(&encode_weights(&s)).unwrap().fallback_level(), 6);
 }
 
@@ -333,7 +333,7 @@ fn control_period_is_read_and_validated() {
     assert_eq!((CONTROL_PERIOD_OFFSET, HEADER_BYTES), (20, 28));
     let mut s = spec();
     for period in [1e-9, 0.0005, 0.002, 0.01, 1.0] {
-        s.control_period_s = period;
+        s.header.control_period_s = period;
         let bytes = encode_weights(&s);
         assert_eq!(bytes[20..28], period.to_le_bytes());
         assert_eq!(load(&bytes).unwrap().control_period_s().to_bits(), period.to_bits());
@@ -344,20 +344,20 @@ fn control_period_is_read_and_validated() {
         (1.0000000000000002, WeightsErrorKind::TooLarge { value: 1.0000000000000002, max: 1.0 }),
         (2.0, WeightsErrorKind::TooLarge { value: 2.0, max: 1.0 }),
     ] {
-        s.control_period_s = period;
+        s.header.control_period_s = period;
         let e = err(&encode_weights(&s));
         assert_eq!((e.field, e.layer, e.index, e.offset, e.kind), (Field::ControlPeriodS, None, None, 20, want), "{e}");
     }
     for period in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
-        s.control_period_s = period;
+        s.header.control_period_s = period;
         let e = err(&encode_weights(&s));
         assert_eq!((e.field, e.offset), (Field::ControlPeriodS, 20), "{e}");
         assert!(matches!(e.kind, WeightsErrorKind::NonFinite { .. }), "{e}");
     }
-    s.control_period_s = 0.0;
+    s.header.control_period_s = 0.0;
     let e = err(&encode_weights(&s));
     assert!(e.to_string().starts_with("control_period_s at byte 20: must be > 0"), "{e}");
-    s.control_period_s = 5.0;
+    s.header.control_period_s = 5.0;
     let e = err(&encode_weights(&s));
     assert!(e.to_string().starts_with("control_period_s at byte 20: must be <= 1, got 5"), "{e}");
     // Truncated inside the period: named, no element index.
@@ -415,7 +415,7 @@ fn a_refused_file_empties_the_storage() {
     // Refused by a value after the period: the period is not kept either.
     p.load(&encode_weights(&constant_policy(&[4, 8, 7], 2))).unwrap();
     let mut s = spec();
-    s.levels_a[6] = f64::NAN;
+    s.header.levels_a[6] = f64::NAN;
     assert!(p.load(&encode_weights(&s)).is_err());
     assert_eq!(p.control_period_s(), 0.0);
 }

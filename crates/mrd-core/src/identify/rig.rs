@@ -38,23 +38,36 @@ impl SpencerParams {
     }
 }
 
-/// Force (N) of the Spencer model at constant `current_a` under the motion
-/// `x(t) = amplitude sin(2π f t)`: integrated at `step_s`, reported every `sample_period_s`
-/// after `preroll_s` of unrecorded motion, through `emit(t_s, x_m, v_mps, force_n)` with `t`
-/// counted from the end of the pre-roll.
-#[allow(clippy::too_many_arguments)]
+/// One rig test: a constant current under the motion `x(t) = amplitude sin(2π f t)`, and how it
+/// is integrated and sampled.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SinusoidTest {
+    /// The constant current, A.
+    pub current_a: f64,
+    /// Amplitude of the displacement, m.
+    pub amplitude_m: f64,
+    /// Frequency of the displacement, Hz.
+    pub frequency_hz: f64,
+    /// Recorded duration, s (after the pre-roll).
+    pub duration_s: f64,
+    /// Period between reported samples, s.
+    pub sample_period_s: f64,
+    /// Unrecorded motion before the recording starts, s.
+    pub preroll_s: f64,
+    /// Integration step, s.
+    pub step_s: f64,
+}
+
+/// Force (N) of the Spencer model under `test`: integrated at `step_s`, reported every
+/// `sample_period_s` after `preroll_s` of unrecorded motion, through `emit(t_s, x_m, v_mps,
+/// force_n)` with `t` counted from the end of the pre-roll.
 pub fn sinusoid_test(
     params: &SpencerParams,
-    current_a: f64,
-    amplitude_m: f64,
-    frequency_hz: f64,
-    duration_s: f64,
-    sample_period_s: f64,
-    preroll_s: f64,
-    step_s: f64,
+    test: &SinusoidTest,
     mut emit: impl FnMut(f64, f64, f64, f64),
 ) -> Result<(), ParamError> {
     let p = params.validate()?;
+    let SinusoidTest { current_a, amplitude_m, frequency_hz, duration_s, sample_period_s, preroll_s, step_s } = *test;
     crate::error::in_range("current_a", current_a, 0.0, p.core.max_current_a)?;
     positive("amplitude_m", amplitude_m)?;
     positive("frequency_hz", frequency_hz)?;
@@ -110,7 +123,16 @@ mod tests {
         let core = MrDamperParams::default();
         let p = SpencerParams { core, k0_npm: 0.0, k1_npm: 0.0, x0_m: 0.0 };
         let (mut last_t, mut last_f) = (0.0, 0.0);
-        sinusoid_test(&p, 2.0, 0.01, 2.0, 0.5, 1e-3, 0.5, 1e-6, |t, _, _, f| {
+        let test = SinusoidTest {
+            current_a: 2.0,
+            amplitude_m: 0.01,
+            frequency_hz: 2.0,
+            duration_s: 0.5,
+            sample_period_s: 1e-3,
+            preroll_s: 0.5,
+            step_s: 1e-6,
+        };
+        sinusoid_test(&p, &test, |t, _, _, f| {
             last_t = t;
             last_f = f;
         })
