@@ -257,19 +257,21 @@ fn dense_portable(layer: &LayerInput<'_>, rq: &Requantization<'_>, y: &mut [i32;
             let blocks = w.chunks_exact(block_bytes.max(1)).zip(y.chunks_exact_mut(BLOCK_OUTPUTS));
             // Each block's 8 rows gathered row-major (4 bytes per output and group), so that
             // each output is one contiguous dot product, which the compiler vectorises.
-            let mut rows = [[0u8; MAX_WIDTH]; BLOCK_OUTPUTS];
+            let mut rows = [[0i16; MAX_WIDTH]; BLOCK_OUTPUTS];
             for (b, (wb, yb)) in blocks.enumerate().take(n_out.div_ceil(BLOCK_OUTPUTS)) {
                 for (g, w32) in wb.chunks_exact(BLOCK_OUTPUTS * BLOCK_INPUTS).enumerate() {
                     for (row, w4) in rows.iter_mut().zip(w32.chunks_exact(BLOCK_INPUTS)) {
                         if let Some(d) = row.get_mut(BLOCK_INPUTS * g..BLOCK_INPUTS * (g + 1)) {
-                            d.copy_from_slice(w4);
+                            for (d, &v) in d.iter_mut().zip(w4) {
+                                *d = i16::from(v as i8);
+                            }
                         }
                     }
                 }
                 for (lane, (out, row)) in yb.iter_mut().zip(&rows).enumerate() {
                     let o = b * BLOCK_OUTPUTS + lane;
                     if o < n_out {
-                        *out = requantize_one(rq, o, dot(&row[..width], &x[..width]));
+                        *out = requantize_one(rq, o, dot16(&row[..width], &x[..width]));
                     }
                 }
             }
@@ -292,6 +294,22 @@ fn dot(w: &[u8], x: &[i16]) -> i32 {
     }
     let tail: i32 =
         wc.remainder().iter().zip(xc.remainder()).map(|(&wv, &xv)| i32::from(wv as i8) * i32::from(xv)).sum();
+    acc.iter().sum::<i32>() + tail
+}
+
+/// `Σ w_i · x_i` of sign-extended int8 weights and inputs that fit i16, in eight
+/// independent sums (the compiler turns it into 16-bit multiply-adds).
+#[inline]
+fn dot16(w: &[i16], x: &[i16]) -> i32 {
+    debug_assert_eq!(w.len(), x.len());
+    let mut acc = [0i32; 8];
+    let (mut wc, mut xc) = (w.chunks_exact(8), x.chunks_exact(8));
+    for (w8, x8) in (&mut wc).zip(&mut xc) {
+        for ((a, &wv), &xv) in acc.iter_mut().zip(w8).zip(x8) {
+            *a += i32::from(wv) * i32::from(xv);
+        }
+    }
+    let tail: i32 = wc.remainder().iter().zip(xc.remainder()).map(|(&wv, &xv)| i32::from(wv) * i32::from(xv)).sum();
     acc.iter().sum::<i32>() + tail
 }
 
