@@ -334,11 +334,11 @@ mod x86 {
     use core::arch::x86_64::{
         __m256i, _mm256_abs_epi32, _mm256_add_epi32, _mm256_add_epi64, _mm256_and_si256, _mm256_blend_epi32,
         _mm256_blendv_epi8, _mm256_cmpgt_epi64, _mm256_cvtepu8_epi32, _mm256_dpbusd_avx_epi32, _mm256_loadu_si256,
-        _mm256_madd_epi16, _mm256_max_epi32, _mm256_min_epi32, _mm256_mul_epi32, _mm256_mul_epu32, _mm256_set1_epi16,
-        _mm256_set1_epi32, _mm256_set1_epi64x, _mm256_setzero_si256, _mm256_sign_epi32, _mm256_slli_epi16,
-        _mm256_slli_epi64, _mm256_sllv_epi64, _mm256_srai_epi16, _mm256_srai_epi32, _mm256_srli_epi32,
-        _mm256_srli_epi64, _mm256_srlv_epi64, _mm256_storeu_si256, _mm256_sub_epi32, _mm256_sub_epi64,
-        _mm_cvtsi64_si128,
+        _mm256_madd_epi16, _mm256_max_epi32, _mm256_min_epi32, _mm256_mul_epi32, _mm256_mul_epu32, _mm256_packus_epi16,
+        _mm256_packus_epi32, _mm256_permutevar8x32_epi32, _mm256_set1_epi16, _mm256_set1_epi32, _mm256_set1_epi64x,
+        _mm256_setr_epi32, _mm256_setzero_si256, _mm256_sign_epi32, _mm256_slli_epi16, _mm256_slli_epi64,
+        _mm256_sllv_epi64, _mm256_srai_epi16, _mm256_srai_epi32, _mm256_srli_epi32, _mm256_srli_epi64,
+        _mm256_srlv_epi64, _mm256_storeu_si256, _mm256_sub_epi32, _mm256_sub_epi64, _mm_cvtsi64_si128,
     };
 
     /// Runs the SIMD layer when the CPU has what `kernel` needs (`true`), else leaves `y` alone
@@ -570,17 +570,50 @@ mod x86 {
         }
     }
 
+    /// The inputs `x` (each in `0..=255`, so its low byte is its value) as bytes, four per
+    /// i32 (group `g` is `quads[g]`): 32 at a time by saturating packs (exact in range) and a
+    /// dword permutation back into order, the rest one by one.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn input_bytes(x: &[i32], groups: usize) -> [i32; MAX_WIDTH / BLOCK_INPUTS] {
+        let mut quads = [0i32; MAX_WIDTH / BLOCK_INPUTS];
+        let order = _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7);
+        let n = (groups * BLOCK_INPUTS).min(x.len());
+        let mut done = 0;
+        for (x32, q8) in x[..n].chunks_exact(32).zip(quads.chunks_exact_mut(8)) {
+            let part = |k: usize| match <&[i32; 8]>::try_from(&x32[8 * k..8 * k + 8]) {
+                Ok(v) => load_i32(v),
+                Err(_) => _mm256_setzero_si256(),
+            };
+            let lo = _mm256_packus_epi32(part(0), part(1));
+            let hi = _mm256_packus_epi32(part(2), part(3));
+            let bytes = _mm256_permutevar8x32_epi32(_mm256_packus_epi16(lo, hi), order);
+            if let Ok(q8) = <&mut [i32; 8]>::try_from(q8) {
+                store(bytes, q8);
+            }
+            done += 32;
+        }
+        for (q, x) in quads.iter_mut().zip(x[..n].chunks_exact(BLOCK_INPUTS)).skip(done / BLOCK_INPUTS) {
+            *q = i32::from_le_bytes([x[0] as u8, x[1] as u8, x[2] as u8, x[3] as u8]);
+        }
+        quads
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn load_i32(v: &[i32; 8]) -> __m256i {
+        // SAFETY: `v` refers to 8 initialised i32 = 32 bytes, exactly the 32 that
+        // `_mm256_loadu_si256` reads; the unaligned load has no alignment requirement.
+        unsafe { _mm256_loadu_si256(v.as_ptr().cast()) }
+    }
+
     /// A layer whose inputs are `0..=255`: per group, the four input bytes broadcast and one
     /// `vpdpbusd` (u8 · i8, the four products summed into each i32 lane; the sums stay below
     /// `2^31`, so the wrapping add never wraps).
     #[target_feature(enable = "avx2,avxvnni")]
     fn dense_unsigned8_vnni(layer: &LayerInput<'_>, rq: &Requantization<'_>, y: &mut [i32; MAX_WIDTH]) {
         let groups = layer.n_in.div_ceil(BLOCK_INPUTS);
-        let mut quads = [0i32; MAX_WIDTH / BLOCK_INPUTS];
-        for (q, x) in quads.iter_mut().zip(layer.x.chunks_exact(BLOCK_INPUTS)).take(groups) {
-            // Each x is in 0..=255 (after the ReLU's clamp): its low byte is its value.
-            *q = i32::from_le_bytes([x[0] as u8, x[1] as u8, x[2] as u8, x[3] as u8]);
-        }
+        let quads = input_bytes(layer.x, groups);
         let quads = &quads[..groups];
         let block_bytes = groups * BLOCK_INPUTS * BLOCK_OUTPUTS;
         let r = output_range(rq);

@@ -396,13 +396,32 @@ impl<'a> IntPolicy<'a> {
         if x_q.len() != self.n_inputs {
             return None;
         }
+        for (d, &q) in scratch.a.get_mut(..self.n_inputs)?.iter_mut().zip(x_q) {
+            *d = i32::from(q);
+        }
+        self.run_layers(scratch)
+    }
+
+    /// The level for the raw observation: each component checked and quantised straight into
+    /// the first layer's input (the same integers as [`IntPolicy::quantize`]).
+    pub fn decide_raw(&self, raw: &[f64], scratch: &mut IntScratch) -> Result<usize, FallbackReason> {
+        if raw.len() != self.n_inputs {
+            return Err(FallbackReason::InputCount { given: raw.len() });
+        }
+        let limits = self.obs_limit.iter().zip(&self.obs_quant_mult);
+        for (input, ((d, &v), (&lim, &m))) in scratch.a.iter_mut().zip(raw).zip(limits).enumerate() {
+            *d = i32::from(quantize_input(v, lim, m, input)?);
+        }
+        let logits = self.run_layers(scratch).ok_or(FallbackReason::InputCount { given: raw.len() })?;
+        Ok(argmax_i32(logits))
+    }
+
+    /// The layers on the input in `scratch.a[..n_inputs]`: the logits.
+    fn run_layers<'s>(&self, scratch: &'s mut IntScratch) -> Option<&'s [i32]> {
         let IntScratch { a, b } = scratch;
         let (mut src, mut dst) = (a, b);
         // The inputs, zero padded to a whole group.
         let padded = self.n_inputs.div_ceil(BLOCK_INPUTS) * BLOCK_INPUTS;
-        for (d, &q) in src.get_mut(..self.n_inputs)?.iter_mut().zip(x_q) {
-            *d = i32::from(q);
-        }
         src.get_mut(self.n_inputs..padded)?.fill(0);
         let bytes = self.bytes;
         let mut range = InputRange::Int16;
@@ -496,7 +515,6 @@ pub struct LayerArrays<'a> {
 pub struct IntController<'p, 'a> {
     policy: &'p IntPolicy<'a>,
     scratch: IntScratch,
-    x_q: [i16; MAX_INPUTS],
     decisions: u64,
     fallbacks: u64,
 }
@@ -504,7 +522,7 @@ pub struct IntController<'p, 'a> {
 impl<'p, 'a> IntController<'p, 'a> {
     /// A controller of `policy`.
     pub fn new(policy: &'p IntPolicy<'a>) -> Self {
-        Self { policy, scratch: IntScratch::new(), x_q: [0; MAX_INPUTS], decisions: 0, fallbacks: 0 }
+        Self { policy, scratch: IntScratch::new(), decisions: 0, fallbacks: 0 }
     }
 
     /// The policy.
@@ -527,15 +545,7 @@ impl<'p, 'a> IntController<'p, 'a> {
 
     /// The decision for the raw observation.
     pub fn decide(&mut self, raw: &[f64]) -> Decision {
-        let n = self.policy.n_inputs;
-        let result = match self.x_q.get_mut(..n) {
-            Some(x) => self.policy.quantize(raw, x),
-            None => Err(FallbackReason::InputCount { given: raw.len() }),
-        };
-        let result = result.and_then(|()| {
-            let x = self.x_q.get(..n).unwrap_or(&[]);
-            self.policy.decide_quantized(x, &mut self.scratch)
-        });
+        let result = self.policy.decide_raw(raw, &mut self.scratch);
         self.finish(result)
     }
 
