@@ -336,9 +336,10 @@ mod x86 {
         _mm256_blendv_epi8, _mm256_cmpgt_epi64, _mm256_cvtepu8_epi32, _mm256_dpbusd_avx_epi32, _mm256_loadu_si256,
         _mm256_madd_epi16, _mm256_max_epi32, _mm256_min_epi32, _mm256_mul_epi32, _mm256_mul_epu32, _mm256_packus_epi16,
         _mm256_packus_epi32, _mm256_permutevar8x32_epi32, _mm256_set1_epi16, _mm256_set1_epi32, _mm256_set1_epi64x,
-        _mm256_setr_epi32, _mm256_setzero_si256, _mm256_sign_epi32, _mm256_slli_epi16, _mm256_slli_epi64,
-        _mm256_sllv_epi64, _mm256_srai_epi16, _mm256_srai_epi32, _mm256_srli_epi32, _mm256_srli_epi64,
-        _mm256_srlv_epi64, _mm256_storeu_si256, _mm256_sub_epi32, _mm256_sub_epi64, _mm_cvtsi64_si128,
+        _mm256_setr_epi32, _mm256_setzero_si256, _mm256_shuffle_epi32, _mm256_sign_epi32, _mm256_slli_epi16,
+        _mm256_slli_epi64, _mm256_sllv_epi64, _mm256_srai_epi16, _mm256_srai_epi32, _mm256_srli_epi32,
+        _mm256_srli_epi64, _mm256_srlv_epi64, _mm256_storeu_si256, _mm256_sub_epi32, _mm256_sub_epi64,
+        _mm_cvtsi64_si128,
     };
 
     /// Runs the SIMD layer when the CPU has what `kernel` needs (`true`), else leaves `y` alone
@@ -526,13 +527,16 @@ mod x86 {
             // On magnitudes (|acc| < 2^31 and m >= 0 fit u32): t = (|acc| · m) >> (sh - 1) in
             // u64 lanes, t < 2^32 - 3; then r = (t + 1) >> 1 = (|acc| · m + 2^(sh-1)) >> sh in
             // u32 lanes, and acc's sign back on (`vpsignd`; 0 stays 0).
+            // (The odd lanes are moved with shuffles, which run on another port than the
+            // multiplies and shifts.)
             let a = _mm256_abs_epi32(acc);
             let h32 = _mm256_sub_epi32(sh32, _mm256_set1_epi32(1));
-            let (h_even, h_odd) = (_mm256_and_si256(h32, low_dword), _mm256_srli_epi64::<32>(h32));
+            let h_even = _mm256_blend_epi32::<0b1010_1010>(h32, _mm256_setzero_si256());
+            let h_odd = _mm256_srli_epi64::<32>(h32);
             let t_even = _mm256_srlv_epi64(_mm256_mul_epu32(a, m), h_even);
-            let t_odd =
-                _mm256_srlv_epi64(_mm256_mul_epu32(_mm256_srli_epi64::<32>(a), _mm256_srli_epi64::<32>(m)), h_odd);
-            let t = _mm256_blend_epi32::<0b1010_1010>(t_even, _mm256_slli_epi64::<32>(t_odd));
+            let odd = |v: __m256i| _mm256_shuffle_epi32::<0b11_11_01_01>(v);
+            let t_odd = _mm256_srlv_epi64(_mm256_mul_epu32(odd(a), odd(m)), h_odd);
+            let t = _mm256_blend_epi32::<0b1010_1010>(t_even, _mm256_shuffle_epi32::<0b10_10_00_00>(t_odd));
             let r = _mm256_srli_epi32::<1>(_mm256_add_epi32(t, _mm256_set1_epi32(1)));
             _mm256_min_epi32(_mm256_max_epi32(_mm256_sign_epi32(r, acc), range.lo32), range.hi32)
         } else {
