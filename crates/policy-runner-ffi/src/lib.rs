@@ -50,7 +50,6 @@ struct Runner {
     ready: u64,
     policy: IntPolicy<'static>,
     scratch: IntScratch,
-    x_q: [i16; MAX_INPUTS],
     decisions: u64,
     fallbacks: u64,
 }
@@ -121,14 +120,7 @@ impl MrdRunner {
         self.clear();
         match IntPolicy::parse(weights) {
             Ok(policy) => {
-                let runner = Runner {
-                    ready: READY,
-                    policy,
-                    scratch: IntScratch::new(),
-                    x_q: [0; MAX_INPUTS],
-                    decisions: 0,
-                    fallbacks: 0,
-                };
+                let runner = Runner { ready: READY, policy, scratch: IntScratch::new(), decisions: 0, fallbacks: 0 };
                 self.set_error("");
                 self.state.write(runner);
                 status::OK
@@ -165,10 +157,7 @@ impl MrdRunner {
                 for (d, &v) in raw.iter_mut().zip(obs) {
                     *d = f64::from(v);
                 }
-                r.policy
-                    .quantize(&raw[..n], &mut r.x_q[..n])
-                    .and_then(|()| r.policy.decide_quantized(&r.x_q[..n], &mut r.scratch))
-                    .map_err(status_of)
+                r.policy.decide_raw(&raw[..n], &mut r.scratch).map_err(status_of)
             }
         };
         r.finish(result)

@@ -99,16 +99,10 @@ pub enum Kernel {
 }
 
 impl Kernel {
-    /// The fastest kernel this CPU runs: [`Kernel::Avx2`] when the x86-64 CPU has AVX2 (run-time
-    /// detection with `std`; without it, when the build targets AVX2), else [`Kernel::Portable`].
+    /// The fastest kernel this CPU runs: [`Kernel::AvxVnni`], [`Kernel::Avx2`] or
+    /// [`Kernel::Portable`] (run-time detection with `std`; without it, the build's target).
     pub fn detect() -> Kernel {
-        if avx_vnni_available() {
-            Kernel::AvxVnni
-        } else if avx2_available() {
-            Kernel::Avx2
-        } else {
-            Kernel::Portable
-        }
+        Kernel::AvxVnni.effective()
     }
 
     /// The kernel that actually runs on this CPU when this one is asked for (a SIMD kernel
@@ -159,13 +153,10 @@ pub enum InputRange {
 #[inline]
 pub fn avx_vnni_available() -> bool {
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    {
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("avxvnni")
-    }
+    let vnni = std::arch::is_x86_feature_detected!("avxvnni");
     #[cfg(not(all(feature = "std", target_arch = "x86_64")))]
-    {
-        cfg!(all(target_arch = "x86_64", target_feature = "avx2", target_feature = "avxvnni"))
-    }
+    let vnni = cfg!(all(target_arch = "x86_64", target_feature = "avxvnni"));
+    avx2_available() && vnni
 }
 
 /// One layer's operands: weights `w` in `layout`, `n_in → n_out`, and the input `x`, whose
@@ -247,7 +238,7 @@ fn dense_portable(layer: &LayerInput<'_>, rq: &Requantization<'_>, y: &mut [i32;
         WeightLayout::RowMajor => {
             for ((out, row), o) in y.iter_mut().zip(w.chunks_exact(n_in.max(1))).zip(0..n_out) {
                 // |acc| < 2^30 + 2^26 < 2^31 (the reader's limits): no overflow.
-                *out = requantize_one(rq, o, dot(row, x.get(..n_in).unwrap_or(x)));
+                *out = requantize_one(rq, o, dot(row, x.get(..n_in).unwrap_or(x), |b| i16::from(b as i8)));
             }
         }
         WeightLayout::Blocked => {
@@ -271,7 +262,7 @@ fn dense_portable(layer: &LayerInput<'_>, rq: &Requantization<'_>, y: &mut [i32;
                 for (lane, (out, row)) in yb.iter_mut().zip(&rows).enumerate() {
                     let o = b * BLOCK_OUTPUTS + lane;
                     if o < n_out {
-                        *out = requantize_one(rq, o, dot16(&row[..width], &x[..width]));
+                        *out = requantize_one(rq, o, dot(&row[..width], &x[..width], |v| v));
                     }
                 }
             }
@@ -279,37 +270,22 @@ fn dense_portable(layer: &LayerInput<'_>, rq: &Requantization<'_>, y: &mut [i32;
     }
 }
 
-/// `Σ w_i · x_i` of int8 weights and inputs that fit i16 (8-bit, or 16-bit for the first
-/// layer; i16 lets the compiler use 16-bit multiply-adds), in eight independent sums (exact: integer addition is associative, so the compiler may
-/// vectorise it in any order).
+/// `Σ widen(w_i) · x_i` of int8 weights (`widen` reads one: a file byte or an already
+/// sign-extended i16) and inputs that fit i16, in eight independent sums (exact: integer
+/// addition is associative, so the compiler may vectorise it in any order; i16 operands let it
+/// use 16-bit multiply-adds).
 #[inline]
-fn dot(w: &[u8], x: &[i16]) -> i32 {
+fn dot<W: Copy>(w: &[W], x: &[i16], widen: impl Fn(W) -> i16) -> i32 {
     debug_assert_eq!(w.len(), x.len());
+    let term = |wv: W, xv: i16| i32::from(widen(wv)) * i32::from(xv);
     let mut acc = [0i32; 8];
     let (mut wc, mut xc) = (w.chunks_exact(8), x.chunks_exact(8));
     for (w8, x8) in (&mut wc).zip(&mut xc) {
         for ((a, &wv), &xv) in acc.iter_mut().zip(w8).zip(x8) {
-            *a += i32::from(i16::from(wv as i8)) * i32::from(xv);
+            *a += term(wv, xv);
         }
     }
-    let tail: i32 =
-        wc.remainder().iter().zip(xc.remainder()).map(|(&wv, &xv)| i32::from(wv as i8) * i32::from(xv)).sum();
-    acc.iter().sum::<i32>() + tail
-}
-
-/// `Σ w_i · x_i` of sign-extended int8 weights and inputs that fit i16, in eight
-/// independent sums (the compiler turns it into 16-bit multiply-adds).
-#[inline]
-fn dot16(w: &[i16], x: &[i16]) -> i32 {
-    debug_assert_eq!(w.len(), x.len());
-    let mut acc = [0i32; 8];
-    let (mut wc, mut xc) = (w.chunks_exact(8), x.chunks_exact(8));
-    for (w8, x8) in (&mut wc).zip(&mut xc) {
-        for ((a, &wv), &xv) in acc.iter_mut().zip(w8).zip(x8) {
-            *a += i32::from(wv) * i32::from(xv);
-        }
-    }
-    let tail: i32 = wc.remainder().iter().zip(xc.remainder()).map(|(&wv, &xv)| i32::from(wv) * i32::from(xv)).sum();
+    let tail: i32 = wc.remainder().iter().zip(xc.remainder()).map(|(&wv, &xv)| term(wv, xv)).sum();
     acc.iter().sum::<i32>() + tail
 }
 

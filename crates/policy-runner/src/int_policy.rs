@@ -4,8 +4,9 @@
 //!
 //! [`IntPolicy`] borrows the file: nothing is copied but the small header tables, so its RAM
 //! beyond the file is `size_of::<IntPolicy>()` (about 1 KB) and a controller adds
-//! [`IntScratch`] (two activation buffers of [`MAX_WIDTH`] int8 and the int32 logits). On a
-//! microcontroller the file sits in flash. The only float on the decision path is the
+//! [`IntScratch`] (two int32 buffers of [`MAX_WIDTH`]: each layer's output, which is the next
+//! layer's input, and at the end the logits). The layer arithmetic is in
+//! [`crate::int_kernels`]. On a microcontroller the file sits in flash. The only float on the decision path is the
 //! quantisation of a float observation to int16 ([`quantize_input`]);
 //! [`IntPolicy::decide_quantized`] takes the int16 observation and uses none.
 //!
