@@ -26,6 +26,31 @@ def cli():
     return run_cli
 
 
+@pytest.fixture
+def interrupt_env_step(monkeypatch):
+    """``interrupt(n)``: the ``n``-th ``RustVecEnv.step_wait`` from now raises KeyboardInterrupt
+    (Ctrl-C in the middle of a rollout); ``interrupt(None)`` restores the real one."""
+    from mrd.sb3 import RustVecEnv
+
+    real_step_wait = RustVecEnv.step_wait
+
+    def interrupt(n: int | None) -> None:
+        if n is None:
+            monkeypatch.setattr(RustVecEnv, "step_wait", real_step_wait)
+            return
+        calls = {"n": 0}
+
+        def interrupting_step_wait(self):
+            calls["n"] += 1
+            if calls["n"] == n:
+                raise KeyboardInterrupt
+            return real_step_wait(self)
+
+        monkeypatch.setattr(RustVecEnv, "step_wait", interrupting_step_wait)
+
+    return interrupt
+
+
 RUNNER = ROOT / "target" / "release" / "policy-runner"
 MODEL = ROOT / "tests" / "data" / "agent_regression" / "model.zip"
 

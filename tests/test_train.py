@@ -72,9 +72,8 @@ def _policy_params(path):
     return model.num_timesteps, {k: v.numpy().copy() for k, v in model.policy.state_dict().items()}
 
 
-def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tmp_path, monkeypatch) -> None:
+def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tmp_path, interrupt_env_step) -> None:
     import numpy as np
-    from mrd.sb3 import RustVecEnv
     from mrd.train import TrainingInterrupted
 
     cfg_file = tmp_path / "run.toml"
@@ -88,19 +87,10 @@ def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tmp_path, monke
     train(tmp_path / "whole", tc, env_cfg, progress=False)
 
     # Ctrl-C in the middle of a rollout, after two checkpoints (steps 0 and 1024).
-    real_step_wait = RustVecEnv.step_wait
-    calls = {"n": 0}
-
-    def interrupting_step_wait(self):
-        calls["n"] += 1
-        if calls["n"] == 300:
-            raise KeyboardInterrupt
-        return real_step_wait(self)
-
-    monkeypatch.setattr(RustVecEnv, "step_wait", interrupting_step_wait)
+    interrupt_env_step(300)
     with pytest.raises(TrainingInterrupted):
         train(tmp_path / "split", tc, env_cfg, progress=False)
-    monkeypatch.setattr(RustVecEnv, "step_wait", real_step_wait)
+    interrupt_env_step(None)
     assert _policy_params(tmp_path / "split" / "checkpoint.zip")[0] == 1024
     tc2, env_cfg2 = load_train_config(tmp_path / "split" / "config.toml")
     train(tmp_path / "split", tc2, env_cfg2, resume=True, progress=False)

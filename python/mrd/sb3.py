@@ -12,12 +12,13 @@ import gymnasium as gym
 import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn, VecEnvWrapper
 
 from mrd import _core
 from mrd.config import Config
 from mrd.env import _check_batch_args, _config, _seed_value, observation_space
 from mrd.errors import ConfigError
+from mrd.normalization import ObservationStats
 
 
 class RustVecEnv(VecEnv):
@@ -148,3 +149,32 @@ class RustVecEnv(VecEnv):
 
     def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
         return super()._get_indices(indices)
+
+
+class NormalizedObservations(VecEnvWrapper):
+    """``venv`` (a :class:`RustVecEnv`) with every observation, terminal ones included, mapped to
+    ``(obs - mean) / std`` by fixed statistics (``[train] observation_normalization``,
+    :mod:`mrd.normalization`). Attributes the wrapper lacks (``batch``, ``get_state``,
+    ``current_levels_a``, ...) are the wrapped env's."""
+
+    def __init__(self, venv: RustVecEnv, stats: ObservationStats) -> None:
+        space = venv.observation_space
+        if not isinstance(space, spaces.Box):
+            raise ConfigError(f"observation normalisation needs a Box observation space, got {space}")
+        if len(stats.mean) != space.shape[0]:
+            raise ConfigError(f"observation statistics for {len(stats.mean)} components, the env has {space.shape[0]}")
+        self.stats = stats
+        self.raw_observation_space = space
+        low = stats.normalize(space.low[None, :])[0]
+        high = stats.normalize(space.high[None, :])[0]
+        super().__init__(venv, observation_space=spaces.Box(low, high, dtype=np.float32))
+
+    def reset(self) -> npt.NDArray[np.float32]:
+        return self.stats.normalize(np.asarray(self.venv.reset(), dtype=np.float32))
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for info in infos:
+            if "terminal_observation" in info:
+                info["terminal_observation"] = self.stats.normalize(info["terminal_observation"][None, :])[0]
+        return self.stats.normalize(np.asarray(obs, dtype=np.float32)), rewards, dones, infos

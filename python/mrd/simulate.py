@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 import numpy.typing as npt
+from typing_extensions import Unpack
 
 from mrd import _core
 from mrd.config import Config, default_config
@@ -24,6 +25,27 @@ RMS_METRICS: dict[str, str] = {
     "rms_suspension_deflection_m": "m",
     "rms_dynamic_tire_load_n": "N",
 }
+
+
+class RoadRun(TypedDict, total=False):
+    """The keyword arguments :func:`simulate` and :func:`preview_bound` share, all optional."""
+
+    road_class: str | None
+    """ISO 8608 class A-H; overrides ``config["road"]["class"]``."""
+    speed_mps: float | None
+    """Vehicle speed, m/s; overrides ``config["road"]["speed_mps"]``."""
+    duration_s: float
+    """Seconds simulated after the ``[sim] warmup_s`` (default 120)."""
+    seed: int
+    """Road seed (default 1)."""
+    config: Config | None
+    """The physics config (default: the defaults)."""
+    record: bool
+    """Keep the time histories (default false)."""
+
+
+#: The defaults of the :class:`RoadRun` keywords that have one.
+ROAD_RUN_DEFAULTS: dict[str, Any] = {"duration_s": 120.0, "seed": 1, "record": False}
 
 
 @dataclass
@@ -57,26 +79,18 @@ class SimulationResult:
 
 
 def simulate(
-    controller: str,
-    *,
-    road_class: str | None = None,
-    speed_mps: float | None = None,
-    duration_s: float = 120.0,
-    seed: int = 1,
-    config: Config | None = None,
-    record: bool = False,
-    road_samples_m: npt.NDArray[np.float64] | None = None,
+    controller: str, *, road_samples_m: npt.NDArray[np.float64] | None = None, **run: Unpack[RoadRun]
 ) -> SimulationResult:
     """Run ``controller`` (a key of :data:`CONTROLLERS`) on a seeded ISO road.
 
-    ``road_class`` and ``speed_mps`` override ``config["road"]``. ``road_samples_m`` replays a
-    profile instead (one sample per control period). ``duration_s`` excludes the
-    ``[sim] warmup_s`` that precedes it. The metrics include ``mean_reward``, the env's reward
+    ``run`` holds the :class:`RoadRun` keywords (``road_class``, ``speed_mps``, ``duration_s``,
+    ``seed``, ``config``, ``record``). ``road_samples_m`` replays a profile instead of the seeded
+    road (one sample per control period). The metrics include ``mean_reward``, the env's reward
     per step with the config's ``[reward]``.
     """
     if controller not in CONTROLLERS:
         raise ConfigError(f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)}")
-    cfg = _run_config(seed, config, road_class, speed_mps)
+    cfg, duration_s, seed, record = _run_config("simulate", run)
     samples = None
     if road_samples_m is not None:
         samples = np.ascontiguousarray(road_samples_m, dtype=np.float64)
@@ -105,8 +119,20 @@ def _result(name: str, road: str, duration_s: float, seed: int, cfg: Config, out
     )
 
 
-def _run_config(seed: int, config: Config | None, road_class: str | None, speed_mps: float | None) -> Config:
-    """A copy of ``config`` (or the defaults) with the road overrides, after checking them."""
+def _run_config(caller: str, run: RoadRun) -> tuple[Config, float, int, bool]:
+    """The :class:`RoadRun` keywords of ``caller``, checked, with their defaults: a copy of the
+    config (or the defaults) with the road overrides, the duration, the seed and ``record``.
+    An unknown keyword is a ``TypeError``, as for any function."""
+    unknown = sorted(set(run) - set(RoadRun.__annotations__))
+    if unknown:
+        raise TypeError(f"{caller}() got an unexpected keyword argument {unknown[0]!r}")
+    opts: dict[str, Any] = {**ROAD_RUN_DEFAULTS, **run}
+    seed, config, road_class, speed_mps = (
+        opts["seed"],
+        opts.get("config"),
+        opts.get("road_class"),
+        opts.get("speed_mps"),
+    )
     check_seed(seed)
     if config is not None and not (isinstance(config, dict) and all(isinstance(v, dict) for v in config.values())):
         raise ConfigError(f"config: expected a dict of sections, got {type(config).__name__}")
@@ -117,20 +143,12 @@ def _run_config(seed: int, config: Config | None, road_class: str | None, speed_
         cfg["road"]["class"] = road_class.upper()
     if speed_mps is not None:
         cfg["road"]["speed_mps"] = float(speed_mps)
-    return cfg
+    return cfg, float(opts["duration_s"]), seed, bool(opts["record"])
 
 
-def preview_bound(
-    weights: str | tuple[float, float, float] = "comfort",
-    *,
-    road_class: str | None = None,
-    speed_mps: float | None = None,
-    duration_s: float = 120.0,
-    seed: int = 1,
-    config: Config | None = None,
-    record: bool = False,
-) -> SimulationResult:
-    """The non-causal ``preview-optimal`` bound on the road ``simulate`` drives for ``seed``.
+def preview_bound(weights: str | tuple[float, float, float] = "comfort", **run: Unpack[RoadRun]) -> SimulationResult:
+    """The non-causal ``preview-optimal`` bound on the road ``simulate`` drives for the same
+    :class:`RoadRun` keywords ``run``.
 
     ``weights`` is a key of :data:`PREVIEW_WEIGHTINGS` or ``(w_a, w_x, w_t)``, the weights of
     body acceleration, deflection and tire load, each normalised by the passive RMS
@@ -138,7 +156,7 @@ def preview_bound(
     ``preview-optimal[<weights>]``; the search's own figures (blocking, work) are in the dict of
     :func:`mrd._core.preview_bound`. A bound, not a competitor: it knows the road ahead.
     """
-    cfg = _run_config(seed, config, road_class, speed_mps)
+    cfg, duration_s, seed, record = _run_config("preview_bound", run)
     if isinstance(weights, str):
         if weights not in PREVIEW_WEIGHTINGS:
             raise ConfigError(f"weights: unknown weighting {weights!r}; choose one of {', '.join(PREVIEW_WEIGHTINGS)}")

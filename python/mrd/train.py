@@ -30,6 +30,7 @@ from mrd import _core
 from mrd.config import Config, default_config, merge, read_toml, to_toml, validate
 from mrd.errors import ConfigError
 from mrd.io import atomic_open, atomic_save, atomic_write_text
+from mrd.normalization import NORMALIZATION_KINDS, STATS_FILE, ObservationStats, fold_into_policy, measure
 
 #: Attribute of the PPO model that carries the resume state inside ``checkpoint.zip``.
 RESUME_ATTR = "_mrd_resume"
@@ -47,8 +48,17 @@ EPISODE_KEYS = (
 
 
 #: Files of a training run in its directory (``tb/`` aside).
-RUN_FILES = ("config.toml", "checkpoint.zip", "model.zip", "episodes.csv", "training_curve.png", "warm_start.json")
-#: The run files every finished run has (``warm_start.json`` only a warm-started one).
+RUN_FILES = (
+    "config.toml",
+    "checkpoint.zip",
+    "model.zip",
+    "episodes.csv",
+    "training_curve.png",
+    "warm_start.json",
+    "observation_normalization.json",
+)
+#: The run files every finished run has (``warm_start.json`` only a warm-started one,
+#: ``observation_normalization.json`` only one with ``observation_normalization = "rollout"``).
 FINISHED_RUN_FILES = RUN_FILES[:5]
 #: Most envs of one batch (``num_envs``).
 MAX_NUM_ENVS = 1024
@@ -161,6 +171,13 @@ class TrainConfig:
     warm_start_tune: bool = True
     """Tune the teacher's gains for the run's reward first (``mrd.tuning``, road seeds 101-102 of
     C and D); false keeps the config's ``[control]`` gains."""
+    observation_normalization: str = "none"
+    """"none" (the default): PPO sees the env's observations, divided by fixed physical scales.
+    "rollout": their mean and standard deviation on a rollout of the policy training starts
+    from (the warm-start teacher, else random levels; 1 000 decisions per env) are measured
+    first and PPO sees ``(obs - mean) / std`` with these fixed statistics, which are folded into
+    the first layer of actor and critic at the end, so ``model.zip`` takes the env's
+    observations (``mrd.normalization``)."""
 
     def validate(self) -> TrainConfig:
         if not isinstance(self.agent, str) or self.agent not in AGENT_RANDOMIZATION:
@@ -178,6 +195,11 @@ class TrainConfig:
             raise ConfigError(f"[train] warm_start_decisions: expected an integer >= 0, got {v!r}")
         if not isinstance(self.warm_start_tune, bool):
             raise ConfigError(f"[train] warm_start_tune: expected true or false, got {self.warm_start_tune!r}")
+        if self.observation_normalization not in NORMALIZATION_KINDS:
+            raise ConfigError(
+                f"[train] observation_normalization: expected one of {NORMALIZATION_KINDS}, "
+                f"got {self.observation_normalization!r}"
+            )
         teachers = ("", *_core.teacher_names())
         if not isinstance(self.warm_start, str) or self.warm_start not in teachers:
             raise ConfigError(f"[train] warm_start: expected one of {teachers}, got {self.warm_start!r}")
@@ -476,13 +498,24 @@ def _train(
     from stable_baselines3.common.callbacks import BaseCallback
     from tqdm import tqdm
 
-    from mrd.sb3 import RustVecEnv
+    from mrd.sb3 import NormalizedObservations, RustVecEnv
 
     checkpoint = out / "checkpoint.zip"
     if resume and not checkpoint.exists():
         raise ConfigError(f"{checkpoint}: no checkpoint to resume from")
     torch.set_num_threads(tc.torch_threads)
-    env = RustVecEnv(tc.num_envs, config=env_cfg, seed=tc.seed, reward_scale=tc.reward_scale)
+    raw_env = RustVecEnv(tc.num_envs, config=env_cfg, seed=tc.seed, reward_scale=tc.reward_scale)
+    env: Any = raw_env
+    stats: ObservationStats | None = None
+    if tc.observation_normalization == "rollout":
+        n_obs = int(raw_env.observation_space.shape[0])  # type: ignore[index]
+        if resume:
+            stats = ObservationStats.read(out / STATS_FILE, n_obs)
+        else:
+            out.mkdir(parents=True, exist_ok=True)
+            stats = measure(raw_env, tc.warm_start, tc.seed)
+            atomic_write_text(out / STATS_FILE, json.dumps(stats.as_dict(), indent=2) + "\n")
+        env = NormalizedObservations(raw_env, stats)
     rows: list[dict[str, Any]] = []
     if resume:
         model = _load_checkpoint(checkpoint, env)
@@ -616,6 +649,10 @@ def _train(
         raise TrainingInterrupted(checkpoint, callback.last_saved, stop.signum or signal.SIGINT) from None
     callback.bar.close()
     save_checkpoint()
+    if stats is not None:
+        # model.zip takes the env's own observations: the normalisation moves into the weights.
+        fold_into_policy(model.policy, stats)
+        model.observation_space = model.policy.observation_space = raw_env.observation_space
     atomic_save(out / "model.zip", lambda tmp: model.save(tmp))
     plot_training_curve(rows, out / "training_curve.png", tc.agent)
     return out / "model.zip"
