@@ -260,11 +260,11 @@ impl RewardForm {
 impl Default for RewardParams {
     /// The paper's weights. The scales are chosen (the paper's are lost): ā is the passive
     /// car's stationary RMS body acceleration on the default training road (class C at 20 m/s,
-    /// MODEL.md §3: 1.400 m/s²); x̄ = 20 mm and F̄ = 1 000 N come from `mrd sweep` over
-    /// x̄ ∈ {10, 20, 40, 80} mm × F̄ ∈ {250, 500, 1 000, 3 531.6} N (docs/results.md, issue 11):
-    /// with the objectives' limits (80 mm working space, 3 531.6 N static wheel load) PPO went
-    /// for comfort alone and was dominated by the tuned causal laws; with the passive RMS values
-    /// (10.87 mm, 783.6 N) it gave up comfort for deflection.
+    /// MODEL.md §3: 1.400 m/s²); x̄ = 80 mm and F̄ = 4 000 N, a comfort weighting, come from
+    /// `mrd sweep` (docs/results.md, issue 11, third round): with the warm start from the clipped
+    /// LQR tuned for this reward, PPO lands about 6 points of body acceleration closer to the
+    /// comfort-tuned clipped LQR than at x̄ = 20 mm, F̄ = 1 000 N (the second round's
+    /// defaults), with 8–12 points less tire load than that law and dominated by none.
     fn default() -> Self {
         Self {
             constant: 5.0,
@@ -272,8 +272,8 @@ impl Default for RewardParams {
             deflection_weight: 0.5,
             tire_load_weight: 0.5,
             body_acc_scale_mps2: 1.400,
-            deflection_scale_m: 0.020,
-            tire_load_scale_n: 1000.0,
+            deflection_scale_m: 0.080,
+            tire_load_scale_n: 4000.0,
             form: RewardForm::Squared,
         }
     }
