@@ -5,8 +5,9 @@ mrd-core), which put each component near unit order on a typical road but leave 
 and with unequal spread under a given controller. With ``"rollout"``:
 
 1. before any learning, the envs are driven for :data:`STATS_DECISIONS_PER_ENV` decisions each by
-   the policy training starts from (the warm-start teacher, or uniformly random levels without
-   one), and the mean and standard deviation of every observation component are measured;
+   the policy training starts from (the warm-start teacher with the config's ``[control]`` gains,
+   as the teacher's tuning comes later, or uniformly random levels without a warm start), and the
+   mean and standard deviation of every observation component are measured;
 2. PPO (and the warm start) then see ``(obs - mean) / std``, with these statistics fixed for the
    whole run (unlike a running normaliser, they cannot drift away from what the warm start fitted);
    they are written to :data:`STATS_FILE` in the run directory, which a resumed run reads back;
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -55,10 +57,14 @@ class ObservationStats:
     def as_dict(self) -> dict[str, Any]:
         return {"mean": list(self.mean), "std": list(self.std), "decisions": self.decisions, "policy": self.policy}
 
+    @cached_property
+    def _arrays(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        # Built once: normalize runs on every env step of training.
+        return np.asarray(self.mean, dtype=np.float64), np.asarray(self.std, dtype=np.float64)
+
     def normalize(self, obs: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
         """``(obs - mean) / std`` (computed in float64), as float32, for a batch ``(N, n)``."""
-        mean = np.asarray(self.mean, dtype=np.float64)
-        std = np.asarray(self.std, dtype=np.float64)
+        mean, std = self._arrays
         out: npt.NDArray[np.float32] = ((obs.astype(np.float64) - mean) / std).astype(np.float32)
         return out
 

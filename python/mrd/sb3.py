@@ -164,7 +164,6 @@ class NormalizedObservations(VecEnvWrapper):
         if len(stats.mean) != space.shape[0]:
             raise ConfigError(f"observation statistics for {len(stats.mean)} components, the env has {space.shape[0]}")
         self.stats = stats
-        self.raw_observation_space = space
         low = stats.normalize(space.low[None, :])[0]
         high = stats.normalize(space.high[None, :])[0]
         super().__init__(venv, observation_space=spaces.Box(low, high, dtype=np.float32))

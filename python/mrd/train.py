@@ -55,7 +55,7 @@ RUN_FILES = (
     "episodes.csv",
     "training_curve.png",
     "warm_start.json",
-    "observation_normalization.json",
+    STATS_FILE,
 )
 #: The run files every finished run has (``warm_start.json`` only a warm-started one,
 #: ``observation_normalization.json`` only one with ``observation_normalization = "rollout"``).
