@@ -174,10 +174,10 @@ class TrainConfig:
     observation_normalization: str = "none"
     """"none" (the default): PPO sees the env's observations, divided by fixed physical scales.
     "rollout": their mean and standard deviation on a rollout of the policy training starts
-    from (the warm-start teacher, else random levels; 1 000 decisions per env) are measured
-    first and PPO sees ``(obs - mean) / std`` with these fixed statistics, which are folded into
-    the first layer of actor and critic at the end, so ``model.zip`` takes the env's
-    observations (``mrd.normalization``)."""
+    from (the warm-start teacher with the config's gains, else random levels; 1 000 decisions
+    per env) are measured first and PPO sees ``(obs - mean) / std`` with these fixed
+    statistics, which are folded into the first layer of actor and critic at the end, so
+    ``model.zip`` takes the env's observations (``mrd.normalization``)."""
 
     def validate(self) -> TrainConfig:
         if not isinstance(self.agent, str) or self.agent not in AGENT_RANDOMIZATION:
