@@ -17,7 +17,8 @@
 //!   multiply by the broadcast input pairs and add neighbours in i32. An 8-bit layer's sum
 //!   is `256 ·` the true one, below `2^31` (at most 128 inputs of `|w · x| ≤ 127 · 255`), and an
 //!   arithmetic shift by 8 recovers it exactly. The requantisation then runs on 8 outputs at
-//!   once in i64 lanes (`vpmuldq`, variable shifts), the same rounding as [`requantize`].
+//!   once, on magnitudes in u64 lanes (`vpmuludq`, variable shifts, `vpsignd`), the same rounding as
+//!   [`requantize`].
 //! * [`Kernel::AvxVnni`] (CPUs with AVX-VNNI as well): the layers after a ReLU, whose inputs
 //!   are `0..=255`, take one `vpdpbusd` per 32 weight bytes (u8 input × i8 weight, four
 //!   products added into each i32 lane); the other layers as [`Kernel::Avx2`].
@@ -204,6 +205,7 @@ fn le_i32(bytes: &[u8], k: usize) -> i32 {
 /// the padded outputs of a blocked layer come out 0; the portable one writes `n_out`).
 /// `None` when a slice is shorter than the layer needs. The sums are exact (the reader's limits
 /// keep them below `2^31`), so every kernel gives the same integers.
+#[inline]
 pub fn dense(kernel: Kernel, layer: &LayerInput<'_>, rq: &Requantization<'_>, y: &mut [i32; MAX_WIDTH]) -> Option<()> {
     let (n_in, n_out) = (layer.n_in, layer.n_out);
     if layer.w.len() < layer.layout.len(n_in, n_out)
@@ -300,8 +302,8 @@ fn requantize_one(rq: &Requantization<'_>, o: usize, dot: i32) -> i32 {
 #[allow(unsafe_code)]
 mod x86 {
     //! The AVX2 kernel. Its only `unsafe` is calling a `#[target_feature(enable = "avx2")]`
-    //! function after checking that the CPU has AVX2, and unaligned 32-byte loads and stores
-    //! on arrays of exactly 32 bytes.
+    //! function after checking that the CPU has AVX2, unaligned 32-byte loads and stores on
+    //! arrays of exactly 32 bytes, and a masked load whose enabled lanes lie inside a slice.
 
     use super::{
         avx2_available, avx_vnni_available, InputRange, Kernel, LayerInput, Requantization, BLOCK_INPUTS, BLOCK_OUTPUTS,
@@ -309,12 +311,12 @@ mod x86 {
     use crate::weights::MAX_WIDTH;
     use core::arch::x86_64::{
         __m256i, _mm256_abs_epi32, _mm256_add_epi32, _mm256_add_epi64, _mm256_and_si256, _mm256_blend_epi32,
-        _mm256_blendv_epi8, _mm256_cmpgt_epi64, _mm256_cvtepu8_epi32, _mm256_dpbusd_avx_epi32, _mm256_loadu_si256,
-        _mm256_madd_epi16, _mm256_max_epi32, _mm256_min_epi32, _mm256_mul_epi32, _mm256_mul_epu32, _mm256_packus_epi16,
-        _mm256_packus_epi32, _mm256_permutevar8x32_epi32, _mm256_set1_epi16, _mm256_set1_epi32, _mm256_set1_epi64x,
-        _mm256_setr_epi32, _mm256_setzero_si256, _mm256_shuffle_epi32, _mm256_sign_epi32, _mm256_slli_epi16,
-        _mm256_slli_epi64, _mm256_sllv_epi64, _mm256_srai_epi16, _mm256_srai_epi32, _mm256_srli_epi32,
-        _mm256_srli_epi64, _mm256_srlv_epi64, _mm256_storeu_si256, _mm256_sub_epi32, _mm256_sub_epi64,
+        _mm256_blendv_epi8, _mm256_cmpeq_epi32, _mm256_cmpgt_epi32, _mm256_cmpgt_epi64, _mm256_cvtepu8_epi32,
+        _mm256_dpbusd_avx_epi32, _mm256_loadu_si256, _mm256_madd_epi16, _mm256_maskload_epi32, _mm256_max_epi32,
+        _mm256_min_epi32, _mm256_mul_epu32, _mm256_packus_epi16, _mm256_packus_epi32, _mm256_permutevar8x32_epi32,
+        _mm256_set1_epi16, _mm256_set1_epi32, _mm256_set1_epi64x, _mm256_setr_epi32, _mm256_setzero_si256,
+        _mm256_shuffle_epi32, _mm256_sign_epi32, _mm256_slli_epi16, _mm256_srai_epi16, _mm256_srai_epi32,
+        _mm256_srli_epi32, _mm256_srli_epi64, _mm256_srlv_epi64, _mm256_storeu_si256, _mm256_sub_epi32,
         _mm_cvtsi64_si128,
     };
 
@@ -366,35 +368,26 @@ mod x86 {
         match bytes.get(at..at + 32).and_then(|b| <&[u8; 32]>::try_from(b).ok()) {
             Some(b) => load(b),
             None => {
+                let rest = bytes.get(at..).unwrap_or(&[]);
+                if rest.len() % 4 == 0 {
+                    // Whole i32 values (the bias and multiplier of a last, partial block): a
+                    // masked load of the first `rest.len() / 4` lanes, 0 in the others.
+                    let lanes = _mm256_set1_epi32((rest.len() / 4) as i32);
+                    let mask = _mm256_cmpgt_epi32(lanes, _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+                    // SAFETY: `rest` is a live slice of `rest.len()` bytes (< 32, as the
+                    // 32-byte `get` failed); the mask enables lane `k` only if `4k + 4 <=
+                    // rest.len()`, and `vpmaskmovd` reads no byte of a disabled lane (and
+                    // cannot fault on one), so every byte read is inside `rest`; no alignment
+                    // is required.
+                    return unsafe { _mm256_maskload_epi32(rest.as_ptr().cast(), mask) };
+                }
                 let mut b = [0u8; 32];
-                for (d, s) in b.iter_mut().zip(bytes.get(at..).unwrap_or(&[])) {
+                for (d, s) in b.iter_mut().zip(rest) {
                     *d = *s;
                 }
                 load(&b)
             }
         }
-    }
-
-    /// `round(p / 2^sh)` half away from zero, per i64 lane (`|p| < 2^62`, `sh` in 1..=62):
-    /// `⌊(p + 2^(sh-1) - [p < 0] + 2^62) / 2^sh⌋ - 2^(62-sh)`, which is that rounding
-    /// (`⌊(p + h - 1) / 2^sh⌋ = -⌊(|p| + h) / 2^sh⌋` for `p < 0`), with the offset `2^62`
-    /// (a multiple of `2^sh`) keeping the dividend positive for the logical shift.
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    fn round_shift(p: __m256i, sh: __m256i) -> __m256i {
-        let big = _mm256_set1_epi64x(1 << 62);
-        let half = _mm256_sllv_epi64(_mm256_set1_epi64x(1), _mm256_sub_epi64(sh, _mm256_set1_epi64x(1)));
-        let negative = _mm256_cmpgt_epi64(_mm256_setzero_si256(), p);
-        let biased = _mm256_add_epi64(_mm256_add_epi64(p, negative), _mm256_add_epi64(half, big));
-        _mm256_sub_epi64(_mm256_srlv_epi64(biased, sh), _mm256_srlv_epi64(big, sh))
-    }
-
-    /// `v` clamped to `lo..=hi`, per i64 lane.
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    fn clamp_i64(v: __m256i, lo: __m256i, hi: __m256i) -> __m256i {
-        let v = _mm256_blendv_epi8(v, lo, _mm256_cmpgt_epi64(lo, v));
-        _mm256_blendv_epi8(v, hi, _mm256_cmpgt_epi64(v, hi))
     }
 
     /// One block's sum (`WIDE`: exact sign extension for 16-bit inputs; else `256 ·` the sum,
@@ -458,20 +451,22 @@ mod x86 {
     /// The output range as i64 and as i32 lanes.
     #[derive(Clone, Copy)]
     struct Range {
-        lo64: __m256i,
-        hi64: __m256i,
         lo32: __m256i,
         hi32: __m256i,
+        /// `lo >= 0`.
+        non_negative: bool,
+        /// `lo == 0`.
+        lo_is_zero: bool,
     }
 
     #[target_feature(enable = "avx2")]
     #[inline]
     fn output_range(rq: &Requantization<'_>) -> Range {
         Range {
-            lo64: _mm256_set1_epi64x(i64::from(rq.lo)),
-            hi64: _mm256_set1_epi64x(i64::from(rq.hi)),
             lo32: _mm256_set1_epi32(rq.lo),
             hi32: _mm256_set1_epi32(rq.hi),
+            non_negative: rq.lo >= 0,
+            lo_is_zero: rq.lo == 0,
         }
     }
 
@@ -505,8 +500,15 @@ mod x86 {
             // u32 lanes, and acc's sign back on (`vpsignd`; 0 stays 0).
             // (The odd lanes are moved with shuffles, which run on another port than the
             // multiplies and shifts.)
-            let a = _mm256_abs_epi32(acc);
-            let h32 = _mm256_sub_epi32(sh32, _mm256_set1_epi32(1));
+            // A range within `0..` (after a ReLU) takes `max(acc, 0)` instead: a negative sum
+            // rounds to `<= 0`, which the clamp turns into `lo` as it does 0, so the sign
+            // need not come back, and with `lo = 0` the lower clamp is a no-op on `r >= 0`.
+            let a =
+                if range.non_negative { _mm256_max_epi32(acc, _mm256_setzero_si256()) } else { _mm256_abs_epi32(acc) };
+            // `& 63` changes nothing (the shifts are 31..=62) but tells the compiler that each
+            // count is below 64, so that it emits the plain `vpsrlvq` without the select it
+            // otherwise adds for counts of 64 and more.
+            let h32 = _mm256_and_si256(_mm256_sub_epi32(sh32, _mm256_set1_epi32(1)), _mm256_set1_epi32(63));
             let h_even = _mm256_blend_epi32::<0b1010_1010>(h32, _mm256_setzero_si256());
             let h_odd = _mm256_srli_epi64::<32>(h32);
             let t_even = _mm256_srlv_epi64(_mm256_mul_epu32(a, m), h_even);
@@ -514,14 +516,43 @@ mod x86 {
             let t_odd = _mm256_srlv_epi64(_mm256_mul_epu32(odd(a), odd(m)), h_odd);
             let t = _mm256_blend_epi32::<0b1010_1010>(t_even, _mm256_shuffle_epi32::<0b10_10_00_00>(t_odd));
             let r = _mm256_srli_epi32::<1>(_mm256_add_epi32(t, _mm256_set1_epi32(1)));
-            _mm256_min_epi32(_mm256_max_epi32(_mm256_sign_epi32(r, acc), range.lo32), range.hi32)
+            let r = if range.non_negative {
+                if range.lo_is_zero {
+                    r
+                } else {
+                    _mm256_max_epi32(r, range.lo32)
+                }
+            } else {
+                _mm256_max_epi32(_mm256_sign_epi32(r, acc), range.lo32)
+            };
+            _mm256_min_epi32(r, range.hi32)
         } else {
-            let (sh_even, sh_odd) = (_mm256_and_si256(sh32, low_dword), _mm256_srli_epi64::<32>(sh32));
-            let v_even = round_shift(_mm256_mul_epi32(acc, m), sh_even);
-            let v_odd = round_shift(_mm256_mul_epi32(_mm256_srli_epi64::<32>(acc), _mm256_srli_epi64::<32>(m)), sh_odd);
-            let (e, o) = (clamp_i64(v_even, range.lo64, range.hi64), clamp_i64(v_odd, range.lo64, range.hi64));
-            // The low dword of each i64 lane, interleaved back: the outputs in order.
-            _mm256_blend_epi32::<0b1010_1010>(e, _mm256_slli_epi64::<32>(o))
+            // Any shift (1..=62), on magnitudes as well: t = (|acc| · m) >> (sh - 1) and
+            // r = (t + 1) >> 1 = (|acc| · m + 2^(sh-1)) >> sh in u64 lanes (|acc| · m < 2^62),
+            // saturated to 2^31 (a signed 64-bit compare is exact below 2^63); the low dwords
+            // interleaved back, and acc's sign on: -2^31 is i32::MIN, as the saturation of a
+            // negative sum must be. A positive sum's 2^31 (read as i32::MIN) becomes i32::MAX
+            // by adding the all-ones mask of (acc > 0 and the value is i32::MIN).
+            let a = _mm256_abs_epi32(acc);
+            let h32 = _mm256_and_si256(_mm256_sub_epi32(sh32, _mm256_set1_epi32(1)), _mm256_set1_epi32(63));
+            let h_even = _mm256_and_si256(h32, low_dword);
+            let h_odd = _mm256_srli_epi64::<32>(h32);
+            let one = _mm256_set1_epi64x(1);
+            let cap = _mm256_set1_epi64x(1 << 31);
+            let half = |p: __m256i, h: __m256i| {
+                let r = _mm256_srli_epi64::<1>(_mm256_add_epi64(_mm256_srlv_epi64(p, h), one));
+                _mm256_blendv_epi8(r, cap, _mm256_cmpgt_epi64(r, cap))
+            };
+            let odd = |v: __m256i| _mm256_shuffle_epi32::<0b11_11_01_01>(v);
+            let r_even = half(_mm256_mul_epu32(a, m), h_even);
+            let r_odd = half(_mm256_mul_epu32(odd(a), odd(m)), h_odd);
+            let r = _mm256_blend_epi32::<0b1010_1010>(r_even, _mm256_shuffle_epi32::<0b10_10_00_00>(r_odd));
+            let v = _mm256_sign_epi32(r, acc);
+            let min = _mm256_set1_epi32(i32::MIN);
+            let positive_saturated =
+                _mm256_and_si256(_mm256_cmpgt_epi32(acc, _mm256_setzero_si256()), _mm256_cmpeq_epi32(v, min));
+            let v = _mm256_add_epi32(v, positive_saturated);
+            _mm256_min_epi32(_mm256_max_epi32(v, range.lo32), range.hi32)
         };
         if let Some(out) = y.get_mut(first..first + 8).and_then(|o| <&mut [i32; 8]>::try_from(o).ok()) {
             store(yv, out);
@@ -695,7 +726,7 @@ mod tests {
                         .collect();
                     let bytes = |v: &[i32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
                     let (bias_b, mult_b) = (bytes(&bias), bytes(&mult));
-                    for (lo, hi) in [(0, 255), (-127, 127), (i32::MIN, i32::MAX)] {
+                    for (lo, hi) in [(0, 255), (5, 200), (-127, 127), (i32::MIN, i32::MAX)] {
                         let expect: Vec<i32> = (0..n_out)
                             .map(|o| {
                                 let acc =
@@ -717,6 +748,58 @@ mod tests {
                                 "{n_in}->{n_out} {layout:?} {kernel:?} extreme {extreme} shifts {shifts} {lo}..{hi}"
                             );
                             }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn every_kernel_requantizes_edge_sums_and_every_shift_alike() {
+        // One input of weight 1 (x = 1 on a 16-bit first layer), so each output's sum is its
+        // bias: sums at zero, ±1, around the rounding half and up to the reader's 2^30 limit,
+        // multipliers 0, 1, 2^30 and 2^31 - 1, every shift 1..=62 (positive and negative
+        // saturation, exact halves), for the fast path (all shifts of a block >= 31) and the
+        // other one, in each output range.
+        let sums = [0i32, 1, -1, 2, -2, 3, -3, 1 << 20, -(1 << 20), (1 << 30) - 1, -(1 << 30) + 1, 1 << 30, -(1 << 30)];
+        let mults = [0i32, 1, 1 << 30, i32::MAX];
+        let (n_in, n_out) = (1usize, 64usize);
+        let rows = std::vec![1i8; n_out];
+        let w = blocked_from(&rows, n_in, n_out);
+        let x = [1i32, 0, 0, 0];
+        let bytes = |v: &[i32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+        let mut case = 0usize;
+        for low_shifts in [false, true] {
+            for _ in 0..40 {
+                let bias: Vec<i32> = (0..n_out).map(|o| sums[(case + 7 * o) % sums.len()]).collect();
+                let mult: Vec<i32> = (0..n_out).map(|o| mults[(case + 3 * o) % mults.len()]).collect();
+                let shift: Vec<u8> = (0..n_out)
+                    .map(|o| {
+                        let k = ((case + 5 * o) % 62) as u8 + 1;
+                        if low_shifts {
+                            k
+                        } else {
+                            31 + k % 32
+                        }
+                    })
+                    .collect();
+                case += 1;
+                let (bias_b, mult_b) = (bytes(&bias), bytes(&mult));
+                for (lo, hi) in [(0, 255), (5, 200), (-127, 127), (i32::MIN, i32::MAX)] {
+                    let rq = Requantization { bias: &bias_b, multiplier: &mult_b, shift: &shift, lo, hi };
+                    let expect: Vec<i32> =
+                        (0..n_out).map(|o| requantize(bias[o] + 1, mult[o], shift[o]).clamp(lo, hi)).collect();
+                    for range in [InputRange::Int16, InputRange::Signed8, InputRange::Unsigned8] {
+                        for kernel in [Kernel::Portable, Kernel::Avx2, Kernel::AvxVnni] {
+                            let layer = LayerInput { w: &w, layout: WeightLayout::Blocked, n_in, n_out, x: &x, range };
+                            let mut y = [0i32; MAX_WIDTH];
+                            dense(kernel, &layer, &rq, &mut y).unwrap();
+                            assert_eq!(
+                                &y[..n_out],
+                                &expect[..],
+                                "{kernel:?} {range:?} {lo}..{hi} low shifts {low_shifts}"
+                            );
                         }
                     }
                 }

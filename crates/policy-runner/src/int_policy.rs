@@ -423,7 +423,10 @@ impl<'a> IntPolicy<'a> {
         let (mut src, mut dst) = (a, b);
         // The inputs, zero padded to a whole group.
         let padded = self.n_inputs.div_ceil(BLOCK_INPUTS) * BLOCK_INPUTS;
-        src.get_mut(self.n_inputs..padded)?.fill(0);
+        // (Only when there is padding: an empty `fill` still costs a `memset` call.)
+        if padded > self.n_inputs {
+            src.get_mut(self.n_inputs..padded)?.fill(0);
+        }
         let bytes = self.bytes;
         let mut range = InputRange::Int16;
         for (l, layer) in self.layers().iter().enumerate() {
@@ -442,9 +445,10 @@ impl<'a> IntPolicy<'a> {
             };
             // Hidden outputs are the next layer's 8-bit inputs (in range by the clamp).
             dense(self.kernel, &input, &Requantization { bias, multiplier: mult, shift, lo, hi }, dst)?;
-            if !last {
+            let padded_out = n_out.div_ceil(BLOCK_INPUTS) * BLOCK_INPUTS;
+            if !last && padded_out > n_out {
                 // Zero padding to a whole group (the SIMD kernels already wrote 0 there).
-                dst.get_mut(n_out..n_out.div_ceil(BLOCK_INPUTS) * BLOCK_INPUTS)?.fill(0);
+                dst.get_mut(n_out..padded_out)?.fill(0);
             }
             range = if layer.relu { InputRange::Unsigned8 } else { InputRange::Signed8 };
             core::mem::swap(&mut src, &mut dst);
