@@ -60,6 +60,30 @@ fn le_i32s(b: &[u8]) -> Vec<i32> {
     b.chunks_exact(4).map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
 }
 
+/// Bytes of the const data (`.rodata`: the weights and tables) of [`emit_c`]'s source for
+/// `policy` on a 32-bit target (Cortex-M: 4-byte pointers): its arrays in declaration order,
+/// each at its element's natural alignment, then the layer table (four pointers, two u16 and a
+/// u8 per layer, padded to 24 bytes). The code (`.text`) depends on the compiler; the Cortex-M4
+/// footprint test measures both and checks this figure against `arm-none-eabi-size`.
+pub fn c_const_bytes(policy: &IntPolicy<'_>) -> usize {
+    let mut at = 0usize;
+    let mut array = |align: usize, bytes: usize| {
+        at = at.div_ceil(align) * align + bytes;
+    };
+    let n = policy.n_inputs();
+    array(4, 4 * n); // OBS_LIMIT
+    array(4, 4 * n); // OBS_QUANT_MULT
+    for info in policy.layers() {
+        array(1, info.n_in * info.n_out); // W
+        array(4, 4 * info.n_out); // B
+        array(4, 4 * info.n_out); // M
+        array(1, info.n_out); // S
+    }
+    const LAYER_ENTRY_BYTES: usize = 24;
+    array(4, LAYER_ENTRY_BYTES * policy.n_layers()); // LAYERS
+    at
+}
+
 /// The header and the source for `policy`; `source_name` (the weights file) goes in the comment.
 pub fn emit_c(policy: &IntPolicy<'_>, source_name: &str) -> (String, String) {
     let n = policy.n_inputs();

@@ -9,7 +9,7 @@
 
 use mrd_core::road::RoadClass;
 use policy_runner::controller::raw_observation;
-use policy_runner::emit_c::{emit_c, status_code, HEADER_FILE, SOURCE_FILE};
+use policy_runner::emit_c::{c_const_bytes, emit_c, status_code, HEADER_FILE, SOURCE_FILE};
 use policy_runner::encode::{encode_weights, random_policy, SplitMix64};
 use policy_runner::int_policy::{IntController, IntPolicy, INVALID_INPUT_Q};
 use policy_runner::quantize::{encode_int_weights, quantize_policy};
@@ -326,6 +326,7 @@ fn cortex_m4_footprint_of_the_4_64_64_64_7_network() {
     println!("arm-none-eabi-size -A (Cortex-M4, -Os):\n{text}\nstack usage (-fstack-usage):\n{stack}");
     println!("flash = .text {code} + .rodata {rodata} + .data {data} = {} bytes", code + rodata + data);
     println!("static RAM = .data {data} + .bss {bss} = {} bytes", data + bss);
+    assert_eq!(rodata as usize, c_const_bytes(&policy), "policy-runner bench's flash_bytes_c_const_32bit");
     assert!(code + rodata + data <= 16 * 1024, "flash {} bytes > 16 kB", code + rodata + data);
     assert!(data + bss <= 2 * 1024, "static RAM {} bytes > 2 kB", data + bss);
     let _ = std::fs::remove_dir_all(&dir);

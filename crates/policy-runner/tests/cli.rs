@@ -4,6 +4,7 @@ use mrd_core::closed_loop::ClosedLoopRun;
 use mrd_core::metrics::{SAMPLES_NAME, SUMMARY_NAMES};
 use mrd_core::road::RoadClass;
 use policy_runner::encode::{constant_policy, encode_weights, random_policy};
+use policy_runner::quantize::{encode_int_weights, quantize_policy};
 use policy_runner::simulate::{closed_loop_run, run_policy};
 use policy_runner::weights::WeightType;
 use policy_runner::{Policy, PolicyController};
@@ -334,6 +335,33 @@ fn bench_reports_latency_and_size() {
     let o = run(&["bench", "--weights", &w, "--kernel", "neon"]);
     assert_eq!(code(&o), 2);
     assert!(stderr(&o).contains("--kernel: \"neon\" is not one of auto, avx2, portable"), "{}", stderr(&o));
+    // Flash: a v1 file has no C export, so only the file read in place.
+    assert_eq!(json_value(&s, "flash_bytes_weights_in_place"), bytes.len().to_string());
+    assert!(!s.contains("flash_bytes_c_const_32bit"), "{s}");
+}
+
+/// The flash figures of a v2 file: the file itself, and the generated C's const data on a
+/// 32-bit target, here worked out by hand for 4 -> 16 -> 7 (each array at its natural
+/// alignment, in declaration order): OBS_LIMIT and OBS_QUANT_MULT 16 + 16; W0 64, B0 and M0
+/// 64 each, S0 16 (240); W1 112, B1 and M1 28 each, S1 7 (415); the layer table from 416,
+/// 2 x 24 bytes: 464.
+#[test]
+fn bench_reports_the_flash_of_an_integer_file() {
+    let dir = workdir("bench-flash");
+    let f32_bytes = encode_weights(&random_policy(&[4, 16, 7], WeightType::F32, 3));
+    let mut policy = Policy::new();
+    policy.load(&f32_bytes).unwrap();
+    let states: Vec<Vec<f64>> =
+        (0..64).map(|k| (0..4).map(|i| 0.01 * f64::from((k * 7 + i * 3) % 41) - 0.2).collect()).collect();
+    let bytes = encode_int_weights(&quantize_policy(&policy, &states).unwrap());
+    let w = write(&dir, "w-int8q.bin", &bytes);
+    let o = run(&["bench", "--weights", &w, "--iterations", "1000", "--json"]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let s = stdout(&o);
+    assert_eq!(json_value(&s, "flash_bytes_weights_in_place"), bytes.len().to_string());
+    assert_eq!(json_value(&s, "flash_bytes_c_const_32bit"), "464");
+    let o = run(&["bench", "--weights", &w, "--iterations", "1000"]);
+    assert!(stdout(&o).contains("generated C's const data on a 32-bit MCU 464 bytes"), "{}", stdout(&o));
 }
 
 /// Issue 12, defect 1: an output that is one of the inputs is refused (exit 2) before any

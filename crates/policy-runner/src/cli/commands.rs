@@ -388,6 +388,9 @@ fn describe(o: &mut JsonObject, path: &Path, model: &Model<'_>, file_bytes: usiz
     o.str("weights", &path.display().to_string())
         .int("format_version", u64::from(model.version()))
         .int("file_bytes", file_bytes as u64)
+        // Flash for the weights: the file itself where the runner reads it in place, and the
+        // const arrays of the generated C (v2) on a 32-bit microcontroller.
+        .int("flash_bytes_weights_in_place", file_bytes as u64)
         .str("layers", &model.layer_shape())
         .str("weight_type", &model.weight_types())
         .int("multiply_adds", model.multiply_adds() as u64)
@@ -395,6 +398,9 @@ fn describe(o: &mut JsonObject, path: &Path, model: &Model<'_>, file_bytes: usiz
         .int("ram_bytes_sized_build", model.ram_bytes_sized_build() as u64)
         .int("scratch_bytes", model.scratch_bytes() as u64)
         .str("kernel", model.kernel_name());
+    if let Some(c) = model.c_const_bytes() {
+        o.int("flash_bytes_c_const_32bit", c as u64);
+    }
 }
 
 /// `bench`: per-decision latency, one observation per call, of `weights` and (in the same run,
@@ -490,6 +496,12 @@ pub fn bench(
                 model.ram_bytes_beyond_file(),
                 model.scratch_bytes()
             );
+            if let Some(c) = model.c_const_bytes() {
+                say!(
+                    report,
+                    "  flash: the file read in place {len} bytes; the generated C's const data on a 32-bit MCU {c} bytes (plus code)"
+                );
+            }
             say!(
                 report,
                 "  {iterations} decisions: {:.1} ns per decision (median batch {:.1} ns, best {:.1} ns), {:.0} decisions/s",

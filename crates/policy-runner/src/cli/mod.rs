@@ -118,7 +118,10 @@ MODES
                   clock; reports ns per decision (mean, median and best 10 000-decision batch),
                   the file size and the RAM the runner holds beyond the file (ram_bytes_beyond_file:
                   a v1 file is copied into fixed-capacity storage of about 427 KB; a v2 file is
-                  read in place, about 2 KB with the scratch). --baseline times a second file
+                  read in place, about 2 KB with the scratch) and the flash of the weights
+                  (flash_bytes_weights_in_place: the file; for a v2 file also
+                  flash_bytes_c_const_32bit, the const data of its generated C on a 32-bit
+                  MCU, code not included). --baseline times a second file
                   on the same observations in the same run, the two alternating batch by batch,
                   and reports the latency ratio (median batch) to it, e.g. a v2 file against
                   its f32 source. The kernel field says what computed the layers: the f32 pass's

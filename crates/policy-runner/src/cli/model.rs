@@ -151,6 +151,14 @@ impl<'b> Model<'b> {
             Model::V2(_) => self.ram_bytes_beyond_file(),
         }
     }
+    /// The const data (weights and tables) of the C generated for a v2 file, on a 32-bit
+    /// target ([`crate::emit_c::c_const_bytes`]); `None` for v1, which has no C export.
+    pub fn c_const_bytes(&self) -> Option<usize> {
+        match self {
+            Model::V1(_) => None,
+            Model::V2(p) => Some(crate::emit_c::c_const_bytes(p)),
+        }
+    }
     /// Of which the per-decision working memory (activation buffers).
     pub fn scratch_bytes(&self) -> usize {
         match self {
