@@ -447,8 +447,7 @@ mod x86 {
         _mm256_add_epi32(_mm256_add_epi32(s[0], s[1]), _mm256_add_epi32(s[2], s[3]))
     }
 
-    /// Block `b`'s outputs from its sum `s`: bias, requantisation, clamp, stored in `y`.
-    /// The output range as i64 and as i32 lanes.
+    /// The output range in i32 lanes, and what it lets the requantisation skip.
     #[derive(Clone, Copy)]
     struct Range {
         lo32: __m256i,
@@ -757,8 +756,8 @@ mod tests {
 
     #[test]
     fn every_kernel_requantizes_edge_sums_and_every_shift_alike() {
-        // One input of weight 1 (x = 1 on a 16-bit first layer), so each output's sum is its
-        // bias: sums at zero, ±1, around the rounding half and up to the reader's 2^30 limit,
+        // One input of weight 1 (x = 1, valid in every input range), so each output's sum is
+        // its bias plus 1: sums at zero, ±1, around the rounding half and up to the reader's 2^30 limit,
         // multipliers 0, 1, 2^30 and 2^31 - 1, every shift 1..=62 (positive and negative
         // saturation, exact halves), for the fast path (all shifts of a block >= 31) and the
         // other one, in each output range.
