@@ -446,7 +446,13 @@ def test_minor_an_interrupted_road_leaves_no_traceback_and_no_temp_file(tmp_path
             time.sleep(0.05)
         time.sleep(0.3)
         proc.send_signal(signum)
-        _, err = proc.communicate(timeout=30)
+        try:
+            _, err = proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            # Say what the child printed (a lost signal shows up as "Exception ignored ...").
+            proc.kill()
+            out, err = proc.communicate()
+            pytest.fail(f"mrd road still running 30 s after {signum.name}; stdout {out!r}; stderr {err!r}")
     finally:
         if proc.poll() is None:
             proc.kill()
