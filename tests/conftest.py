@@ -21,6 +21,18 @@ def run_cli(*args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
     return proc
 
 
+def mrd_foreground(*args: str) -> list[str]:
+    """The command of ``python -m mrd.cli ARGS`` as a terminal runs it in the foreground, with
+    Python's own SIGINT handler (Ctrl-C raises KeyboardInterrupt). A shell starts background
+    jobs with SIGINT ignored, and Python then leaves it ignored in every child: a test that
+    sends SIGINT must not depend on how the suite itself was started."""
+    code = (
+        "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        "sys.argv = ['mrd', *sys.argv[1:]]; runpy.run_module('mrd.cli', run_name='__main__')"
+    )
+    return [sys.executable, "-c", code, *args]
+
+
 @pytest.fixture
 def cli():
     return run_cli

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import LOG_HEADER, MODEL, ROOT, RUNNER, make_weights, runner
+from conftest import LOG_HEADER, MODEL, ROOT, RUNNER, make_weights, mrd_foreground, runner
 from mrd.cli import main
 
 TINY_TRAIN = textwrap.dedent(
@@ -434,7 +434,7 @@ def test_minor_utf8_byte_order_marks_are_accepted(tmp_path, mrd) -> None:
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_minor_an_interrupted_road_leaves_no_traceback_and_no_temp_file(tmp_path, signum) -> None:
     proc = subprocess.Popen(
-        [sys.executable, "-m", "mrd.cli", "road", "--duration", "100000", "--out", str(tmp_path / "road.csv")],
+        mrd_foreground("road", "--duration", "100000", "--out", str(tmp_path / "road.csv")),
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

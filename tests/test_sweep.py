@@ -18,7 +18,7 @@ import pytest
 pytest.importorskip("ray")
 pytest.importorskip("stable_baselines3")
 
-from conftest import ROOT
+from conftest import ROOT, mrd_foreground
 from mrd import ConfigError
 from mrd.sweep import SweepSpec, mean_ci95, parse_seeds, parse_set, run_sweep
 
@@ -149,7 +149,9 @@ def test_interrupted_sweep_resumes_without_rerunning_finished_trials(tmp_path) -
     _tiny_toml(sweep_file, "1-3", 8192)
     out = tmp_path / "s"
     cmd = [sys.executable, "-m", "mrd.cli", "sweep", str(sweep_file), "--out", str(out), "--max-concurrent", "1"]
-    proc = subprocess.Popen([*cmd, "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        mrd_foreground(*cmd[3:], "--quiet"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     first = out / "tune" / "point000_seed1" / "result.json"
     try:
         assert _wait_for(lambda: first.is_file() and '"evaluated": true' in first.read_text(), 240)
