@@ -148,10 +148,8 @@ def test_interrupted_sweep_resumes_without_rerunning_finished_trials(tmp_path) -
     sweep_file = tmp_path / "sweep.toml"
     _tiny_toml(sweep_file, "1-3", 8192)
     out = tmp_path / "s"
-    cmd = [sys.executable, "-m", "mrd.cli", "sweep", str(sweep_file), "--out", str(out), "--max-concurrent", "1"]
-    proc = subprocess.Popen(
-        mrd_foreground(*cmd[3:], "--quiet"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+    args = ("sweep", str(sweep_file), "--out", str(out), "--max-concurrent", "1", "--quiet")
+    proc = subprocess.Popen(mrd_foreground(*args), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     first = out / "tune" / "point000_seed1" / "result.json"
     try:
         assert _wait_for(lambda: first.is_file() and '"evaluated": true' in first.read_text(), 240)

@@ -361,33 +361,23 @@ mod x86 {
         unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast(), v) }
     }
 
-    /// 32 bytes from `bytes[at..]`, zero-filled past its end.
+    /// The 8 little-endian i32 values at `bytes[at..]` (biases or multipliers), 0 in the lanes
+    /// past the end of `bytes`.
     #[target_feature(enable = "avx2")]
     #[inline]
     fn load_padded(bytes: &[u8], at: usize) -> __m256i {
-        match bytes.get(at..at + 32).and_then(|b| <&[u8; 32]>::try_from(b).ok()) {
-            Some(b) => load(b),
-            None => {
-                let rest = bytes.get(at..).unwrap_or(&[]);
-                if rest.len() % 4 == 0 {
-                    // Whole i32 values (the bias and multiplier of a last, partial block): a
-                    // masked load of the first `rest.len() / 4` lanes, 0 in the others.
-                    let lanes = _mm256_set1_epi32((rest.len() / 4) as i32);
-                    let mask = _mm256_cmpgt_epi32(lanes, _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
-                    // SAFETY: `rest` is a live slice of `rest.len()` bytes (< 32, as the
-                    // 32-byte `get` failed); the mask enables lane `k` only if `4k + 4 <=
-                    // rest.len()`, and `vpmaskmovd` reads no byte of a disabled lane (and
-                    // cannot fault on one), so every byte read is inside `rest`; no alignment
-                    // is required.
-                    return unsafe { _mm256_maskload_epi32(rest.as_ptr().cast(), mask) };
-                }
-                let mut b = [0u8; 32];
-                for (d, s) in b.iter_mut().zip(rest) {
-                    *d = *s;
-                }
-                load(&b)
-            }
+        if let Some(b) = bytes.get(at..at + 32).and_then(|b| <&[u8; 32]>::try_from(b).ok()) {
+            return load(b);
         }
+        // A last, partial block: a masked load of the whole i32 values left.
+        let rest = bytes.get(at..).unwrap_or(&[]);
+        let lanes = _mm256_set1_epi32((rest.len() / 4) as i32);
+        let mask = _mm256_cmpgt_epi32(lanes, _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+        // SAFETY: `rest` is a live slice of `rest.len()` bytes (< 32, as the 32-byte `get`
+        // failed); the mask enables lane `k` only if `4k + 4 <= rest.len()`, and `vpmaskmovd`
+        // reads no byte of a disabled lane (and cannot fault on one), so every byte read is
+        // inside `rest`; no alignment is required.
+        unsafe { _mm256_maskload_epi32(rest.as_ptr().cast(), mask) }
     }
 
     /// One block's sum (`WIDE`: exact sign extension for 16-bit inputs; else `256 ·` the sum,
@@ -447,26 +437,19 @@ mod x86 {
         _mm256_add_epi32(_mm256_add_epi32(s[0], s[1]), _mm256_add_epi32(s[2], s[3]))
     }
 
-    /// The output range in i32 lanes, and what it lets the requantisation skip.
+    /// The output range in i32 lanes, and whether it is within `0..`.
     #[derive(Clone, Copy)]
     struct Range {
         lo32: __m256i,
         hi32: __m256i,
-        /// `lo >= 0`.
+        /// `lo >= 0` (after a ReLU).
         non_negative: bool,
-        /// `lo == 0`.
-        lo_is_zero: bool,
     }
 
     #[target_feature(enable = "avx2")]
     #[inline]
     fn output_range(rq: &Requantization<'_>) -> Range {
-        Range {
-            lo32: _mm256_set1_epi32(rq.lo),
-            hi32: _mm256_set1_epi32(rq.hi),
-            non_negative: rq.lo >= 0,
-            lo_is_zero: rq.lo == 0,
-        }
+        Range { lo32: _mm256_set1_epi32(rq.lo), hi32: _mm256_set1_epi32(rq.hi), non_negative: rq.lo >= 0 }
     }
 
     /// Block `b`'s outputs from its sum `s`: bias, requantisation, clamp, stored in `y`.
@@ -474,7 +457,7 @@ mod x86 {
     #[inline]
     fn finish_block(s: __m256i, b: usize, rq: &Requantization<'_>, range: Range, y: &mut [i32; MAX_WIDTH]) {
         let first = b * BLOCK_OUTPUTS;
-        // bias + sum (|.| < 2^31), then acc · m in i64: even lanes, then odd lanes.
+        // bias + sum (|.| < 2^31).
         let acc = _mm256_add_epi32(s, load_padded(rq.bias, 4 * first));
         let m = load_padded(rq.multiplier, 4 * first);
         let sh8 = match rq.shift.get(first..first + 8).and_then(|b| <[u8; 8]>::try_from(b).ok()) {
@@ -488,71 +471,54 @@ mod x86 {
             }
         };
         let sh32 = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(i64::from_le_bytes(sh8)));
-        let low_dword = _mm256_set1_epi64x(0xFFFF_FFFF);
+        // On magnitudes (|acc| <= 2^31 and m >= 0 fit u32): t = (|acc| · m) >> (sh - 1) in u64
+        // lanes (the product is below 2^62), even lanes and odd lanes (moved by shuffles, which
+        // run on another port than the multiplies and shifts). `& 63` changes no count (the
+        // shifts are 1..=62) but tells the compiler each is below 64, so that it emits the
+        // plain `vpsrlvq` without the select it otherwise adds for larger counts.
+        // After a ReLU (`lo >= 0`) `max(acc, 0)` serves: a negative sum rounds to <= 0, which the
+        // clamp turns into `lo` as it does 0, so no sign need come back.
+        let a = if range.non_negative { _mm256_max_epi32(acc, _mm256_setzero_si256()) } else { _mm256_abs_epi32(acc) };
+        let h32 = _mm256_and_si256(_mm256_sub_epi32(sh32, _mm256_set1_epi32(1)), _mm256_set1_epi32(63));
+        let h_even = _mm256_and_si256(h32, _mm256_set1_epi64x(0xFFFF_FFFF));
+        let h_odd = _mm256_srli_epi64::<32>(h32);
+        let odd = |v: __m256i| _mm256_shuffle_epi32::<0b11_11_01_01>(v);
+        let t_even = _mm256_srlv_epi64(_mm256_mul_epu32(a, m), h_even);
+        let t_odd = _mm256_srlv_epi64(_mm256_mul_epu32(odd(a), odd(m)), h_odd);
+        // The low dword of each u64 lane, the outputs back in order.
+        let interleave =
+            |e: __m256i, o: __m256i| _mm256_blend_epi32::<0b1010_1010>(e, _mm256_shuffle_epi32::<0b10_10_00_00>(o));
         // Every shift >= 31 (each byte + 97 reaches 128; the shifts are <= 62, so no byte
         // carries): |v| <= (|acc| · m + 2^(sh-1)) / 2^sh < 2^31, as (2^31 - 1)^2 + 2^61 < 2^62.
         let all_at_least_31 =
             (u64::from_le_bytes(sh8) + 0x6161_6161_6161_6161) & 0x8080_8080_8080_8080 == 0x8080_8080_8080_8080;
-        let yv = if all_at_least_31 {
-            // On magnitudes (|acc| < 2^31 and m >= 0 fit u32): t = (|acc| · m) >> (sh - 1) in
-            // u64 lanes, t < 2^32 - 3; then r = (t + 1) >> 1 = (|acc| · m + 2^(sh-1)) >> sh in
-            // u32 lanes, and acc's sign back on (`vpsignd`; 0 stays 0).
-            // (The odd lanes are moved with shuffles, which run on another port than the
-            // multiplies and shifts.)
-            // A range within `0..` (after a ReLU) takes `max(acc, 0)` instead: a negative sum
-            // rounds to `<= 0`, which the clamp turns into `lo` as it does 0, so the sign
-            // need not come back, and with `lo = 0` the lower clamp is a no-op on `r >= 0`.
-            let a =
-                if range.non_negative { _mm256_max_epi32(acc, _mm256_setzero_si256()) } else { _mm256_abs_epi32(acc) };
-            // `& 63` changes nothing (the shifts are 31..=62) but tells the compiler that each
-            // count is below 64, so that it emits the plain `vpsrlvq` without the select it
-            // otherwise adds for counts of 64 and more.
-            let h32 = _mm256_and_si256(_mm256_sub_epi32(sh32, _mm256_set1_epi32(1)), _mm256_set1_epi32(63));
-            let h_even = _mm256_blend_epi32::<0b1010_1010>(h32, _mm256_setzero_si256());
-            let h_odd = _mm256_srli_epi64::<32>(h32);
-            let t_even = _mm256_srlv_epi64(_mm256_mul_epu32(a, m), h_even);
-            let odd = |v: __m256i| _mm256_shuffle_epi32::<0b11_11_01_01>(v);
-            let t_odd = _mm256_srlv_epi64(_mm256_mul_epu32(odd(a), odd(m)), h_odd);
-            let t = _mm256_blend_epi32::<0b1010_1010>(t_even, _mm256_shuffle_epi32::<0b10_10_00_00>(t_odd));
-            let r = _mm256_srli_epi32::<1>(_mm256_add_epi32(t, _mm256_set1_epi32(1)));
-            let r = if range.non_negative {
-                if range.lo_is_zero {
-                    r
-                } else {
-                    _mm256_max_epi32(r, range.lo32)
-                }
+        let v = if all_at_least_31 {
+            // t < 2^32 - 3: r = (t + 1) >> 1 = (|acc| · m + 2^(sh-1)) >> sh in u32 lanes, and
+            // acc's sign back on (`vpsignd`; 0 stays 0).
+            let r = _mm256_srli_epi32::<1>(_mm256_add_epi32(interleave(t_even, t_odd), _mm256_set1_epi32(1)));
+            if range.non_negative {
+                r
             } else {
-                _mm256_max_epi32(_mm256_sign_epi32(r, acc), range.lo32)
-            };
-            _mm256_min_epi32(r, range.hi32)
+                _mm256_sign_epi32(r, acc)
+            }
         } else {
-            // Any shift (1..=62), on magnitudes as well: t = (|acc| · m) >> (sh - 1) and
-            // r = (t + 1) >> 1 = (|acc| · m + 2^(sh-1)) >> sh in u64 lanes (|acc| · m < 2^62),
-            // saturated to 2^31 (a signed 64-bit compare is exact below 2^63); the low dwords
-            // interleaved back, and acc's sign on: -2^31 is i32::MIN, as the saturation of a
-            // negative sum must be. A positive sum's 2^31 (read as i32::MIN) becomes i32::MAX
-            // by adding the all-ones mask of (acc > 0 and the value is i32::MIN).
-            let a = _mm256_abs_epi32(acc);
-            let h32 = _mm256_and_si256(_mm256_sub_epi32(sh32, _mm256_set1_epi32(1)), _mm256_set1_epi32(63));
-            let h_even = _mm256_and_si256(h32, low_dword);
-            let h_odd = _mm256_srli_epi64::<32>(h32);
-            let one = _mm256_set1_epi64x(1);
-            let cap = _mm256_set1_epi64x(1 << 31);
-            let half = |p: __m256i, h: __m256i| {
-                let r = _mm256_srli_epi64::<1>(_mm256_add_epi64(_mm256_srlv_epi64(p, h), one));
+            // Any shift: r = (t + 1) >> 1 in u64 lanes, saturated to 2^31 (a signed 64-bit
+            // compare is exact below 2^63), then acc's sign: -2^31 is i32::MIN, as the
+            // saturation of a negative sum must be. A positive sum's 2^31 (read as i32::MIN)
+            // becomes i32::MAX by adding the all-ones mask of (acc > 0 and the value is i32::MIN).
+            let (one, cap) = (_mm256_set1_epi64x(1), _mm256_set1_epi64x(1 << 31));
+            let round = |t: __m256i| {
+                let r = _mm256_srli_epi64::<1>(_mm256_add_epi64(t, one));
                 _mm256_blendv_epi8(r, cap, _mm256_cmpgt_epi64(r, cap))
             };
-            let odd = |v: __m256i| _mm256_shuffle_epi32::<0b11_11_01_01>(v);
-            let r_even = half(_mm256_mul_epu32(a, m), h_even);
-            let r_odd = half(_mm256_mul_epu32(odd(a), odd(m)), h_odd);
-            let r = _mm256_blend_epi32::<0b1010_1010>(r_even, _mm256_shuffle_epi32::<0b10_10_00_00>(r_odd));
-            let v = _mm256_sign_epi32(r, acc);
-            let min = _mm256_set1_epi32(i32::MIN);
-            let positive_saturated =
-                _mm256_and_si256(_mm256_cmpgt_epi32(acc, _mm256_setzero_si256()), _mm256_cmpeq_epi32(v, min));
-            let v = _mm256_add_epi32(v, positive_saturated);
-            _mm256_min_epi32(_mm256_max_epi32(v, range.lo32), range.hi32)
+            let v = _mm256_sign_epi32(interleave(round(t_even), round(t_odd)), acc);
+            let positive_saturated = _mm256_and_si256(
+                _mm256_cmpgt_epi32(acc, _mm256_setzero_si256()),
+                _mm256_cmpeq_epi32(v, _mm256_set1_epi32(i32::MIN)),
+            );
+            _mm256_add_epi32(v, positive_saturated)
         };
+        let yv = _mm256_min_epi32(_mm256_max_epi32(v, range.lo32), range.hi32);
         if let Some(out) = y.get_mut(first..first + 8).and_then(|o| <&mut [i32; 8]>::try_from(o).ok()) {
             store(yv, out);
         }
