@@ -23,7 +23,13 @@ SOLVE_TOL = 1e-12
 class NumpyQuarterCarBatch:
     """``N`` envs over given road samples (``roads[i, k]`` at ``k`` control periods)."""
 
-    def __init__(self, config: dict[str, dict[str, Any]], cars: dict[str, np.ndarray], roads: np.ndarray) -> None:
+    def __init__(
+        self,
+        config: dict[str, dict[str, Any]],
+        cars: dict[str, np.ndarray],
+        roads: np.ndarray,
+        road_classes: list[str] | None = None,
+    ) -> None:
         d = config["damper"]
         self.d = {k: float(v) for k, v in d.items()}
         self.ms = np.asarray(cars["sprung_mass_kg"], dtype=np.float64)
@@ -36,8 +42,15 @@ class NumpyQuarterCarBatch:
         self.substeps = int(config["sim"]["substeps"])
         self.levels = np.asarray(config["env"]["current_levels_a"], dtype=np.float64)
         self.warmup = round(float(config["env"]["warmup_s"]) / self.period)
-        self.reward = {k: float(v) for k, v in config["reward"].items() if k != "form"}
+        self.reward = {k: float(v) for k, v in config["reward"].items() if k not in ("form", "scaling")}
         self.squared = config["reward"]["form"] == "squared"
+        # [reward] scaling = "road_class": the scales are class C's, doubled per class above it.
+        if config["reward"]["scaling"] == "road_class":
+            if road_classes is None:
+                raise ValueError("road_classes: needed with [reward] scaling = road_class")
+            self.class_scale = np.array([2.0 ** ("ABCDEFGH".index(c) - 2) for c in road_classes])
+        else:
+            self.class_scale = np.ones(self.ms.size)
         kinds = {"paper": 4, "paper+current": 5, "paper+current+wheel_acc": 6}
         self.n_obs = kinds[config["env"]["observation"]]
         # [z̈_s, ż_s, ż_u, z_s - z_u, previous current, z̈_u]: the divisors of docs/model.md.
@@ -146,15 +159,15 @@ class NumpyQuarterCarBatch:
         acc, defl, tire, _ = self._outputs()
         w = self.reward
 
-        def penalty(y: np.ndarray, scale: float) -> np.ndarray:
+        def penalty(y: np.ndarray, scale: np.ndarray) -> np.ndarray:
             return (y / scale) ** 2 if self.squared else np.abs(y) / scale
 
         terms = np.stack(
             [
                 np.full(self.n, w["constant"]),
-                -w["body_acc_weight"] * penalty(acc, w["body_acc_scale_mps2"]),
-                -w["deflection_weight"] * penalty(defl, w["deflection_scale_m"]),
-                -w["tire_load_weight"] * penalty(tire, w["tire_load_scale_n"]),
+                -w["body_acc_weight"] * penalty(acc, w["body_acc_scale_mps2"] * self.class_scale),
+                -w["deflection_weight"] * penalty(defl, w["deflection_scale_m"] * self.class_scale),
+                -w["tire_load_weight"] * penalty(tire, w["tire_load_scale_n"] * self.class_scale),
             ],
             axis=1,
         )

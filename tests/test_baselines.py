@@ -115,6 +115,24 @@ def test_bound_is_deterministic_and_beats_every_causal_baseline_on_comfort() -> 
         assert bound < m["rms_body_acc_mps2"], name
 
 
+def test_causal_mpc_is_a_causal_controller_the_bound_beats() -> None:
+    cfg = agents_config()
+    kw = {"road_class": "C", "duration_s": 6.0, "seed": 5, "config": cfg}
+    mpc = preview_bound("comfort", causal=True, **kw)
+    assert mpc.controller == "mpc-causal[comfort]"
+    assert mpc.metrics == preview_bound("comfort", causal=True, **kw).metrics
+    bound = preview_bound("comfort", **kw)
+    assert bound.controller == "preview-optimal[comfort]"
+    # Knowing the road ahead is worth something: the bound is more comfortable.
+    assert bound.metrics["rms_body_acc_mps2"] < mpc.metrics["rms_body_acc_mps2"]
+    # With a single level it is that constant-current damper too.
+    one = {k: dict(v) for k, v in cfg.items()}
+    one["env"]["current_levels_a"] = [1.0]
+    assert preview_bound("comfort", causal=True, **{**kw, "config": one}).metrics == (
+        simulate("constant", **{**kw, "config": one}).metrics
+    )
+
+
 def test_bound_runs_through_the_mr_damper_and_follows_its_weights() -> None:
     cfg = agents_config()
     kw = {"road_class": "C", "duration_s": 6.0, "seed": 5, "config": cfg}

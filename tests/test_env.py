@@ -13,6 +13,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from mrd import _core, default_config
 from mrd.env import OBSERVATION_KINDS, OBSERVATION_SCALE, REWARD_TERMS, QuarterCarEnv, QuarterCarVectorEnv
+from mrd.simulate import simulate
 from scipy.stats import kstest
 
 SHORT = {"episode_duration_s": 0.15, "warmup_s": 0.05}
@@ -215,6 +216,26 @@ def test_observation_kinds_are_prefixes_of_one_vector() -> None:
         y = tire_n / f_bar
         penalty = abs(y) if cfg["reward"]["form"] == "absolute" else y * y
         assert -k3 * penalty == pytest.approx(term, rel=1e-4)
+
+
+def test_road_class_scaling_weighs_every_class_alike() -> None:
+    # The linear passive car on class B, C and D roads of one seed: every output doubles per
+    # class, so with the scales doubled too the reward is the same to the bit.
+    def mean_reward(road: str, scaling: str) -> float:
+        cfg = mrd.default_config()
+        cfg["reward"]["scaling"] = scaling
+        return simulate("passive", road_class=road, duration_s=4.0, seed=3, config=cfg).metrics["mean_reward"]
+
+    scaled = [mean_reward(r, "road_class") for r in "BCD"]
+    assert scaled[0] == scaled[1] == scaled[2]
+    fixed = [mean_reward(r, "fixed") for r in "BCD"]
+    assert fixed[1] == scaled[1]  # class C is the reference
+    assert fixed[0] > fixed[1] > fixed[2]  # fixed scales: rough roads cost more
+    cfg = mrd.default_config()
+    cfg["reward"]["scaling"] = "per_class"
+    message = r'\[reward\] scaling: unknown scaling "per_class" \(use one of fixed, road_class\)'
+    with pytest.raises(mrd.ConfigError, match=message):
+        simulate("passive", duration_s=1.0, config=cfg)
 
 
 def test_unknown_observation_kind_is_refused() -> None:

@@ -8,14 +8,22 @@ from mrd import _core, default_config, road_profile
 from numpy_oracle import NumpyQuarterCarBatch
 
 
-@pytest.mark.parametrize(("observation", "form"), [("paper", "absolute"), ("paper+current+wheel_acc", "squared")])
-def test_rust_env_matches_numpy_oracle(observation: str, form: str) -> None:
+@pytest.mark.parametrize(
+    ("observation", "form", "scaling"),
+    [
+        ("paper", "absolute", "fixed"),
+        ("paper+current+wheel_acc", "squared", "fixed"),
+        ("paper+current+wheel_acc", "squared", "road_class"),
+    ],
+)
+def test_rust_env_matches_numpy_oracle(observation: str, form: str, scaling: str) -> None:
     n, horizon = 8, 400
     cfg = default_config()
     cfg["env"].update(
         episode_duration_s=1.0, warmup_s=0.1, randomization=0.2, road_classes="BCD", observation=observation
     )
     cfg["reward"]["form"] = form
+    cfg["reward"]["scaling"] = scaling
     batch = _core.EnvBatch(cfg, n, 17)
     setups = batch.setups()
     period = cfg["sim"]["control_period_s"]
@@ -25,7 +33,9 @@ def test_rust_env_matches_numpy_oracle(observation: str, form: str) -> None:
     )
     keys = ("sprung_mass_kg", "unsprung_mass_kg", "suspension_stiffness_npm", "tire_stiffness_npm")
     cars = {k: np.array([s[k] for s in setups]) for k in keys}
-    oracle = NumpyQuarterCarBatch(cfg, cars, roads)
+    classes = [s["road_class"] for s in setups]
+    assert set(classes) == set("BCD"), "the batch should hold every class"
+    oracle = NumpyQuarterCarBatch(cfg, cars, roads, road_classes=classes)
     obs = oracle.reset()
     # Both sides evaluate the same operations in the same order, so in practice they agree to
     # the bit; the tolerances allow one float32 ulp (observations) and 1e-12 elsewhere.

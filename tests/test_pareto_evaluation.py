@@ -37,6 +37,7 @@ def table():
         progress=False,
         baselines=pareto_baselines(tuning, cfg),
         bound_weightings=("comfort", "balanced"),
+        mpc_weightings=("comfort",),
     )
     return ev.table()
 
@@ -54,6 +55,15 @@ def test_every_controller_has_both_references_and_a_kind(table) -> None:
     # The tables of the paper keep their set; the Pareto block has every law.
     assert "lqr-clipped@comfort" not in table["roads"]["D"]
     assert "lqr-clipped@comfort" in table["baseline_gains"]
+
+
+def test_the_causal_mpc_is_a_causal_law_the_bound_beats(table) -> None:
+    p = table["pareto"]["D"]
+    mpc = p["controllers"]["mpc-causal[comfort]"]
+    assert mpc["kind"] == "mr"
+    assert "mpc-causal[comfort]" not in table["roads"]["D"]
+    bound = p["bound"]["comfort"]["vs_passive"]["rms_body_acc_mps2"]["mean"]
+    assert bound < mpc["vs_passive"]["rms_body_acc_mps2"]["mean"]
 
 
 def test_dominance_follows_the_means(table) -> None:

@@ -97,8 +97,10 @@ def preview_bound(
     duration_s: float,
     seed: int,
     record: bool = False,
+    causal: bool = False,
 ) -> dict[str, Any]:
-    """The non-causal preview-optimal bound on the seeded ``[road]``: ``simulate``'s dict plus ``"search"``."""
+    """The non-causal preview-optimal bound on the seeded ``[road]``: ``simulate``'s dict plus ``"search"``;
+    with ``causal``, the ``mpc-causal`` variant, whose rollouts see only the road's present height."""
 
 def preview_weightings() -> list[tuple[str, tuple[float, float, float]]]:
     """(name, (w_a, w_x, w_t)) of the bound's named weightings, comfort first."""

@@ -393,7 +393,7 @@ class Evaluation:
             entries = {
                 c: _entry(v, None if c == "passive" else passive)
                 for c, v in per.items()
-                if c not in self.baseline_gains
+                if c not in self.baseline_gains and not c.startswith("mpc-causal[")
             }
             best = min(SKYHOOK_LAWS.values(), key=lambda law: entries[law]["rms_body_acc_mps2"])
             ordered = {"passive": entries["passive"], "skyhook": {**entries[best], "law": best}}
@@ -440,6 +440,7 @@ def evaluate(
     bound_weightings: Sequence[str] = (),
     names: Sequence[str] | None = None,
     frequency: bool = False,
+    mpc_weightings: Sequence[str] = (),
 ) -> Evaluation:
     """Table 4/5 data: passive, every Skyhook law (with ``skyhook_gains_nspm``, e.g. from
     :func:`mrd.tuning.tune_skyhook`) and each model on ``roads`` x ``seeds``, with
@@ -447,7 +448,9 @@ def evaluate(
     is recorded for the figures; ``log_out`` writes the closed-loop log of the last model on
     the first seed of every road. ``baselines`` (see :func:`pareto_baselines`) adds the Pareto
     comparison of issue 11, and ``bound_weightings`` the preview-optimal bound on every road and
-    seed; ``table()["pareto"]`` then holds both. ``names`` overrides :func:`agent_name`.
+    seed; ``table()["pareto"]`` then holds both. ``mpc_weightings`` adds, as causal laws through
+    the MR damper, the bound's search without the road ahead (``mpc-causal[<weighting>]``,
+    :func:`mrd.simulate.preview_bound` with ``causal``). ``names`` overrides :func:`agent_name`.
     ``frequency`` records the first seed of every road for passive, the Skyhook laws and the
     agents and adds their frequency analysis (:mod:`mrd.frequency`, ``table()["frequency"]``)."""
     if frequency:
@@ -497,6 +500,18 @@ def evaluate(
             m = preview_bound(w, road_class=road, duration_s=duration_s, seed=s, config=cfg).metrics
             ev.bound_cpu_s[f"{road}/{w}"] = ev.bound_cpu_s.get(f"{road}/{w}", 0.0) + time.process_time() - t0
             ev.bound.setdefault(road, {}).setdefault(w, []).append(m)
+    if mpc_weightings:
+        from mrd.simulate import preview_bound
+
+        mpc_jobs = [(r, w) for r in roads for w in mpc_weightings]
+        for road, w in tqdm(mpc_jobs, desc="causal MPC", unit="run", disable=not progress):
+            name = f"mpc-causal[{w}]"
+            per_seed[road][name] = [
+                preview_bound(w, causal=True, road_class=road, duration_s=duration_s, seed=s, config=cfg).metrics
+                for s in seeds
+            ]
+            if ev.kinds:
+                ev.kinds[name] = "mr"
     if names is not None and len(names) != len(models):
         raise ConfigError(f"names: expected {len(models)} agent names, got {len(names)}")
     for i, path in enumerate(models):

@@ -146,7 +146,9 @@ def _run_config(caller: str, run: RoadRun) -> tuple[Config, float, int, bool]:
     return cfg, float(opts["duration_s"]), seed, bool(opts["record"])
 
 
-def preview_bound(weights: str | tuple[float, float, float] = "comfort", **run: Unpack[RoadRun]) -> SimulationResult:
+def preview_bound(
+    weights: str | tuple[float, float, float] = "comfort", *, causal: bool = False, **run: Unpack[RoadRun]
+) -> SimulationResult:
     """The non-causal ``preview-optimal`` bound on the road ``simulate`` drives for the same
     :class:`RoadRun` keywords ``run``.
 
@@ -155,6 +157,10 @@ def preview_bound(weights: str | tuple[float, float, float] = "comfort", **run: 
     (:func:`mrd._core.objective_scales`). The result's ``controller`` is
     ``preview-optimal[<weights>]``; the search's own figures (blocking, work) are in the dict of
     :func:`mrd._core.preview_bound`. A bound, not a competitor: it knows the road ahead.
+
+    With ``causal``, the same search drives its rollouts on the road's conditional mean given
+    its present height (``mpc-causal[<weights>]``): a causal controller with the whole plant
+    state and the exact damper model, a reference for what present-only control reaches.
     """
     cfg, duration_s, seed, record = _run_config("preview_bound", run)
     if isinstance(weights, str):
@@ -167,7 +173,8 @@ def preview_bound(weights: str | tuple[float, float, float] = "comfort", **run: 
         weights = (float(weights[0]), float(weights[1]), float(weights[2]))
         label = ",".join(f"{w:g}" for w in weights)
     try:
-        out = _core.preview_bound(cfg, weights, float(duration_s), seed, record)
+        out = _core.preview_bound(cfg, weights, float(duration_s), seed, record, causal)
     except ValueError as e:
         raise ConfigError(str(e)) from e
-    return _result(f"preview-optimal[{label}]", str(cfg["road"]["class"]), duration_s, seed, cfg, out)
+    name = "mpc-causal" if causal else "preview-optimal"
+    return _result(f"{name}[{label}]", str(cfg["road"]["class"]), duration_s, seed, cfg, out)

@@ -215,6 +215,40 @@ pub struct RewardParams {
     pub tire_load_scale_n: f64,
     /// How each normalised output is penalised: `|y|` (the paper) or `y²`.
     pub form: RewardForm,
+    /// Whether ā, x̄ and F̄ hold on every road class or grow with the episode's class.
+    pub scaling: RewardScaling,
+}
+
+/// How the reward's scales ā, x̄ and F̄ follow the episode's road class (`[reward] scaling`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum RewardScaling {
+    /// The same scales on every class (the default): a class-D episode's squared penalties
+    /// are 16 times a class-B one's, so the rough roads dominate the return.
+    #[default]
+    Fixed,
+    /// The scales are those of class C, multiplied on each episode by the ratio of its class's
+    /// passive RMS to class C's, `√(G_q(class) / G_q(C))` (2 per class): every class then
+    /// weighs the same in the return, as each does in the evaluation's ratios to passive.
+    RoadClass,
+}
+
+impl RewardScaling {
+    /// Every scaling.
+    pub const ALL: [RewardScaling; 2] = [RewardScaling::Fixed, RewardScaling::RoadClass];
+
+    /// The config name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            RewardScaling::Fixed => "fixed",
+            RewardScaling::RoadClass => "road_class",
+        }
+    }
+
+    /// The scaling called `name`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|f| f.name() == name)
+    }
 }
 
 /// The penalty of a reward term on its normalised output `y` (`[reward] form`).
@@ -275,6 +309,7 @@ impl Default for RewardParams {
             deflection_scale_m: 0.080,
             tire_load_scale_n: 4000.0,
             form: RewardForm::Squared,
+            scaling: RewardScaling::Fixed,
         }
     }
 }
@@ -290,6 +325,23 @@ impl RewardParams {
         positive("deflection_scale_m", self.deflection_scale_m)?;
         positive("tire_load_scale_n", self.tire_load_scale_n)?;
         Ok(self)
+    }
+
+    /// The reward of an episode on `class`: `self` with [`RewardScaling::Fixed`], else with
+    /// its three scales multiplied by the class's passive RMS relative to class C.
+    pub fn on_road_class(self, class: RoadClass) -> Self {
+        match self.scaling {
+            RewardScaling::Fixed => self,
+            RewardScaling::RoadClass => {
+                let k = libm::sqrt(class.psd_at_n0_m3() / RoadClass::C.psd_at_n0_m3());
+                Self {
+                    body_acc_scale_mps2: self.body_acc_scale_mps2 * k,
+                    deflection_scale_m: self.deflection_scale_m * k,
+                    tire_load_scale_n: self.tire_load_scale_n * k,
+                    ..self
+                }
+            }
+        }
     }
 
     /// The four terms `[C, −K1 p(a/ā), −K2 p(x/x̄), −K3 p(F/F̄)]` at `outputs`, with the
@@ -643,7 +695,7 @@ impl QuarterCarEnv {
         let levels = self.params.levels.levels();
         let current = levels.get(action).copied().unwrap_or(levels[0]);
         let rec = self.sim.step_with_current(self.measurement, current);
-        let terms = self.params.reward.terms(&rec.outputs);
+        let terms = self.params.reward.on_road_class(self.setup.road_class).terms(&rec.outputs);
         let reward = reward_from_terms(&terms);
         self.step_in_episode += 1;
         self.episode_return += reward;
@@ -770,6 +822,23 @@ mod tests {
         let env = QuarterCarEnv::new(params(), 3, 0).unwrap();
         assert_eq!(env.teacher_level(&mut ConstantCurrent { current_a: 1.4 }), 3);
         assert_eq!(env.teacher_level(&mut ConstantCurrent { current_a: 9.0 }), 6);
+    }
+
+    #[test]
+    fn road_class_scaling_doubles_the_scales_per_class() {
+        let fixed = RewardParams::default();
+        assert_eq!(fixed.on_road_class(RoadClass::D), fixed);
+        let scaled = RewardParams { scaling: RewardScaling::RoadClass, ..fixed };
+        assert_eq!(scaled.on_road_class(RoadClass::C), scaled);
+        for (class, k) in [(RoadClass::A, 0.25), (RoadClass::B, 0.5), (RoadClass::D, 2.0), (RoadClass::H, 32.0)] {
+            let r = scaled.on_road_class(class);
+            assert_eq!(r.body_acc_scale_mps2, fixed.body_acc_scale_mps2 * k, "{class:?}");
+            assert_eq!(r.deflection_scale_m, fixed.deflection_scale_m * k, "{class:?}");
+            assert_eq!(r.tire_load_scale_n, fixed.tire_load_scale_n * k, "{class:?}");
+            assert_eq!((r.constant, r.body_acc_weight, r.form), (fixed.constant, fixed.body_acc_weight, fixed.form));
+        }
+        assert_eq!(RewardScaling::from_name("road_class"), Some(RewardScaling::RoadClass));
+        assert_eq!(RewardScaling::from_name("x"), None);
     }
 
     #[test]

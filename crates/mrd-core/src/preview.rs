@@ -22,6 +22,13 @@
 //! The road is a caller-provided slice of samples at the control period (the same samples
 //! an [`crate::road::IsoRoad`] of the same seed yields, so the bound and the baselines drive
 //! on the same road); beyond its end it holds the last sample.
+//!
+//! **The causal variant** ([`PreviewRun::with_predicted_road`], `mpc-causal`): the same search,
+//! but the rollouts do not see the road ahead. They drive on its conditional mean given the
+//! present height, `E[z_r(t + kT) | z_r(t)] = φᵏ z_r(t)` with `φ = exp(−2π n₀₀ v T)` for the
+//! Ornstein–Uhlenbeck road of [`crate::road::IsoRoad`], while the real simulation drives on
+//! the real road. It is a causal controller with the whole plant state and an exact damper
+//! model: a reference for what a present-only law could reach, not a bound.
 
 use crate::control::{ConstantCurrent, Measurement};
 use crate::damper::MrDamper;
@@ -30,7 +37,7 @@ use crate::error::{in_range, ParamError, ParamErrorKind};
 use crate::integrate::IntegratorParams;
 use crate::lqr::OBJECTIVE_SCALES;
 use crate::quarter_car::{Outputs, QuarterCarParams};
-use crate::road::SampledRoad;
+use crate::road::{RoadProfile, SampledRoad};
 use crate::simulation::{Simulation, StepRecord};
 
 /// Most move-blocked segments of a horizon.
@@ -163,7 +170,34 @@ impl PreviewBlocks {
     }
 }
 
-type PreviewSim<'a> = Simulation<MrDamper, ConstantCurrent, SampledRoad<'a>>;
+/// The road of the real simulation and of the planner's rollouts.
+#[derive(Debug, Clone)]
+pub enum PlannerRoad<'a> {
+    /// The road's own samples (the real simulation, and the rollouts of the bound).
+    Known(SampledRoad<'a>),
+    /// The conditional mean of the road given its present height `z_m`: each sample is
+    /// `decay` times the one before (the rollouts of the causal variant).
+    Predicted {
+        /// The last sample given, m.
+        z_m: f64,
+        /// φ, the factor per control period.
+        decay: f64,
+    },
+}
+
+impl RoadProfile for PlannerRoad<'_> {
+    fn next_m(&mut self) -> f64 {
+        match self {
+            Self::Known(road) => road.next_m(),
+            Self::Predicted { z_m, decay } => {
+                *z_m *= *decay;
+                *z_m
+            }
+        }
+    }
+}
+
+type PreviewSim<'a> = Simulation<MrDamper, ConstantCurrent, PlannerRoad<'a>>;
 
 /// The planner's fixed data.
 #[derive(Debug, Clone, Copy)]
@@ -233,6 +267,8 @@ pub struct PreviewRun<'a> {
     since_plan: u32,
     planned: bool,
     rollout_periods: u64,
+    /// φ of the causal variant; `None` for the bound.
+    predicted_decay: Option<f64>,
 }
 
 impl<'a> PreviewRun<'a> {
@@ -250,7 +286,7 @@ impl<'a> PreviewRun<'a> {
     ) -> Result<Self, ParamError> {
         let weights = weights.validate()?;
         let params = params.validate()?;
-        let road = SampledRoad::new(road_m)?;
+        let road = PlannerRoad::Known(SampledRoad::new(road_m)?);
         let sim = Simulation::new(car, integrator, damper, ConstantCurrent { current_a: 0.0 }, road);
         let s = OBJECTIVE_SCALES;
         let planner = Planner {
@@ -274,7 +310,23 @@ impl<'a> PreviewRun<'a> {
             since_plan: 0,
             planned: false,
             rollout_periods: 0,
+            predicted_decay: None,
         })
+    }
+
+    /// The causal variant: the rollouts drive on the road's conditional mean, the present
+    /// height times `decay` (φ, within `0 ..= 1`) per control period, and never on its future
+    /// samples. (A terminal cost from the unclipped LQR's Riccati solution was tried and
+    /// made it worse: docs/results.md, fifth round.)
+    pub fn with_predicted_road(mut self, decay: f64) -> Result<Self, ParamError> {
+        in_range("road_decay_per_period", decay, 0.0, 1.0)?;
+        self.predicted_decay = Some(decay);
+        Ok(self)
+    }
+
+    /// True for the causal variant.
+    pub fn is_causal(&self) -> bool {
+        self.predicted_decay.is_some()
     }
 
     /// The move-blocking in use.
@@ -331,8 +383,11 @@ impl<'a> PreviewRun<'a> {
         let p = self.planner;
         let n_levels = p.levels.len().min(MAX_CURRENT_LEVELS) as u8;
         let work = &mut self.rollout_periods;
-        let mut best =
-            p.rollout(work, 0, &self.plan, self.sim.clone(), 0.0, &mut self.cache, &mut self.cache_cost, f64::INFINITY);
+        let mut start = self.sim.clone();
+        if let Some(decay) = self.predicted_decay {
+            *start.road_mut() = PlannerRoad::Predicted { z_m: start.plant_state().road_m, decay };
+        }
+        let mut best = p.rollout(work, 0, &self.plan, start, 0.0, &mut self.cache, &mut self.cache_cost, f64::INFINITY);
         if !best.is_finite() {
             // A diverging horizon cannot be ranked; keep the plan (the real step reports it).
             return;
@@ -443,5 +498,50 @@ mod tests {
         let (t, _) = run(PreviewWeights { body_acc: 0.0, deflection: 0.0, tire_load: 1.0 }, 3, 4.0);
         assert!(a.body_acc_mps2.rms() < t.body_acc_mps2.rms());
         assert!(t.dynamic_tire_load_n.rms() < a.dynamic_tire_load_n.rms());
+    }
+
+    #[test]
+    fn causal_variant_never_reads_the_road_ahead() {
+        fn build(road_m: &[f64]) -> PreviewRun<'_> {
+            let period = 5e-3;
+            let integ = IntegratorParams {
+                control_period_s: period,
+                substeps: substeps_for_period(period),
+                ..Default::default()
+            };
+            PreviewRun::new(
+                QuarterCarParams::default(),
+                integ,
+                MrDamper::new(MrDamperParams::default()).unwrap(),
+                CurrentLevels::evenly_spaced(3.0, 7).unwrap(),
+                preview_weighting("comfort-weighted").unwrap(),
+                PreviewParams::default(),
+                road_m,
+            )
+            .unwrap()
+        }
+        fn run(road_m: &[f64], causal: bool) -> ([StepRecord; 400], bool) {
+            let mut r = if causal { build(road_m).with_predicted_road(0.99).unwrap() } else { build(road_m) };
+            (core::array::from_fn(|_| r.step()), r.is_causal())
+        }
+        let mut road = IsoRoad::seeded(IsoRoadParams::new(RoadClass::D, 20.0, 5e-3).unwrap(), 4);
+        let samples: [f64; 800] = core::array::from_fn(|_| road.next_m());
+        // The same road up to step 200, then another one: the causal run is bit-identical up
+        // to the step whose end sample differs (200), the bound reacts earlier.
+        let mut other = samples;
+        for (k, z) in other.iter_mut().enumerate().skip(201) {
+            *z = -*z + 0.01 * (k as f64 * 0.1).sin();
+        }
+        let (a, causal) = run(&samples, true);
+        let (b, _) = run(&other, true);
+        assert!(causal);
+        assert_eq!(a[..200], b[..200]);
+        assert_ne!(a[200..], b[200..]);
+        let (pa, not_causal) = run(&samples, false);
+        let (pb, _) = run(&other, false);
+        assert!(!not_causal);
+        assert_ne!(pa[..200], pb[..200], "the bound looks ahead");
+        assert!(build(&samples).with_predicted_road(1.5).is_err());
+        assert!(build(&samples).with_predicted_road(f64::NAN).is_err());
     }
 }

@@ -140,6 +140,10 @@ impl<D: Damper, C: Controller, R: RoadProfile> Simulation<D, C, R> {
     pub fn state(&self) -> &CarState {
         &self.state
     }
+    /// The road the simulation draws its next samples from (its present height stays).
+    pub fn road_mut(&mut self) -> &mut R {
+        &mut self.road
+    }
     /// The damper.
     pub fn damper(&self) -> &D {
         &self.damper

@@ -2,7 +2,7 @@
 //! to the bit: the cross-language regression of the environment.
 
 use mrd_core::damper::MrDamperParams;
-use mrd_core::env::{EnvParams, ObservationKind, QuarterCarEnv, RewardForm, RewardParams, RoadClassSet};
+use mrd_core::env::{EnvParams, ObservationKind, QuarterCarEnv, RewardForm, RewardParams, RewardScaling, RoadClassSet};
 use mrd_core::road::RoadClass;
 
 const GOLDEN: &str = include_str!("../../../tests/data/golden_env.csv");
@@ -29,6 +29,7 @@ fn env_reproduces_golden_trajectory() {
             deflection_scale_m: header_value("deflection_scale_m").parse().unwrap(),
             tire_load_scale_n: header_value("tire_load_scale_n").parse().unwrap(),
             form: RewardForm::Absolute,
+            scaling: RewardScaling::Fixed,
             ..RewardParams::default()
         },
         observation: ObservationKind::Paper,

@@ -5,7 +5,7 @@ use crate::errors::{param_error, value_error};
 use mrd_core::closed_loop::DEFAULT_WARMUP_S;
 use mrd_core::control::{BaselineGains, ClippedLqr, HookGains, DEFAULT_CONSTANT_CURRENT_A};
 use mrd_core::damper::MrDamperParams;
-use mrd_core::env::{CurrentLevels, EnvParams, ObservationKind, RewardForm, RewardParams, RoadClassSet};
+use mrd_core::env::{CurrentLevels, EnvParams, ObservationKind, RewardForm, RewardParams, RewardScaling, RoadClassSet};
 use mrd_core::integrate::{IntegratorParams, Scheme};
 use mrd_core::lqr::LqrWeights;
 use mrd_core::preview::PreviewParams;
@@ -88,6 +88,14 @@ fn reward_form(name: &str) -> PyResult<RewardForm> {
     RewardForm::from_name(name).ok_or_else(|| {
         let names: Vec<&str> = RewardForm::ALL.iter().map(|f| f.name()).collect();
         value_error(format!("[reward] form: unknown form {name:?} (use one of {})", names.join(", ")))
+    })
+}
+
+/// The reward scaling called `name` (`[reward] scaling`).
+fn reward_scaling(name: &str) -> PyResult<RewardScaling> {
+    RewardScaling::from_name(name).ok_or_else(|| {
+        let names: Vec<&str> = RewardScaling::ALL.iter().map(|f| f.name()).collect();
+        value_error(format!("[reward] scaling: unknown scaling {name:?} (use one of {})", names.join(", ")))
     })
 }
 
@@ -230,6 +238,7 @@ pub fn parse(config: &Bound<'_, PyDict>) -> PyResult<Config> {
         deflection_scale_m: n("deflection_scale_m")?,
         tire_load_scale_n: n("tire_load_scale_n")?,
         form: reward_form(&string(&r, "reward", "form")?)?,
+        scaling: reward_scaling(&string(&r, "reward", "scaling")?)?,
     }
     .validate()
     .map_err(|e| param_error("reward", e))?;
@@ -450,6 +459,11 @@ fn schema(py: Python<'_>) -> PyResult<Schema<'_>> {
         "form",
         r.form.name(),
         "penalty of each normalised term: \"absolute\" |y| (the paper) or \"squared\" y^2 (mean squares, as RMS)",
+    )?;
+    s.put(
+        "scaling",
+        r.scaling.name(),
+        "\"fixed\": a_bar, x_bar, F_bar on every road class; \"road_class\": they are class C's, times 2 per class above C (the passive RMS ratio), so every class weighs alike",
     )?;
     s.finish()?;
     Ok(schema)

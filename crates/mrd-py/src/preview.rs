@@ -41,9 +41,11 @@ fn weights_of(w: Weighting) -> PyResult<PreviewWeights> {
 /// `config` for `seed` (the road `simulate` drives on for that seed), choosing among
 /// `[env] current_levels_a` through the MR damper, with `[control] preview_*` search settings.
 /// Returns `simulate`'s dict (`"metrics"`, with `"mean_reward"`, and `"history"` when
-/// recorded) plus `"search"`: the move-blocking and the work done.
+/// recorded) plus `"search"`: the move-blocking and the work done. With `causal`, the
+/// `mpc-causal` variant: the rollouts drive on the road's conditional mean given its present
+/// height instead of the road ahead.
 #[pyfunction]
-#[pyo3(signature = (config, weights, duration_s, seed, record = false))]
+#[pyo3(signature = (config, weights, duration_s, seed, record = false, causal = false))]
 pub fn preview_bound<'py>(
     py: Python<'py>,
     config: &Bound<'py, PyDict>,
@@ -51,6 +53,7 @@ pub fn preview_bound<'py>(
     duration_s: f64,
     seed: u64,
     record: bool,
+    causal: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let cfg = parse(config)?;
     let levels = parse_env(config)?.levels;
@@ -77,6 +80,11 @@ pub fn preview_bound<'py>(
         let damper = MrDamper::new(cfg.damper).map_err(|e| param_error("damper", e))?;
         let mut run = PreviewRun::new(cfg.car, cfg.integrator, damper, levels, weights, cfg.preview, &samples)
             .map_err(|e| param_error("control", e))?;
+        if causal {
+            // φ of the road's Ornstein–Uhlenbeck filter over one control period.
+            let decay = (-cfg.road.corner_rad_per_s() * period).exp();
+            run = run.with_predicted_road(decay).map_err(|e| param_error("road", e))?;
+        }
         let mut rec = Recorder::new(&cfg, history.as_mut());
         for k in 0..warmup_steps + steps {
             let r = run.step();
@@ -101,6 +109,7 @@ pub fn preview_bound<'py>(
     search.set_item("block_periods", blocks.lengths().to_vec())?;
     search.set_item("sweeps", cfg.preview.sweeps)?;
     search.set_item("rollout_periods", work)?;
+    search.set_item("causal", causal)?;
     out.set_item("search", search)?;
     Ok(out)
 }

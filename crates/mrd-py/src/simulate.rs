@@ -108,7 +108,7 @@ impl<'h> Recorder<'h> {
         Self {
             metrics: RideMetrics::default(),
             quality: ride_quality_for(cfg),
-            reward: cfg.reward,
+            reward: cfg.reward.on_road_class(cfg.road.class),
             reward_sum: 0.0,
             history,
         }

@@ -81,7 +81,7 @@ def _weightings(text: str) -> list[str]:
     bad = [w for w in names if w not in PREVIEW_WEIGHTINGS]
     if not names or bad:
         raise argparse.ArgumentTypeError(
-            f"expected bound weightings among {', '.join(PREVIEW_WEIGHTINGS)} (or none), got {text!r}"
+            f"expected weightings among {', '.join(PREVIEW_WEIGHTINGS)} (or none), got {text!r}"
         )
     return names
 
@@ -123,6 +123,15 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         metavar="W1,W2",
         help=f"preview-optimal bound weightings on every road and seed (default: {','.join(BOUND_WEIGHTINGS)}; "
         "about 30 s of CPU per weighting for 5 seeds x 100 s of one road; 'none' skips it)",
+    )
+    ev.add_argument(
+        "--mpc",
+        type=_weightings,
+        default=[],
+        metavar="W1,W2",
+        help="also the causal MPC mpc-causal[W] for these weightings, a causal law through the MR damper: the "
+        "bound's search with the road ahead replaced by its expected value given the present height (default: "
+        "none; about 40 s of CPU per weighting for 5 seeds x 100 s of one road)",
     )
     ev.add_argument("--robustness", type=positive_int, default=None, metavar="N", help="also N plants within +-20 %%")
     ev.add_argument("--robustness-road", type=roads, default="C", help="road class of the robustness study")
@@ -198,6 +207,7 @@ def run(args: argparse.Namespace) -> int:
         baselines=baselines,
         bound_weightings=args.bound,
         frequency=args.frequency,
+        mpc_weightings=args.mpc,
     )
     if args.robustness:
         robustness(
