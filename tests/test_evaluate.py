@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from mrd import ConfigError, default_config, simulate
-from mrd.evaluate import constant_predictor, run_policy, torch_predictor
+from mrd.evaluate import constant_predictor, evaluate, run_policy, torch_predictor
 
 
 def test_constant_policy_equals_the_constant_current_baseline() -> None:
@@ -137,3 +137,14 @@ def test_evaluate_refuses_a_level_table_the_model_was_not_trained_with(tmp_path,
     assert proc.returncode == 2 and "current_levels_a" in proc.stderr and "Traceback" not in proc.stderr
     proc = cli("evaluate", "--model", str(tmp_path / "missing.zip"), check=False)
     assert proc.returncode == 2 and "missing.zip" in proc.stderr
+
+
+def test_evaluate_refuses_a_causal_mpc_it_could_not_report(cli) -> None:
+    # --mpc lands in the Pareto evaluation, which --no-tune skips: refused before any run.
+    proc = cli("evaluate", "--model", "tests/data/agent_regression", "--mpc", "comfort", "--no-tune", check=False)
+    assert proc.returncode == 2 and "--mpc" in proc.stderr and "--no-tune" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    proc = cli("evaluate", "--model", "tests/data/agent_regression", "--mpc", "fastest", check=False)
+    assert proc.returncode == 2 and "expected weightings among comfort" in proc.stderr
+    with pytest.raises(ConfigError, match="mpc_weightings"):
+        evaluate(["tests/data/agent_regression/model.zip"], roads="C", seeds=[1], mpc_weightings=("comfort",))

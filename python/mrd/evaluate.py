@@ -457,6 +457,8 @@ def evaluate(
         from mrd.frequency import check_duration
 
         check_duration(duration_s)
+    if mpc_weightings and baselines is None:
+        raise ConfigError("mpc_weightings: the causal MPC is reported in the Pareto evaluation; give baselines")
     cfg = evaluation_config(models, config)
     gains = dict(skyhook_gains_nspm or {})
     seeds = list(seeds)

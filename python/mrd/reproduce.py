@@ -189,6 +189,7 @@ def _train_agent(
         "damper_is_identified": all(env_cfg["damper"][k] == v for k, v in damper.items()),
         "observation": env_cfg["env"]["observation"],
         "reward_form": env_cfg["reward"]["form"],
+        "reward_scaling": env_cfg["reward"]["scaling"],
         "road_classes": env_cfg["env"]["road_classes"],
         "warm_start": tc.warm_start,
     }
@@ -576,7 +577,8 @@ def _report(
         speed = "reused" if t["reused"] else f"{t['wall_s']:.0f} s, {t['steps_per_s']:.0f} env-steps/s"
         line = (
             f"- Agent {a}: {t['timesteps']} steps ({speed}); observation `{t.get('observation')}`, "
-            f"reward form `{t.get('reward_form')}`, training roads {t.get('road_classes')}"
+            f"reward form `{t.get('reward_form')}`, scaling `{t.get('reward_scaling')}`, "
+            f"training roads {t.get('road_classes')}"
         )
         ws = t.get("warm_start_report")
         if ws:

@@ -160,7 +160,7 @@ def preview_bound(
 
     With ``causal``, the same search drives its rollouts on the road's conditional mean given
     its present height (``mpc-causal[<weights>]``): a causal controller with the whole plant
-    state and the exact damper model, a reference for what present-only control reaches.
+    state and the exact damper model, but a weak one (myopic: docs/results.md, fifth round).
     """
     cfg, duration_s, seed, record = _run_config("preview_bound", run)
     if isinstance(weights, str):

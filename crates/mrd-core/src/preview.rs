@@ -28,7 +28,9 @@
 //! present height, `E[z_r(t + kT) | z_r(t)] = φᵏ z_r(t)` with `φ = exp(−2π n₀₀ v T)` for the
 //! Ornstein–Uhlenbeck road of [`crate::road::IsoRoad`], while the real simulation drives on
 //! the real road. It is a causal controller with the whole plant state and an exact damper
-//! model: a reference for what a present-only law could reach, not a bound.
+//! model, and a weak one: planning 0.3 s on the mean road with nothing charged beyond the
+//! horizon is myopic (docs/results.md, fifth round). It says nothing about what causal
+//! control could reach, and it is not a bound.
 
 use crate::control::{ConstantCurrent, Measurement};
 use crate::damper::MrDamper;
@@ -498,6 +500,18 @@ mod tests {
         let (t, _) = run(PreviewWeights { body_acc: 0.0, deflection: 0.0, tire_load: 1.0 }, 3, 4.0);
         assert!(a.body_acc_mps2.rms() < t.body_acc_mps2.rms());
         assert!(t.dynamic_tire_load_n.rms() < a.dynamic_tire_load_n.rms());
+    }
+
+    #[test]
+    fn predicted_road_is_the_conditional_mean() {
+        let mut road = PlannerRoad::Predicted { z_m: 0.02, decay: 0.5 };
+        let ahead: [f64; 3] = core::array::from_fn(|_| road.next_m());
+        assert_eq!(ahead, [0.01, 0.005, 0.0025]);
+        let samples = [1.0, 2.0];
+        let mut known = PlannerRoad::Known(SampledRoad::new(&samples).unwrap());
+        assert_eq!([known.next_m(), known.next_m(), known.next_m()], [1.0, 2.0, 2.0]);
+        let p = IsoRoadParams::new(RoadClass::C, 20.0, 5e-3).unwrap();
+        assert_eq!(p.decay_per_sample(), libm::exp(-p.corner_rad_per_s() * 5e-3));
     }
 
     #[test]

@@ -125,6 +125,12 @@ impl IsoRoadParams {
     pub fn corner_rad_per_s(&self) -> f64 {
         core::f64::consts::TAU * LOW_CUTOFF_FREQUENCY_CPM * self.speed_mps
     }
+
+    /// φ = exp(−2π n00 v T), the profile's autocorrelation over one sample: the factor of
+    /// the exact Ornstein–Uhlenbeck step, and of the conditional mean one sample ahead.
+    pub fn decay_per_sample(&self) -> f64 {
+        libm::exp(-self.corner_rad_per_s() * self.sample_period_s)
+    }
 }
 
 /// Random ISO 8608 road: exact OU discretisation driven by a seeded xoshiro256++ stream.
@@ -140,7 +146,7 @@ pub struct IsoRoad {
 impl IsoRoad {
     /// A road whose first sample is drawn from the stationary distribution.
     pub fn new(params: IsoRoadParams, rng: Xoshiro256PlusPlus) -> Self {
-        let phi = libm::exp(-params.corner_rad_per_s() * params.sample_period_s);
+        let phi = params.decay_per_sample();
         let std = params.stationary_std_m();
         let mut road = Self { phi, innovation_std_m: std * libm::sqrt(1.0 - phi * phi), z_m: 0.0, rng };
         road.z_m = std * road.rng.standard_normal();

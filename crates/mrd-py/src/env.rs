@@ -20,7 +20,7 @@ use pyo3::types::{PyBytes, PyDict};
 const MIN_ENVS_FOR_THREADS: usize = 128;
 
 /// Version of the byte layout `EnvBatch.get_state` writes; bumped whenever a state type changes.
-const STATE_FORMAT_VERSION: u32 = 2;
+const STATE_FORMAT_VERSION: u32 = 3;
 /// Largest state blob `set_state` accepts (a 4 096-env batch needs about 3 MB).
 const STATE_LIMIT_BYTES: u64 = 64 << 20;
 

@@ -81,9 +81,8 @@ pub fn preview_bound<'py>(
         let mut run = PreviewRun::new(cfg.car, cfg.integrator, damper, levels, weights, cfg.preview, &samples)
             .map_err(|e| param_error("control", e))?;
         if causal {
-            // φ of the road's Ornstein–Uhlenbeck filter over one control period.
-            let decay = (-cfg.road.corner_rad_per_s() * period).exp();
-            run = run.with_predicted_road(decay).map_err(|e| param_error("road", e))?;
+            // The road is sampled at the control period, so one sample is one period.
+            run = run.with_predicted_road(cfg.road.decay_per_sample()).map_err(|e| param_error("road", e))?;
         }
         let mut rec = Recorder::new(&cfg, history.as_mut());
         for k in 0..warmup_steps + steps {

@@ -183,6 +183,8 @@ def run(args: argparse.Namespace) -> int:
         check_duration(args.duration, "--duration")
     if len(args.robustness_road) != 1:
         raise ConfigError("--robustness-road: give one road class")
+    if args.mpc and args.no_tune:
+        raise ConfigError("--mpc: the causal MPC is reported in the Pareto evaluation, which --no-tune skips")
     from mrd.evaluate import evaluation_config
 
     cfg = evaluation_config(args.model, load_config(args.config) if args.config else None)
