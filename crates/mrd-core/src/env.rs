@@ -582,6 +582,9 @@ pub struct QuarterCarEnv {
     rng: Xoshiro256PlusPlus,
     sim: EnvSim,
     setup: EpisodeSetup,
+    /// `params.reward` on the episode's road class ([`RewardParams::on_road_class`]), set
+    /// once per episode so that no step recomputes it.
+    episode_reward: RewardParams,
     step_in_episode: u32,
     episode_return: f64,
     term_sums: [f64; REWARD_TERMS],
@@ -609,6 +612,7 @@ impl QuarterCarEnv {
             rng: Xoshiro256PlusPlus::new(seed, index),
             sim,
             setup,
+            episode_reward: params.reward,
             step_in_episode: 0,
             episode_return: 0.0,
             term_sums: [0.0; REWARD_TERMS],
@@ -662,6 +666,7 @@ impl QuarterCarEnv {
             tire_stiffness_npm: p.car.tire_stiffness_npm * car_scale[3],
         };
         self.setup = EpisodeSetup { road_class: class, road_seed, car_scale, car };
+        self.episode_reward = p.reward.on_road_class(class);
         // The parameters were validated at construction; positive multipliers keep them valid.
         let road_params =
             IsoRoadParams { class, speed_mps: p.speed_mps, sample_period_s: p.integrator.control_period_s };
@@ -695,7 +700,7 @@ impl QuarterCarEnv {
         let levels = self.params.levels.levels();
         let current = levels.get(action).copied().unwrap_or(levels[0]);
         let rec = self.sim.step_with_current(self.measurement, current);
-        let terms = self.params.reward.on_road_class(self.setup.road_class).terms(&rec.outputs);
+        let terms = self.episode_reward.terms(&rec.outputs);
         let reward = reward_from_terms(&terms);
         self.step_in_episode += 1;
         self.episode_return += reward;
