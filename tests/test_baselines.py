@@ -168,3 +168,44 @@ def test_tune_baselines_picks_the_best_point_per_objective() -> None:
     assert cfg["control"]["skyhook_nspm"] == t.best["comfort"]["skyhook"]["skyhook_nspm"]
     with pytest.raises(ValueError, match="no gain grid"):
         tune_baselines(laws=("passive",), progress=False)
+
+
+def _perturbed(f: list[float]) -> dict:
+    cfg = default_config()
+    keys = ("sprung_mass_kg", "unsprung_mass_kg", "suspension_stiffness_npm", "tire_stiffness_npm")
+    for key, x in zip(keys, f, strict=True):
+        cfg["car"][key] = float(cfg["car"][key]) * x
+    return cfg
+
+
+@pytest.mark.parametrize("name", ["passive", "skyhook-passive", "sh-add", "lqr-clipped"])
+def test_car_scales_perturb_the_plant_and_keep_the_design(name: str) -> None:
+    """``car_scales`` changes the simulated car only. A law without a model is the same
+    whichever way the car is perturbed; the LQR keeps the gain solved for the nominal car,
+    so it differs from the LQR solved for the perturbed one."""
+    f = [1.15, 0.85, 0.9, 1.2]
+    run = {"road_class": "C", "duration_s": 5.0, "seed": 4}
+    scaled = simulate(name, car_scales=f, **run).metrics
+    redesigned = simulate(name, config=_perturbed(f), **run).metrics
+    nominal = simulate(name, **run).metrics
+    assert simulate(name, car_scales=[1, 1, 1, 1], **run).metrics == nominal
+    assert scaled["rms_body_acc_mps2"] != nominal["rms_body_acc_mps2"]
+    if name == "lqr-clipped":
+        assert scaled["rms_body_acc_mps2"] != redesigned["rms_body_acc_mps2"]
+    else:
+        assert scaled == redesigned
+
+
+@pytest.mark.parametrize(
+    ("scales", "message"),
+    [
+        ([1.0, 1.0, 1.0], "car_scales: expected 4 numbers"),
+        ([1.0, 1.0, "2", 1.0], "car_scales: expected 4 numbers"),
+        ([1.0, True, 1.0, 1.0], "car_scales: expected 4 numbers"),
+        ([1.0, 1.0, float("nan"), 1.0], r"car_scales.*suspension_stiffness_npm"),
+        ([0.0, 1.0, 1.0, 1.0], r"car_scales.*sprung_mass_kg"),
+    ],
+)
+def test_bad_car_scales_name_the_argument(scales: list, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        simulate("passive", car_scales=scales, duration_s=1.0)

@@ -75,7 +75,12 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
         assert set(pareto["bound"]) == {"comfort"} and set(pareto["dominated_by"]) == {"agent_a", "agent_a2", "agent_b"}
         assert per["skyhook"]["law"] in ("skyhook-onoff", "skyhook-continuous", "skyhook-ideal")
         assert "rms_body_acc_mps2" in per["agent_b"] and "change_vs_passive_pct" in per["agent_b"]
-    assert ev["robustness"]["n_plants"] == 2
+    rob = ev["robustness"]
+    assert rob["n_plants"] == 2
+    # Every law keeps its nominal design; the LQR re-designed per plant is a reference only.
+    assert rob["kinds"]["lqr-clipped@comfort"] == "mr" and rob["kinds"]["lqr-clipped@comfort+plant"] == "oracle"
+    assert rob["kinds"][rob["best_causal"]] == "mr"
+    assert "lqr-clipped@comfort+plant" in rob["paired"]["agent_b"]
     targets = {t["target"] for t in on_disk["control_targets"]}
     assert any("dominated by no causal baseline" in t for t in targets) and any("bound" in t for t in targets)
     assert "Issue 11's targets" in report and "pareto.png" in report

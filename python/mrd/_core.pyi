@@ -76,8 +76,10 @@ def simulate(
     record: bool = False,
     road_samples_m: npt.NDArray[np.float64] | None = None,
     ride_quality: bool = True,
+    car_scales: list[float] | None = None,
 ) -> dict[str, Any]:
-    """One closed-loop run: ``{"metrics": {...}, "notes": [...]}`` plus ``"history"`` arrays when recorded."""
+    """One closed-loop run: ``{"metrics": {...}, "notes": [...]}`` plus ``"history"`` arrays when recorded.
+    ``car_scales`` (``[m_s, m_u, k_s, k_t]`` multipliers) perturbs the plant, not the laws' design."""
 
 def comfort_reaction(a_w_mps2: float) -> str:
     """The ISO 2631-1 Annex C comfort reaction(s) whose range holds ``a_w_mps2``."""

@@ -98,6 +98,10 @@ def robust_baselines(baselines: dict[str, Baseline]) -> dict[str, Baseline]:
     return {n: b for n, b in baselines.items() if b.kind == "mr" and n.endswith("@comfort")}
 
 
+#: Laws designed from the car model (their gain is solved from ``[car]``): the robustness study
+#: also runs them re-designed for each perturbed plant, as a reference.
+MODEL_BASED_LAWS = ("lqr-clipped", "lqr-clipped-ideal")
+
 #: Plant parameters the robustness study perturbs, with their config keys.
 PERTURBED = (
     ("car", "sprung_mass_kg"),
@@ -601,7 +605,13 @@ def robustness(
     plants within ±20 % (each on its own road seed), with passive for reference: per-plant
     metrics, the mean and the worst case, and, paired per plant, how often each agent beats
     Skyhook and each baseline in body acceleration (``paired``, with the causal baseline of
-    lowest mean body acceleration as ``best_causal``)."""
+    lowest mean body acceleration as ``best_causal``).
+
+    Every controller meets a plant it was not designed for: the agents and the laws keep the
+    nominal ``[car]`` of their config, and only the simulated plant is perturbed
+    (``car_scales``). A model-based law (``lqr-clipped``: its gain is solved from the car) is
+    also run re-designed for each plant, as ``NAME+plant`` of kind ``oracle``: what knowing the
+    plant would be worth, not a baseline (``best_causal`` is never one of them)."""
     cfg = ev.config
     scales = draw_plants(n_plants, 0.2, seed)
     plant_seeds = [1000 + k for k in range(n_plants)]
@@ -609,7 +619,12 @@ def robustness(
     law = {v: k for k, v in SKYHOOK_LAWS.items()}[best]
     per: dict[str, list[dict[str, float]]] = {"passive": [], "skyhook": []}
     chosen = dict(baselines or {})
-    per.update({name: [] for name in chosen})
+    oracles = {
+        f"{name}+plant": Baseline(b.controller, b.config, "oracle")
+        for name, b in chosen.items()
+        if b.controller in MODEL_BASED_LAWS
+    }
+    per.update({name: [] for name in [*chosen, *oracles]})
 
     def perturbed(base: Config, k: int) -> Config:
         c = {s: dict(v) for s, v in base.items()}
@@ -618,15 +633,19 @@ def robustness(
         return c
 
     for k in tqdm(range(n_plants), desc=f"plants (baselines, {best})", unit="plant", disable=not progress):
-        c = perturbed(cfg, k)
-        per["passive"].append(
-            simulate("passive", road_class=road, duration_s=duration_s, seed=plant_seeds[k], config=c).metrics
-        )
-        c_sky = _with_gain(c, law, ev.skyhook_gains_nspm)
-        per["skyhook"].append(
-            simulate(law, road_class=road, duration_s=duration_s, seed=plant_seeds[k], config=c_sky).metrics
-        )
+        f = [float(x) for x in scales[k]]
+
+        def run(controller: str, config: Config, k: int = k, f: list[float] = f) -> dict[str, float]:
+            return simulate(
+                controller, road_class=road, duration_s=duration_s, seed=plant_seeds[k], config=config, car_scales=f
+            ).metrics
+
+        per["passive"].append(run("passive", cfg))
+        per["skyhook"].append(run(law, _with_gain(cfg, law, ev.skyhook_gains_nspm)))
         for name, b in chosen.items():
+            per[name].append(run(b.controller, b.config))
+        for name, b in oracles.items():
+            # The law solved for this plant: its config's [car] is the plant itself.
             m = simulate(
                 b.controller, road_class=road, duration_s=duration_s, seed=plant_seeds[k], config=perturbed(b.config, k)
             )
@@ -654,6 +673,13 @@ def robustness(
         "seeds": plant_seeds,
         "skyhook_law": best,
         "controllers": {},
+        "kinds": {
+            "passive": "passive",
+            "skyhook": law_kind(law),
+            **{n: b.kind for n, b in chosen.items()},
+            **{n: b.kind for n, b in oracles.items()},
+            **{n: "agent" for n in ev.agents},
+        },
     }
     for name, ms in per.items():
         entry: dict[str, Any] = {
@@ -673,7 +699,7 @@ def robustness(
         result["paired"] = {
             a: {
                 b: float(np.mean([x[acc] < y[acc] for x, y in zip(per[a], per[b], strict=True)]))
-                for b in [*causal, "skyhook", "passive"]
+                for b in [*causal, *oracles, "skyhook", "passive"]
             }
             for a in ev.agents
         }

@@ -635,7 +635,14 @@ def _report(
             "lower than, paired per plant: " + ", ".join(f"{b} {100 * w:.0f} %" for b, w in wins.items())
         )
     if robust_lines:
-        robust_lines = [f"Best causal baseline over the plants: `{rob['best_causal']}`.", "", *robust_lines, ""]
+        oracle = [n for n, k in rob.get("kinds", {}).items() if k == "oracle"]
+        note = (
+            f" Every controller keeps its nominal design; {', '.join(f'`{n}`' for n in oracle)} is the same law "
+            "re-designed for each plant (the plant known), a reference, not a baseline."
+            if oracle
+            else ""
+        )
+        robust_lines = [f"Best causal baseline over the plants: `{rob['best_causal']}`.{note}", "", *robust_lines, ""]
     return "\n".join(
         [
             "# MR-damper suspension: identification, PPO control and deployment",

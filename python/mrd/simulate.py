@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, TypedDict
 
@@ -79,17 +80,29 @@ class SimulationResult:
 
 
 def simulate(
-    controller: str, *, road_samples_m: npt.NDArray[np.float64] | None = None, **run: Unpack[RoadRun]
+    controller: str,
+    *,
+    road_samples_m: npt.NDArray[np.float64] | None = None,
+    car_scales: Sequence[float] | None = None,
+    **run: Unpack[RoadRun],
 ) -> SimulationResult:
     """Run ``controller`` (a key of :data:`CONTROLLERS`) on a seeded ISO road.
 
     ``run`` holds the :class:`RoadRun` keywords (``road_class``, ``speed_mps``, ``duration_s``,
     ``seed``, ``config``, ``record``). ``road_samples_m`` replays a profile instead of the seeded
-    road (one sample per control period). The metrics include ``mean_reward``, the env's reward
-    per step with the config's ``[reward]``.
+    road (one sample per control period). ``car_scales`` multiplies ``[m_s, m_u, k_s, k_t]`` of
+    the simulated plant and nothing else: a law designed from a model (``lqr-clipped``'s gain)
+    keeps the design for the config's ``[car]``, as on a car that differs from its model. The
+    metrics include ``mean_reward``, the env's reward per step with the config's ``[reward]``.
     """
     if controller not in CONTROLLERS:
         raise ConfigError(f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)}")
+    scales = None
+    if car_scales is not None:
+        items = list(car_scales)
+        if len(items) != 4 or any(isinstance(f, bool) or not isinstance(f, int | float | np.number) for f in items):
+            raise ConfigError(f"car_scales: expected 4 numbers [m_s, m_u, k_s, k_t], got {car_scales!r}")
+        scales = [float(f) for f in items]
     cfg, duration_s, seed, record = _run_config("simulate", run)
     samples = None
     if road_samples_m is not None:
@@ -97,7 +110,7 @@ def simulate(
         if samples.ndim != 1:
             raise ConfigError(f"road_samples_m: expected a 1-D array, got shape {samples.shape}")
     try:
-        out = _core.simulate(cfg, controller, float(duration_s), seed, record, samples)
+        out = _core.simulate(cfg, controller, float(duration_s), seed, record, samples, car_scales=scales)
     except ValueError as e:
         raise ConfigError(str(e)) from e
     road = "replayed profile" if samples is not None else str(cfg["road"]["class"])

@@ -57,6 +57,17 @@ impl QuarterCarParams {
         Self::new(self.sprung_mass_kg, self.unsprung_mass_kg, self.suspension_stiffness_npm, self.tire_stiffness_npm)
     }
 
+    /// This car with `[m_s, m_u, k_s, k_t]` multiplied by `factors` (a perturbed plant of a
+    /// robustness study), checked like [`Self::new`].
+    pub fn scaled(&self, factors: [f64; 4]) -> Result<Self, ParamError> {
+        Self::new(
+            self.sprung_mass_kg * factors[0],
+            self.unsprung_mass_kg * factors[1],
+            self.suspension_stiffness_npm * factors[2],
+            self.tire_stiffness_npm * factors[3],
+        )
+    }
+
     /// Time derivative of `state` under damper force `damper_force_n` and road `road_m`.
     #[inline]
     pub fn derivative(&self, state: &CarState, damper_force_n: f64, road_m: f64) -> CarState {
@@ -154,6 +165,20 @@ pub const DEFAULT_PASSIVE_DAMPING_NSPM: f64 = 1_500.0;
 mod tests {
     use super::*;
     use crate::error::ParamErrorKind;
+
+    #[test]
+    fn scaled_multiplies_each_parameter_and_checks_the_result() {
+        let car = QuarterCarParams::default();
+        let s = car.scaled([1.1, 0.9, 1.2, 0.8]).unwrap();
+        assert_eq!(s.sprung_mass_kg, 320.0 * 1.1);
+        assert_eq!(s.unsprung_mass_kg, 40.0 * 0.9);
+        assert_eq!(s.suspension_stiffness_npm, 22_000.0 * 1.2);
+        assert_eq!(s.tire_stiffness_npm, 190_000.0 * 0.8);
+        assert_eq!(car.scaled([1.0; 4]).unwrap(), car);
+        let e = car.scaled([1.0, 1.0, f64::NAN, 1.0]).unwrap_err();
+        assert_eq!((e.field, e.kind), ("suspension_stiffness_npm", ParamErrorKind::NotFinite));
+        assert!(car.scaled([1.0, 0.0, 1.0, 1.0]).is_err());
+    }
 
     #[test]
     fn rejects_non_physical_parameters() {

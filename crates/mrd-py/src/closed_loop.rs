@@ -62,15 +62,10 @@ impl ClosedLoop {
             let class = road_class(letter, "road class")?;
             let road = IsoRoadParams::new(class, cfg.road.speed_mps, period).map_err(|e| param_error("road", e))?;
             let damper = MrDamper::new(cfg.damper).map_err(|e| param_error("damper", e))?;
-            let mut car = cfg.car;
-            if let Some(c) = &car_scales {
-                let f = c[k];
-                car.sprung_mass_kg *= f[0];
-                car.unsprung_mass_kg *= f[1];
-                car.suspension_stiffness_npm *= f[2];
-                car.tire_stiffness_npm *= f[3];
-                car = car.validate().map_err(|e| param_error(&format!("car_scales[{k}]"), e))?;
-            }
+            let car = match &car_scales {
+                Some(c) => cfg.car.scaled(c[k]).map_err(|e| param_error(&format!("car_scales[{k}]"), e))?,
+                None => cfg.car,
+            };
             let mut run = ClosedLoopRun::new(car, cfg.integrator, damper, road, seed, warmup_steps);
             if let Err(e) = run.enable_ride_quality(DEFAULT_WORKING_SPACE_M) {
                 quality_error = Some(crate::simulate::ride_quality_error(e));

@@ -300,9 +300,10 @@ pub fn metrics_dict<'py>(
 /// `config` (or on `road_samples_m`, one sample per control period) and returns
 /// `{"metrics": {...}, "notes": [...]}`, plus `"history"` arrays when `record` is true.
 /// `ride_quality = false` leaves out the comfort and road-holding metrics (for `mrd bench sim`,
-/// which measures what they cost).
+/// which measures what they cost). `car_scales` multiplies `[m_s, m_u, k_s, k_t]` of the
+/// simulated plant only: the controllers are the ones `config` designs for its `[car]`.
 #[pyfunction]
-#[pyo3(signature = (config, controller, duration_s, seed, record = false, road_samples_m = None, ride_quality = true))]
+#[pyo3(signature = (config, controller, duration_s, seed, record = false, road_samples_m = None, ride_quality = true, car_scales = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate<'py>(
     py: Python<'py>,
@@ -313,8 +314,14 @@ pub fn simulate<'py>(
     record: bool,
     road_samples_m: Option<PyReadonlyArray1<'py, f64>>,
     ride_quality: bool,
+    car_scales: Option<[f64; 4]>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let cfg = parse(config)?;
+    let mut cfg = parse(config)?;
+    if let Some(f) = car_scales {
+        // The plant changes; every law keeps what it was designed with (the LQR gain stays the
+        // one solved for `[car]`), as a controller tuned on the nominal car meets a perturbed one.
+        cfg.car = cfg.car.scaled(f).map_err(|e| param_error("car_scales", e))?;
+    }
     let period = cfg.integrator.control_period_s;
     let warmup_steps = steps_for(cfg.warmup_s, period, "[sim] warmup_s", 0)?;
     let steps = steps_for(duration_s, period, "duration_s", 1)?;
