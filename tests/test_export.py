@@ -3,6 +3,7 @@ by an independent reader (tests/weights_reader.py), quantisation, errors, CLI, d
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import shutil
@@ -131,7 +132,8 @@ def test_export_writes_every_file_and_the_onnx_check_passes(exported) -> None:
     assert json.loads((out / "export_check.json").read_text()) == json.loads(json.dumps(result))
     check = result["onnx"]["ort_vs_torch"]
     assert check["states"] >= 10_000 and check["passed"]
-    assert check["max_abs_logit_diff"] <= 1e-5
+    # Both f32 passes are within the forward error bound of the exact logits.
+    assert check["max_diff_over_f32_bound"] <= 1.0
     assert check["disagreements_outside_ties"] == 0
     assert result["onnx"]["sb3_predict_agreement"] == 1.0
     assert result["weights"]["f32"]["vs_onnxruntime"]["passed"]
@@ -559,3 +561,37 @@ def test_int8q_file_and_generated_c_through_mrd_export(run_dir, states, tmp_path
 
 def _scaled(raw):
     return (np.asarray(raw, np.float64) / np.asarray(_core.observation_scale()[:4])).astype(np.float32)
+
+
+def test_the_onnx_check_bound_catches_a_wrong_export(exported) -> None:
+    """The ORT-vs-torch bound (twice the f32 forward error bound) is far below what a wrong
+    export does: a dropped bias or one weight with its sign flipped moves some logit past it
+    (by more than 10 times). It is looser than rounding: first-layer weights rounded to f16
+    stay within it."""
+    from mrd.export.weights import f32_error_bound
+
+    out, _ = exported
+    graph = read_onnx_actor(out / "actor.onnx")
+    x = np.random.default_rng(5).uniform(-1.0, 1.0, size=(2000, len(graph.obs_scale))).astype(np.float32)
+
+    def logits(layers) -> np.ndarray:
+        h = x.astype(np.float64)
+        for layer in layers:
+            h = h @ layer.weight.astype(np.float64).T + layer.bias.astype(np.float64)
+            if layer.relu:
+                h = np.maximum(h, 0.0)
+        return h
+
+    bound = 2 * f32_error_bound(graph.layers, x)
+    exact = logits(graph.layers)
+
+    def worst(layers) -> float:
+        return float(np.max(np.abs(logits(layers) - exact) / bound))
+
+    layers = list(graph.layers)
+    no_bias = [*layers[:-1], dataclasses.replace(layers[-1], bias=np.zeros_like(layers[-1].bias))]
+    w = layers[1].weight.copy()
+    k = np.unravel_index(np.argmax(np.abs(w)), w.shape)
+    w[k] = -w[k]
+    flipped = [layers[0], dataclasses.replace(layers[1], weight=w), *layers[2:]]
+    assert worst(no_bias) > 10 and worst(flipped) > 10

@@ -63,11 +63,11 @@ from mrd.export.limits import (
 )
 from mrd.export.onnx_io import (
     FORMAT_TAG,
-    LOGIT_TOLERANCE,
     META_FORMAT,
     META_OBS_NAMES,
     META_SOURCE_SHA256,
     OPSET,
+    ORT_TOLERANCE,
     export_onnx,
     onnx_logits,
 )
@@ -111,7 +111,6 @@ __all__ = [
     "DEFAULT_OBS_LIMIT",
     "F32",
     "FORMAT_TAG",
-    "LOGIT_TOLERANCE",
     "MAX_CONTROL_PERIOD_S",
     "MAX_INPUTS",
     "MAX_LAYERS",
@@ -125,6 +124,7 @@ __all__ = [
     "META_SOURCE_SHA256",
     "ONNX_FILE",
     "OPSET",
+    "ORT_TOLERANCE",
     "TIE_TOLERANCE",
     "UNIFORM_BOX",
     "UNIT_ROUNDOFF_F32",

@@ -33,6 +33,7 @@ from mrd.export.layers import F32
 from mrd.export.limits import DEFAULT_FALLBACK_LEVEL, _check_levels, check_control_period
 from mrd.export.onnx_reader import META_OBS_SCALE
 from mrd.export.states import TIE_TOLERANCE, check_states, compare_decisions
+from mrd.export.weights import f32_error_bound
 from mrd.io import atomic_save, atomic_write_text
 from mrd.onnx_policy import META_CONTROL_PERIOD, META_LEVELS
 
@@ -52,9 +53,15 @@ META_OBS_NAMES = "mrd.obs_names"
 META_SOURCE_SHA256 = "mrd.source_sha256"
 FORMAT_TAG = "mrd-actor/1"
 
-#: Acceptance of the ONNX export: onnxruntime within this of torch on every logit, and the same
-#: decision except at a tie (:data:`~mrd.export.states.TIE_TOLERANCE`).
-LOGIT_TOLERANCE = 1e-5
+#: Acceptance of the ONNX export: onnxruntime within twice the f32 forward error bound
+#: (:func:`~mrd.export.weights.f32_error_bound`) of torch on every logit, and the same decision
+#: except at a tie (:data:`~mrd.export.states.TIE_TOLERANCE`). Both are f32 forward passes whose
+#: sums run in an order of their own (their GEMM kernels differ by CPU: 3e-5 apart on logits of
+#: about 30 on an AVX2 machine, below 1e-5 on an AVX-VNNI one), so each is within the bound of
+#: the exact result. A wrong export (a dropped bias, a weight with the wrong sign) misses it by
+#: far; a small precision loss need not (the bound is first order in every sum, so it is loose:
+#: first-layer weights rounded to f16 stay within it).
+ORT_TOLERANCE = "within twice the f32 forward error bound (f32_error_bound)"
 
 
 def _ort_session(model_bytes: bytes) -> Any:
@@ -187,11 +194,12 @@ def _export_onnx(
     ort_level = _ort_session(model_bytes).run(["level"], {"obs_raw": states})[0]
     level_ok = bool(ort_level.dtype == np.int64 and np.array_equal(ort_level, np.argmax(ort_logits, axis=1)))
     check = compare_decisions(torch_logits, ort_logits)
+    scaled_states = (states.astype(np.float64) / np.asarray(scale, dtype=np.float64)).astype(np.float32)
+    bound = 2 * f32_error_bound(layers, scaled_states)
+    diff = np.abs(torch_logits.astype(np.float64) - ort_logits.astype(np.float64))
+    check["max_diff_over_f32_bound"] = float(np.max(diff / bound))
     check["passed"] = bool(
-        check["max_abs_logit_diff"] <= LOGIT_TOLERANCE
-        and check["disagreements_outside_ties"] == 0
-        and sb3_outside_ties == 0
-        and level_ok
+        np.all(diff <= bound) and check["disagreements_outside_ties"] == 0 and sb3_outside_ties == 0 and level_ok
     )
     summary: dict[str, Any] = {
         "file": ONNX_FILE,
@@ -205,7 +213,7 @@ def _export_onnx(
         "source_sha256": meta[META_SOURCE_SHA256],
         "state_sources": {k: v[1] - v[0] for k, v in sources.items()},
         "tolerance": {
-            "max_abs_logit_diff": LOGIT_TOLERANCE,
+            "ort_logit_diff": ORT_TOLERANCE,
             "weights_logit_diff": "within twice the f32 forward error bound (f32_error_bound)",
             "tie_gap": TIE_TOLERANCE,
         },
