@@ -33,7 +33,7 @@ from mrd.export.layers import F32
 from mrd.export.limits import DEFAULT_FALLBACK_LEVEL, _check_levels, check_control_period
 from mrd.export.onnx_reader import META_OBS_SCALE
 from mrd.export.states import TIE_TOLERANCE, check_states, compare_decisions
-from mrd.export.weights import f32_error_bound
+from mrd.export.weights import F32_AGREEMENT, f32_agreement
 from mrd.io import atomic_save, atomic_write_text
 from mrd.onnx_policy import META_CONTROL_PERIOD, META_LEVELS
 
@@ -61,7 +61,7 @@ FORMAT_TAG = "mrd-actor/1"
 #: the exact result. A wrong export (a dropped bias, a weight with the wrong sign) misses it by
 #: far; a small precision loss need not (the bound is first order in every sum, so it is loose:
 #: first-layer weights rounded to f16 stay within it).
-ORT_TOLERANCE = "within twice the f32 forward error bound (f32_error_bound)"
+ORT_TOLERANCE = F32_AGREEMENT
 
 
 def _ort_session(model_bytes: bytes) -> Any:
@@ -195,12 +195,9 @@ def _export_onnx(
     level_ok = bool(ort_level.dtype == np.int64 and np.array_equal(ort_level, np.argmax(ort_logits, axis=1)))
     check = compare_decisions(torch_logits, ort_logits)
     scaled_states = (states.astype(np.float64) / np.asarray(scale, dtype=np.float64)).astype(np.float32)
-    bound = 2 * f32_error_bound(layers, scaled_states)
-    diff = np.abs(torch_logits.astype(np.float64) - ort_logits.astype(np.float64))
-    check["max_diff_over_f32_bound"] = float(np.max(diff / bound))
-    check["passed"] = bool(
-        np.all(diff <= bound) and check["disagreements_outside_ties"] == 0 and sb3_outside_ties == 0 and level_ok
-    )
+    ratio, within = f32_agreement(layers, scaled_states, torch_logits, ort_logits)
+    check["max_diff_over_f32_bound"] = ratio
+    check["passed"] = within and check["disagreements_outside_ties"] == 0 and sb3_outside_ties == 0 and level_ok
     summary: dict[str, Any] = {
         "file": ONNX_FILE,
         "bytes": len(model_bytes),
@@ -214,7 +211,7 @@ def _export_onnx(
         "state_sources": {k: v[1] - v[0] for k, v in sources.items()},
         "tolerance": {
             "ort_logit_diff": ORT_TOLERANCE,
-            "weights_logit_diff": "within twice the f32 forward error bound (f32_error_bound)",
+            "weights_logit_diff": F32_AGREEMENT,
             "tie_gap": TIE_TOLERANCE,
         },
         "ort_vs_torch": check,

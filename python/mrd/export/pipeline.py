@@ -100,10 +100,9 @@ def export_all(
         if precision == "f32":
             f32_bytes = info["bytes"]
             check = info["vs_onnxruntime"]
-            bound = 2 * weights.f32_error_bound(graph.layers, x)  # both runtimes err by at most the bound
-            diff = np.abs(exported.ort_logits.astype(np.float64) - logits.astype(np.float64))
-            check["max_diff_over_f32_bound"] = float(np.max(diff / bound))
-            check["passed"] = bool(np.all(diff <= bound) and check["disagreements_outside_ties"] == 0)
+            ratio, within = weights.f32_agreement(graph.layers, x, exported.ort_logits, logits)
+            check["max_diff_over_f32_bound"] = ratio
+            check["passed"] = within and check["disagreements_outside_ties"] == 0
             if not check["passed"]:
                 failures.append("f32 weights (format arithmetic vs onnxruntime)")
         else:

@@ -94,6 +94,20 @@ def f32_error_bound(layers: Sequence[DenseLayer], x: F32) -> npt.NDArray[np.floa
     return err
 
 
+#: How two f32 forward passes of the same layers are held to each other (the ONNX export's
+#: onnxruntime against torch, the f32 weights file against onnxruntime).
+F32_AGREEMENT = "within twice the f32 forward error bound (f32_error_bound)"
+
+
+def f32_agreement(layers: Sequence[DenseLayer], x: F32, a: F32, b: F32) -> tuple[float, bool]:
+    """How far apart the logits ``a`` and ``b`` of two f32 forward passes of ``layers`` on ``x``
+    are, as the largest ratio to twice :func:`f32_error_bound` (each pass errs by at most the
+    bound, whatever the order of its sums), and whether every logit is within it."""
+    bound = 2 * f32_error_bound(layers, x)
+    diff = np.abs(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64))
+    return float(np.max(diff / bound)), bool(np.all(diff <= bound))
+
+
 def weights_logits(weights: bytes, x: F32) -> F32:
     """Logits of the weights file ``weights`` on scaled inputs ``x`` ``(N, n_inputs)``: the
     runner's own forward pass (:func:`mrd._core.policy_logits`), so a check compares exactly
