@@ -8,7 +8,7 @@ import pytest
 from mrd import _core
 from mrd.config import ConfigError, default_config, validate
 from mrd.simulate import CONTROLLERS, PREVIEW_WEIGHTINGS, preview_bound, simulate
-from mrd.tuning import tune_baselines
+from mrd.tuning import OBJECTIVES, tune_baselines
 from scipy.linalg import solve_continuous_are
 
 NEW = ("skyhook-passive", "skyhook-passive-ideal", "sh-add", "sh-add-ideal", "lqr-clipped", "lqr-clipped-ideal")
@@ -164,10 +164,39 @@ def test_tune_baselines_picks_the_best_point_per_objective() -> None:
         assert len(pts) == 2
         assert t.best["comfort"][law] == min(pts, key=lambda p: p.relative_body_acc).gains
         assert t.best["reward"][law] == max(pts, key=lambda p: p.mean_reward).gains
+        better = [p for p in pts if p.worst_relative_deflection < 1 and p.worst_relative_tire_load < 1]
+        if better:
+            assert t.best["all-better"][law] == min(better, key=lambda p: p.relative_body_acc).gains
+        else:
+            assert law not in t.best["all-better"]
     cfg = t.config_for("skyhook", "comfort")
     assert cfg["control"]["skyhook_nspm"] == t.best["comfort"]["skyhook"]["skyhook_nspm"]
     with pytest.raises(ValueError, match="no gain grid"):
         tune_baselines(laws=("passive",), progress=False)
+
+
+def test_the_all_better_objective_keeps_only_gains_better_than_passive() -> None:
+    """Of two LQR weightings, the comfort one raises tire load above passive and the
+    tire-weighted one does not: ``all-better`` takes the second although it is less
+    comfortable, and a law whose every point is worse than passive gets no entry."""
+    grids = {
+        "lqr-clipped": {
+            "lqr_deflection_weight": (0.1,),
+            "lqr_tire_load_weight": (0.0, 3.0),
+            "lqr_force_weight": (0.1,),
+        },
+        "skyhook-ideal": {"skyhook_nspm": (8000.0,)},
+    }
+    t = tune_baselines(roads="CD", seeds=(101,), duration_s=10.0, grids=grids, progress=False)
+    comfort, handling = t.points["lqr-clipped"]
+    assert comfort.worst_relative_tire_load > 1 > handling.worst_relative_tire_load
+    assert handling.worst_relative_deflection < 1 and handling.better_than_passive
+    assert comfort.relative_body_acc < handling.relative_body_acc
+    assert t.best["comfort"]["lqr-clipped"] == comfort.gains
+    assert t.best["all-better"]["lqr-clipped"] == handling.gains
+    (sky,) = t.points["skyhook-ideal"]
+    assert not sky.better_than_passive and "skyhook-ideal" not in t.best["all-better"]
+    assert set(t.best) == set(OBJECTIVES)
 
 
 def _perturbed(f: list[float]) -> dict:

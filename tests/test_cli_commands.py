@@ -79,6 +79,17 @@ def test_help_of_every_benchmark() -> None:
         assert help_of("bench", what).startswith(f"usage: mrd bench {what}")
 
 
+def test_bench_preview_times_the_weighting_asked_for(capsys) -> None:
+    import json
+
+    assert cli.main(["bench", "preview", "--duration", "0.2", "--weights", "handling"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["weights"] == "handling" and out["road_class"] == "C"
+    with pytest.raises(SystemExit):
+        cli.main(["bench", "preview", "--weights", "fastest"])
+    assert "invalid choice: 'fastest'" in capsys.readouterr().err
+
+
 def test_top_level_help_says_what_the_tool_does() -> None:
     text = " ".join(help_of().split())
     for words in ("MRFO", "ISO 8608", "PPO", "Agent A", "Agent B", "Pareto", "ISO 2631", "robustness", "Ray Tune"):

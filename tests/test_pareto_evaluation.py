@@ -117,4 +117,14 @@ def test_targets_say_met_and_missed() -> None:
     assert next(r for r in rows if "second weighting" in r["target"])["met"] is True  # -12 / -5 / -3 %
     controllers["agent_a2"] = entry("agent", 0.95, 0.9, 0.9)  # better on all three, but only -5 %
     rows = control_targets({"pareto": {"D": p}, "seeds": [1], "duration_s": 1.0})
-    assert next(r for r in rows if "second weighting" in r["target"])["met"] is False
+    second = next(r for r in rows if "second weighting" in r["target"])
+    assert second["met"] is False and "better than passive on all three: D: none" in second["measured"]
+    # The row names the most comfortable causal MR law below passive on all three metrics;
+    # an ideal-damper law or a law above passive on one metric does not count.
+    controllers["lqr-clipped@all-better"] = entry("mr", 0.92, 0.85, 0.99)
+    controllers["sh-add@all-better"] = entry("mr", 0.94, 0.80, 0.95)
+    controllers["lqr-clipped@reward"] = entry("mr", 0.86, 0.90, 1.09)
+    controllers["lqr-clipped-ideal@all-better"] = entry("ideal", 0.85, 0.85, 0.99)
+    rows = control_targets({"pareto": {"D": p}, "seeds": [1], "duration_s": 1.0})
+    second = next(r for r in rows if "second weighting" in r["target"])
+    assert "D: lqr-clipped@all-better -8.0 %" in second["measured"]

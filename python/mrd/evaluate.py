@@ -38,8 +38,10 @@ Predict = Callable[[npt.NDArray[np.float32]], npt.NDArray[np.int64]]
 #: Skyhook laws compared (``mrd simulate`` controller name -> name in the tables); the best
 #: of them per road is also reported as ``skyhook``.
 SKYHOOK_LAWS = {"skyhook-onoff": "skyhook-onoff", "skyhook": "skyhook-continuous", "skyhook-ideal": "skyhook-ideal"}
-#: Laws of the Pareto comparison (issue 11) that have gains, each tuned twice by
-#: :func:`mrd.tuning.tune_baselines` (``law@comfort``, ``law@reward``): through the MR damper
+#: Laws of the Pareto comparison (issue 11) that have gains, each tuned per objective of
+#: :data:`mrd.tuning.OBJECTIVES` by :func:`mrd.tuning.tune_baselines` (``law@comfort``,
+#: ``law@reward``, ``law@all-better`` where the law has gains better than passive on deflection
+#: and tire load): through the MR damper
 #: (the causal competitors) and on the ideal variable damper (references).
 PARETO_TUNED_LAWS = (
     "skyhook",

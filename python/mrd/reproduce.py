@@ -429,6 +429,29 @@ def _targets(ev: dict[str, Any]) -> list[str]:
     return lines
 
 
+def best_all_better(controllers: dict[str, dict[str, Any]]) -> tuple[str, tuple[float, ...]] | None:
+    """The causal MR law (kind ``mr``) of one road's Pareto block with the lowest body acc among
+    those below passive on all three metrics (means over seeds), or None when there is none."""
+    from mrd.pareto import means
+
+    pts = {n: means(e["vs_passive"]) for n, e in controllers.items() if e.get("kind") == "mr"}
+    better = {n: p for n, p in pts.items() if all(v < 1 for v in p)}
+    if not better:
+        return None
+    name = min(better, key=lambda n: better[n][0])
+    return name, better[name]
+
+
+def reachable_all_better(pareto: dict[str, Any]) -> str:
+    """What the causal laws reach on the second-weighting target, road by road: the most
+    comfortable one better than passive on all three (its body acc change)."""
+    parts = []
+    for road, p in pareto.items():
+        found = best_all_better(p["controllers"])
+        parts.append(f"{road}: none" if found is None else f"{road}: {found[0]} {100 * (found[1][0] - 1):+.1f} %")
+    return " (the most comfortable causal law better than passive on all three: " + "; ".join(parts) + ")"
+
+
 def control_targets(ev: dict[str, Any]) -> list[dict[str, Any]]:
     """Issue 11's targets, measured on ``ev`` (the evaluation table with its ``pareto`` block
     and robustness): one ``{"target", "measured", "met"}`` per line."""
@@ -489,7 +512,8 @@ def control_targets(ev: dict[str, Any]) -> list[dict[str, Any]]:
     if second:
         row(
             "a second weighting (agent_a2) better than passive on all three metrics, body acc <= -10 % (every road)",
-            "; ".join(f"{r}: " + " / ".join(f"{100 * (v - 1):+.1f} %" for v in m) for r, m in second),
+            "; ".join(f"{r}: " + " / ".join(f"{100 * (v - 1):+.1f} %" for v in m) for r, m in second)
+            + reachable_all_better(pareto),
             all(m[0] <= 0.90 and m[1] < 1 and m[2] < 1 for _, m in second),
         )
     rob = ev.get("robustness") or {}

@@ -1,6 +1,7 @@
 """Fair tuning of the baselines: a sweep of the gain ``c_sky`` of the Skyhook laws (MODEL.md §5,
-:func:`tune_skyhook`), and a grid sweep of every law's gains for two objectives
-(:func:`tune_baselines`: comfort and the training reward).
+:func:`tune_skyhook`), and a grid sweep of every law's gains for three objectives
+(:func:`tune_baselines`: comfort, the training reward, and comfort while better than passive
+on all three metrics).
 
 The comparison the paper makes is against "Skyhook"; a weak gain would flatter any other
 controller, so each Skyhook law is swept over ``c_sky`` on common road realisations and the
@@ -95,8 +96,11 @@ def tune_skyhook(
 TUNING_ROADS = "CD"
 TUNING_SEEDS = (101, 102)
 #: The objectives: ``comfort`` minimises the mean body-acc RMS relative to passive,
-#: ``reward`` maximises the mean env reward per step (``[reward]`` of the config).
-OBJECTIVES = ("comfort", "reward")
+#: ``reward`` maximises the mean env reward per step (``[reward]`` of the config), and
+#: ``all-better`` minimises the mean body-acc RMS relative to passive among the points whose
+#: deflection and tire-load RMS are below passive's on every tuning road (the law that
+#: answers issue 11's second-weighting target; a law with no such point has no entry).
+OBJECTIVES = ("comfort", "reward", "all-better")
 
 _SKY = tuple(float(g) for g in np.geomspace(500.0, 16_000.0, 7).round())
 _SKY_PASSIVE = (1_000.0, 2_000.0, 3_000.0, 4_500.0, 7_000.0, 10_000.0)
@@ -146,6 +150,16 @@ class GainPoint:
     relative_body_acc: float
     #: Mean over roads and seeds of the mean reward per step.
     mean_reward: float
+    #: Largest over the tuning roads of the mean over seeds of deflection RMS / passive's.
+    worst_relative_deflection: float = float("nan")
+    #: Largest over the tuning roads of the mean over seeds of tire-load RMS / passive's.
+    worst_relative_tire_load: float = float("nan")
+
+    @property
+    def better_than_passive(self) -> bool:
+        """Deflection and tire load below passive on every tuning road (body acc is compared
+        by the objective itself)."""
+        return self.worst_relative_deflection < 1.0 and self.worst_relative_tire_load < 1.0
 
 
 @dataclass
@@ -177,7 +191,13 @@ class BaselineTuning:
             "best": self.best,
             "points": {
                 law: [
-                    {"gains": p.gains, "relative_body_acc": p.relative_body_acc, "mean_reward": p.mean_reward}
+                    {
+                        "gains": p.gains,
+                        "relative_body_acc": p.relative_body_acc,
+                        "mean_reward": p.mean_reward,
+                        "worst_relative_deflection": p.worst_relative_deflection,
+                        "worst_relative_tire_load": p.worst_relative_tire_load,
+                    }
                     for p in pts
                 ]
                 for law, pts in self.points.items()
@@ -200,7 +220,9 @@ def tune_baselines(
     progress: bool = True,
 ) -> BaselineTuning:
     """Sweep every law of ``grids`` (default :data:`GAIN_GRIDS`; ``laws`` picks a subset) on
-    ``roads`` x ``seeds`` and keep, per objective of :data:`OBJECTIVES`, the best grid point.
+    ``roads`` x ``seeds`` and keep, per objective of :data:`OBJECTIVES`, the best grid point
+    (for ``all-better``, only among the points better than passive in deflection and tire load
+    on every road; a law without one has no ``all-better`` entry).
 
     The config's other sections (control period, car, reward...) apply to every run, so tune
     with the config of the evaluation. The default seeds 101-102 are disjoint from the
@@ -226,14 +248,34 @@ def tune_baselines(
         c = {k: dict(v) for k, v in cfg.items()}
         c["control"].update(gains)
         rel, rew = [], []
+        per_road: dict[str, list[tuple[float, float]]] = {}
         for r, s in runs:
             m = simulate(law, road_class=r, duration_s=duration_s, seed=s, config=c).metrics
-            rel.append(m["rms_body_acc_mps2"] / passive[(r, s)]["rms_body_acc_mps2"])
+            p = passive[(r, s)]
+            rel.append(m["rms_body_acc_mps2"] / p["rms_body_acc_mps2"])
             rew.append(m["mean_reward"])
-        out.points.setdefault(law, []).append(GainPoint(gains, float(np.mean(rel)), float(np.mean(rew))))
-    out.best = {"comfort": {}, "reward": {}}
+            per_road.setdefault(r, []).append(
+                (
+                    m["rms_suspension_deflection_m"] / p["rms_suspension_deflection_m"],
+                    m["rms_dynamic_tire_load_n"] / p["rms_dynamic_tire_load_n"],
+                )
+            )
+        road_means = [np.mean(v, axis=0) for v in per_road.values()]
+        out.points.setdefault(law, []).append(
+            GainPoint(
+                gains,
+                float(np.mean(rel)),
+                float(np.mean(rew)),
+                float(max(x for x, _ in road_means)),
+                float(max(t for _, t in road_means)),
+            )
+        )
+    out.best = {objective: {} for objective in OBJECTIVES}
     for law, pts in out.points.items():
         # First best wins ties, so the result does not depend on float noise in the order.
         out.best["comfort"][law] = dict(min(pts, key=lambda p: p.relative_body_acc).gains)
         out.best["reward"][law] = dict(max(pts, key=lambda p: p.mean_reward).gains)
+        feasible = [p for p in pts if p.better_than_passive]
+        if feasible:
+            out.best["all-better"][law] = dict(min(feasible, key=lambda p: p.relative_body_acc).gains)
     return out

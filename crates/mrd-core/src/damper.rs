@@ -359,7 +359,8 @@ impl MrDamperParams {
 }
 
 /// The MR damper model with its state: hysteresis variable `z` and effective current.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Two dampers are equal when their parameters and state are (the lag cache is not compared).
+#[derive(Debug, Clone, Copy)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct MrDamper {
     params: MrDamperParams,
@@ -371,6 +372,25 @@ pub struct MrDamper {
     hysteresis_m: f64,
     commanded_current_a: f64,
     effective_current_a: f64,
+    /// The step `lag_decay` was computed for, s; 0 until the first lagged step (and in a
+    /// deserialised damper: a cache, not state, so it is not saved).
+    #[cfg_attr(feature = "serde", serde(skip))]
+    lag_step_s: f64,
+    /// `exp(−lag_step_s / current_lag_s)` when `lag_step_s > 0`: every step of a run has the
+    /// same length, so the lag's exponential is computed once per step length, not once per
+    /// substep (the same value to the bit).
+    #[cfg_attr(feature = "serde", serde(skip))]
+    lag_decay: f64,
+}
+
+impl PartialEq for MrDamper {
+    fn eq(&self, other: &Self) -> bool {
+        // coeff, inv_c_sum and zu_m follow from params and the effective current.
+        self.params == other.params
+            && self.hysteresis_m == other.hysteresis_m
+            && self.commanded_current_a == other.commanded_current_a
+            && self.effective_current_a == other.effective_current_a
+    }
 }
 
 /// Convergence threshold of the implicit hysteresis solve, relative to `z_u`.
@@ -394,6 +414,8 @@ impl MrDamper {
             hysteresis_m: 0.0,
             commanded_current_a: 0.0,
             effective_current_a: 0.0,
+            lag_step_s: 0.0,
+            lag_decay: 0.0,
         };
         d.set_coefficients(0.0);
         Ok(d)
@@ -504,7 +526,11 @@ impl MrDamper {
     fn update_current(&mut self, dt_s: f64) {
         let tau = self.params.current_lag_s;
         self.effective_current_a = if tau > 0.0 {
-            let decay = libm::exp(-dt_s / tau);
+            if dt_s != self.lag_step_s {
+                self.lag_step_s = dt_s;
+                self.lag_decay = libm::exp(-dt_s / tau);
+            }
+            let decay = self.lag_decay;
             self.commanded_current_a + (self.effective_current_a - self.commanded_current_a) * decay
         } else {
             self.commanded_current_a
@@ -578,6 +604,32 @@ impl Damper for MrDamper {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_lag_follows_its_exact_update_whatever_the_step_lengths() {
+        // The cached exp(−dt/τ) gives the closed-form update to the bit, also when the step
+        // length changes, and a copy (which carries the cache) or an equal damper built anew
+        // (which has none) continues identically.
+        let params = MrDamperParams { current_lag_s: 0.012, ..Default::default() };
+        let mut d = MrDamper::new(params).unwrap();
+        d.set_current_a(2.5);
+        let mut expected = 0.0_f64;
+        for (k, dt) in [5e-4, 5e-4, 5e-4, 1e-3, 1e-3, 5e-4, 2.5e-4].into_iter().enumerate() {
+            d.advance(0.1, dt);
+            expected = 2.5 + (expected - 2.5) * libm::exp(-dt / 0.012);
+            assert_eq!(d.effective_current_a().to_bits(), expected.to_bits(), "step {k}");
+            let mut copy = d;
+            let mut fresh = MrDamper::new(params).unwrap();
+            fresh.set_current_a(2.5);
+            fresh.effective_current_a = d.effective_current_a;
+            fresh.set_coefficients(d.effective_current_a);
+            fresh.hysteresis_m = d.hysteresis_m;
+            assert_eq!(fresh, d);
+            copy.advance(-0.2, 7.5e-4);
+            fresh.advance(-0.2, 7.5e-4);
+            assert_eq!(copy, fresh);
+        }
+    }
 
     #[test]
     fn default_is_sized_for_the_default_car() {

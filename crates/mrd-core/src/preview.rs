@@ -14,8 +14,8 @@
 //! from the previous one shifted in time, then improved by `sweeps` passes of coordinate
 //! descent: for each segment in turn, each alternative level (the neighbours ±1 and the two
 //! extremes) is tried by rolling out a clone of the simulation from the cached state at the
-//! segment's start; a change is kept when it lowers the horizon cost. A rollout stops as soon
-//! as its cost passes the best one (the cost only grows), and the states at segment
+//! segment's start; a change is kept when it lowers the horizon cost. A rollout stops in the
+//! first period its cost passes the best one (the cost only grows), and the states at segment
 //! boundaries are cached so that a trial only simulates from its own segment on. The first
 //! `replan_periods` periods of the plan are then applied to the real simulation.
 //!
@@ -242,11 +242,14 @@ impl Planner {
             for _ in 0..self.blocks.lengths[b] {
                 let r = sim.step_with_current(Measurement::default(), current);
                 cost += self.stage_cost(&r.outputs);
-            }
-            *work += u64::from(self.blocks.lengths[b]);
-            // NaN (a diverged trial) and anything past the best so far are rejected.
-            if cost.is_nan() || cost >= bound {
-                return f64::INFINITY;
+                *work += 1;
+                // NaN (a diverged trial) and anything past the best so far are rejected as
+                // soon as they appear: stage costs are never negative, so a trial past the
+                // bound stays past it, and checking every period rather than every segment
+                // rejects the same trials (the result is the same to the bit, with less work).
+                if cost.is_nan() || cost >= bound {
+                    return f64::INFINITY;
+                }
             }
         }
         cost

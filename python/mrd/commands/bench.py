@@ -11,6 +11,7 @@ from typing import Any
 from mrd.commands._args import CONFIG_HELP, RUNNER_HELP, at_most, int_list, positive_float, positive_int
 from mrd.config import load_config
 from mrd.io import MAX_RIG_BYTES
+from mrd.simulate import PREVIEW_WEIGHTINGS
 
 
 def _env_counts(text: str) -> list[int]:
@@ -68,8 +69,14 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     bsw.add_argument("--json", action="store_true", help="(always JSON)")
     bsw.set_defaults(extra="sweep")
     bpv = bsub.add_parser("preview", help="CPU time of the preview-optimal bound, 5 seeds x 100 s (target 60 s)")
-    bpv.add_argument("--road", default="C")
+    bpv.add_argument("--road", default="C", help="ISO 8608 road class (default C)")
     bpv.add_argument("--duration", type=positive_float, default=100.0, help="simulated seconds per seed")
+    bpv.add_argument(
+        "--weights",
+        choices=PREVIEW_WEIGHTINGS,
+        default="comfort",
+        help="the bound's weighting (default comfort; handling is the slowest)",
+    )
     bpv.add_argument("--json", action="store_true", help="(always JSON)")
     bi = bsub.add_parser("identify", help="MRFO vs differential evolution at equal budget, and timing")
     bi.add_argument(
@@ -143,7 +150,7 @@ def _sweep(args: argparse.Namespace) -> int:
 def _preview(args: argparse.Namespace) -> int:
     from mrd.bench import bench_preview
 
-    return _print_json(bench_preview(road_class=args.road, duration_s=args.duration))
+    return _print_json(bench_preview(road_class=args.road, duration_s=args.duration, weights=args.weights))
 
 
 def _identify(args: argparse.Namespace) -> int:

@@ -38,10 +38,12 @@ Skyhook is tuned first (a c_sky sweep on other seeds, classes C and D) unless --
 row "skyhook" of each road is the best of skyhook-onoff, skyhook-continuous and
 skyhook-ideal there, named in its "law" field.
 
-The Pareto comparison (issue 11) adds every law of `mrd simulate` with gains, tuned twice on
-those other seeds (law@comfort: lowest body acceleration; law@reward: highest training
-reward), through the MR damper (kind "mr", the causal competitors) and on the ideal damper
-(kind "ideal", references), the MR damper at 0 A (the other "passive"), and the non-causal
+The Pareto comparison (issue 11) adds every law of `mrd simulate` with gains, tuned three
+times on those other seeds (law@comfort: lowest body acceleration; law@reward: highest
+training reward; law@all-better: lowest body acceleration with deflection and tire load
+below passive on every tuning road, for a law that has such gains), through the MR damper
+(kind "mr", the causal competitors) and on the ideal damper (kind "ideal", references), the
+MR damper at 0 A (the other "passive"), and the non-causal
 preview-optimal bound for each --bound weighting. For each road it reports every
 controller's three RMS ratios to passive with 95 % CIs over seeds, the causal laws that
 dominate each agent (no worse on all three, better on one), and the share of the gap to the
