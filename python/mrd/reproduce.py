@@ -10,6 +10,7 @@ The budget sets the training length and the evaluation size (:data:`BUDGETS`).""
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import time
 from collections.abc import Sequence
@@ -429,17 +430,16 @@ def _targets(ev: dict[str, Any]) -> list[str]:
     return lines
 
 
-def best_all_better(controllers: dict[str, dict[str, Any]]) -> tuple[str, tuple[float, ...]] | None:
-    """The causal MR law (kind ``mr``) of one road's Pareto block with the lowest body acc among
-    those below passive on all three metrics (means over seeds), or None when there is none."""
-    from mrd.pareto import means
+def best_all_better(controllers: dict[str, dict[str, Any]]) -> tuple[str, float] | None:
+    """The causal MR law (kind ``mr``) of one road's Pareto block with the lowest body-acc
+    ratio among those below passive on all three metrics (means over seeds), and that ratio;
+    None when there is none."""
+    from mrd.pareto import best_body_acc_within, means
 
     pts = {n: means(e["vs_passive"]) for n, e in controllers.items() if e.get("kind") == "mr"}
-    better = {n: p for n, p in pts.items() if all(v < 1 for v in p)}
-    if not better:
-        return None
-    name = min(better, key=lambda n: better[n][0])
-    return name, better[name]
+    below = math.nextafter(1.0, 0.0)  # "below passive" is a ratio < 1; the helper takes <= limits
+    found = best_body_acc_within(pts, below, below)
+    return found if found is not None and found[1] < 1 else None
 
 
 def reachable_all_better(pareto: dict[str, Any]) -> str:
@@ -448,7 +448,7 @@ def reachable_all_better(pareto: dict[str, Any]) -> str:
     parts = []
     for road, p in pareto.items():
         found = best_all_better(p["controllers"])
-        parts.append(f"{road}: none" if found is None else f"{road}: {found[0]} {100 * (found[1][0] - 1):+.1f} %")
+        parts.append(f"{road}: none" if found is None else f"{road}: {found[0]} {100 * (found[1] - 1):+.1f} %")
     return " (the most comfortable causal law better than passive on all three: " + "; ".join(parts) + ")"
 
 

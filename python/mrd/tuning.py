@@ -151,9 +151,9 @@ class GainPoint:
     #: Mean over roads and seeds of the mean reward per step.
     mean_reward: float
     #: Largest over the tuning roads of the mean over seeds of deflection RMS / passive's.
-    worst_relative_deflection: float = float("nan")
+    worst_relative_deflection: float
     #: Largest over the tuning roads of the mean over seeds of tire-load RMS / passive's.
-    worst_relative_tire_load: float = float("nan")
+    worst_relative_tire_load: float
 
     @property
     def better_than_passive(self) -> bool:
@@ -260,16 +260,9 @@ def tune_baselines(
                     m["rms_dynamic_tire_load_n"] / p["rms_dynamic_tire_load_n"],
                 )
             )
-        road_means = [np.mean(v, axis=0) for v in per_road.values()]
-        out.points.setdefault(law, []).append(
-            GainPoint(
-                gains,
-                float(np.mean(rel)),
-                float(np.mean(rew)),
-                float(max(x for x, _ in road_means)),
-                float(max(t for _, t in road_means)),
-            )
-        )
+        worst = np.max([np.mean(v, axis=0) for v in per_road.values()], axis=0)
+        point = GainPoint(gains, float(np.mean(rel)), float(np.mean(rew)), float(worst[0]), float(worst[1]))
+        out.points.setdefault(law, []).append(point)
     out.best = {objective: {} for objective in OBJECTIVES}
     for law, pts in out.points.items():
         # First best wins ties, so the result does not depend on float noise in the order.

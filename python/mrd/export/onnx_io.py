@@ -33,7 +33,7 @@ from mrd.export.layers import F32
 from mrd.export.limits import DEFAULT_FALLBACK_LEVEL, _check_levels, check_control_period
 from mrd.export.onnx_reader import META_OBS_SCALE
 from mrd.export.states import TIE_TOLERANCE, check_states, compare_decisions
-from mrd.export.weights import F32_AGREEMENT, f32_agreement
+from mrd.export.weights import F32_AGREEMENT, f32_agreement, scale_observations
 from mrd.io import atomic_save, atomic_write_text
 from mrd.onnx_policy import META_CONTROL_PERIOD, META_LEVELS
 
@@ -194,8 +194,7 @@ def _export_onnx(
     ort_level = _ort_session(model_bytes).run(["level"], {"obs_raw": states})[0]
     level_ok = bool(ort_level.dtype == np.int64 and np.array_equal(ort_level, np.argmax(ort_logits, axis=1)))
     check = compare_decisions(torch_logits, ort_logits)
-    scaled_states = (states.astype(np.float64) / np.asarray(scale, dtype=np.float64)).astype(np.float32)
-    ratio, within = f32_agreement(layers, scaled_states, torch_logits, ort_logits)
+    ratio, within = f32_agreement(layers, scale_observations(states, scale), torch_logits, ort_logits)
     check["max_diff_over_f32_bound"] = ratio
     check["passed"] = within and check["disagreements_outside_ties"] == 0 and sb3_outside_ties == 0 and level_ok
     summary: dict[str, Any] = {
