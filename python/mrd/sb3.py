@@ -16,6 +16,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from mrd import _core
 from mrd.config import Config
+from mrd.constraints import PassiveLagrangian
 from mrd.env import _check_batch_args, _config, _seed_value, observation_space
 from mrd.errors import ConfigError
 from mrd.normalization import ObservationStats
@@ -177,3 +178,43 @@ class NormalizedObservations(VecEnvWrapper):
             if "terminal_observation" in info:
                 info["terminal_observation"] = self.stats.normalize(info["terminal_observation"][None, :])[0]
         return self.stats.normalize(np.asarray(obs, dtype=np.float32)), rewards, dones, infos
+
+
+class ConstrainedRewards(VecEnvWrapper):
+    """``venv`` (a :class:`RustVecEnv`, possibly wrapped) with its deflection and tire-load
+    reward terms weighed by the per-class multipliers of ``lagrangian`` (``[train] constraint =
+    "passive"``, :mod:`mrd.constraints`); every finished episode is fed to it.
+    ``reward_scale`` is the factor the inner env applies (``[train] reward_scale``)."""
+
+    def __init__(self, venv: VecEnv, lagrangian: PassiveLagrangian, reward_scale: float = 1.0) -> None:
+        super().__init__(venv)
+        self.lagrangian = lagrangian
+        self.reward_scale = float(reward_scale)
+        self._class_rows = np.zeros(self.num_envs, dtype=np.int64)
+
+    def reset(self) -> Any:
+        obs = self.venv.reset()
+        self._refresh_classes(range(self.num_envs))
+        return obs
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, _, dones, infos = self.venv.step_wait()
+        weighted = self.lagrangian.weigh(self.batch.terms, self._class_rows)
+        if self.reward_scale != 1.0:
+            weighted = weighted * self.reward_scale
+        ended = [i for i, info in enumerate(infos) if "episode_summary" in info]
+        for i in ended:
+            self.lagrangian.observe(infos[i]["episode_summary"])
+        if ended:
+            self._refresh_classes(ended)
+        return obs, weighted.astype(np.float32), dones, infos
+
+    def set_state(self, state: bytes) -> None:
+        """``RustVecEnv.set_state`` of the inner env."""
+        self.venv.set_state(state)  # type: ignore[attr-defined]
+        self._refresh_classes(range(self.num_envs))
+
+    def _refresh_classes(self, envs: Iterable[int]) -> None:
+        setups = self.batch.setups()
+        for i in envs:
+            self._class_rows[i] = self.lagrangian.class_index(str(setups[i]["road_class"]), f"env {i}")

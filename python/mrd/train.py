@@ -28,6 +28,13 @@ import numpy as np
 
 from mrd import _core
 from mrd.config import Config, default_config, merge, read_toml, to_toml, validate
+from mrd.constraints import (
+    CONSTRAINT_FILE,
+    CONSTRAINT_KINDS,
+    ConstraintState,
+    PassiveLagrangian,
+    passive_references,
+)
 from mrd.errors import ConfigError
 from mrd.io import atomic_open, atomic_save, atomic_write_text
 from mrd.normalization import NORMALIZATION_KINDS, STATS_FILE, ObservationStats, fold_into_policy, measure
@@ -56,9 +63,11 @@ RUN_FILES = (
     "training_curve.png",
     "warm_start.json",
     STATS_FILE,
+    CONSTRAINT_FILE,
 )
 #: The run files every finished run has (``warm_start.json`` only a warm-started one,
-#: ``observation_normalization.json`` only one with ``observation_normalization = "rollout"``).
+#: ``observation_normalization.json`` only one with ``observation_normalization = "rollout"``,
+#: ``constraint.csv`` only one with ``constraint = "passive"``).
 FINISHED_RUN_FILES = RUN_FILES[:5]
 #: Most envs of one batch (``num_envs``).
 MAX_NUM_ENVS = 1024
@@ -178,6 +187,19 @@ class TrainConfig:
     per env) are measured first and PPO sees ``(obs - mean) / std`` with these fixed
     statistics, which are folded into the first layer of actor and critic at the end, so
     ``model.zip`` takes the env's observations (``mrd.normalization``)."""
+    constraint: str = "none"
+    """"none" (the default): PPO maximises the ``[reward]`` as it is. "passive": a Lagrangian
+    (``mrd.constraints``) holds the RMS suspension deflection and RMS dynamic tire load on each
+    training road class at ``constraint_ratio`` x the passive car's, by weighing K2 and K3 with
+    per-class multipliers adapted after every rollout (they start at 1, the ``[reward]`` as it
+    is); ``constraint.csv`` records them. Body acceleration keeps its weight."""
+    constraint_ratio: float = 0.97
+    """Ratio to passive (linear c_s) that ``constraint = "passive"`` holds deflection and tire
+    load at, on each class: below 1 leaves a margin for the stochastic policy PPO trains and
+    for roads other than the training ones."""
+    constraint_lr: float = 0.5
+    """Dual step of ``constraint = "passive"``: a multiplier changes by a factor
+    exp(constraint_lr (ratio / constraint_ratio - 1)) per rollout."""
 
     def validate(self) -> TrainConfig:
         if not isinstance(self.agent, str) or self.agent not in AGENT_RANDOMIZATION:
@@ -200,6 +222,11 @@ class TrainConfig:
                 f"[train] observation_normalization: expected one of {NORMALIZATION_KINDS}, "
                 f"got {self.observation_normalization!r}"
             )
+        if self.constraint not in CONSTRAINT_KINDS:
+            raise ConfigError(f"[train] constraint: expected one of {CONSTRAINT_KINDS}, got {self.constraint!r}")
+        ratio = self.constraint_ratio
+        if isinstance(ratio, bool) or not (isinstance(ratio, int | float) and 0 < ratio <= 2):
+            raise ConfigError(f"[train] constraint_ratio: expected a number in (0, 2], got {ratio!r}")
         teachers = ("", *_core.teacher_names())
         if not isinstance(self.warm_start, str) or self.warm_start not in teachers:
             raise ConfigError(f"[train] warm_start: expected one of {teachers}, got {self.warm_start!r}")
@@ -226,6 +253,7 @@ class TrainConfig:
             "reward_scale",
             "control_period_s",
             "vf_coef",
+            "constraint_lr",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int | float) and 0 < v and np.isfinite(v)):
@@ -339,6 +367,15 @@ def run_toml(tc: TrainConfig, env_cfg: Config) -> str:
         else:
             lines.append(f"{f.name} = {v!r}" if not isinstance(v, str) else f'{f.name} = "{v}"')
     return "\n".join(lines) + "\n\n" + to_toml(env_cfg)
+
+
+def _rows_to_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    """``rows`` (dicts with the same keys) as a CSV file, written atomically."""
+    with atomic_open(path) as f:
+        if rows:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
+            w.writeheader()
+            w.writerows(rows)
 
 
 def _episode_rows_to_csv(path: Path, rows: list[dict[str, Any]]) -> None:
@@ -498,7 +535,7 @@ def _train(
     from stable_baselines3.common.callbacks import BaseCallback
     from tqdm import tqdm
 
-    from mrd.sb3 import NormalizedObservations, RustVecEnv
+    from mrd.sb3 import ConstrainedRewards, NormalizedObservations, RustVecEnv
 
     checkpoint = out / "checkpoint.zip"
     if resume and not checkpoint.exists():
@@ -516,7 +553,12 @@ def _train(
             stats = measure(raw_env, tc.warm_start, tc.seed)
             atomic_write_text(out / STATS_FILE, json.dumps(stats.as_dict(), indent=2) + "\n")
         env = NormalizedObservations(raw_env, stats)
+    lagrangian: PassiveLagrangian | None = None
+    if tc.constraint == "passive":
+        lagrangian = PassiveLagrangian(passive_references(env_cfg), tc.constraint_ratio, tc.constraint_lr)
+        env = ConstrainedRewards(env, lagrangian, tc.reward_scale)
     rows: list[dict[str, Any]] = []
+    constraint_rows: list[dict[str, Any]] = []
     if resume:
         model = _load_checkpoint(checkpoint, env)
     else:
@@ -561,6 +603,9 @@ def _train(
             "numpy_rng": np.random.get_state(),
             "python_rng": random.getstate(),
             "episodes": [dict(r) for r in rows],
+            "constraint": None
+            if lagrangian is None
+            else {"state": lagrangian.state().as_dict(), "rows": [dict(r) for r in constraint_rows]},
         }
 
     def save_checkpoint() -> None:
@@ -570,6 +615,8 @@ def _train(
         atomic_save(checkpoint, lambda tmp: model.save(tmp))
         setattr(model, RESUME_ATTR, None)
         _episode_rows_to_csv(out / "episodes.csv", rows)
+        if lagrangian is not None:
+            _rows_to_csv(out / CONSTRAINT_FILE, constraint_rows)
         if on_checkpoint is not None:
             on_checkpoint(model.num_timesteps, rows)
 
@@ -598,6 +645,14 @@ def _train(
             np.random.set_state(state["numpy_rng"])
             random.setstate(state["python_rng"])
             rows = [dict(r) for r in state["episodes"]]
+            if lagrangian is not None:
+                saved_constraint = state.get("constraint")
+                if not isinstance(saved_constraint, dict):
+                    raise ConfigError(f"{checkpoint}: holds no constraint state, but [train] constraint = 'passive'")
+                lagrangian.load_state(ConstraintState.from_dict(saved_constraint["state"], lagrangian.classes))
+                constraint_rows = [dict(r) for r in saved_constraint["rows"]]
+        except ConfigError:
+            raise
         except Exception as e:  # a state of the right format but damaged contents
             raise ConfigError(f"{checkpoint}: damaged resume state ({type(e).__name__}: {e})") from e
         setattr(model, RESUME_ATTR, None)
@@ -619,6 +674,14 @@ def _train(
                 self.last_saved = self.num_timesteps
             if stop.signum is not None:
                 raise _Stop
+
+        def _on_rollout_end(self) -> None:
+            if lagrangian is not None:
+                lagrangian.update()
+                constraint_rows.append(lagrangian.row(self.num_timesteps))
+                ratios = lagrangian.ratios()
+                if not np.isnan(ratios).all():
+                    self.bar.set_postfix(worst_ratio=f"{np.nanmax(ratios):.3f}", refresh=False)
 
         def _on_step(self) -> bool:
             for info in self.locals.get("infos", []):
