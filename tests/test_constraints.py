@@ -63,6 +63,11 @@ def test_the_multipliers_follow_each_class_ratio_to_its_target() -> None:
     assert b[1] == pytest.approx(np.exp(0.5 * (0.6 / 0.9 - 1))) and b[1] < 1 < b[0]
     # Classes not seen yet keep their weights.
     assert (lag.multipliers[1:] == 1.0).all() and lag.updates == 1
+    # A pair of targets: one per metric.
+    pair = PassiveLagrangian(REFS, target_ratio=(1.2, 0.6), lr=0.5)
+    pair.mean_squares = lag.mean_squares.copy()
+    pair.update()
+    assert pair.multipliers[0] == pytest.approx([np.exp(0.5 * (np.sqrt(ms) / 1.2 - 1)), 1.0])
     # The dual steps stop at the range's ends.
     for _ in range(10_000):
         lag.update()
@@ -171,7 +176,9 @@ def test_a_constrained_run_records_its_multipliers_and_resumes_bit_identically(t
     ("line", "message"),
     [
         ('constraint = "lagrange"', r"\[train\] constraint: expected one of \('none', 'passive'\)"),
-        ("constraint_ratio = 0", r"\[train\] constraint_ratio: expected a number in \(0, 2\], got 0"),
+        ("constraint_ratio = 0", r"\[train\] constraint_ratio: expected a number in \(0, 2\] or two .*, got 0"),
+        ("constraint_ratio = [1.0, 1.0, 1.0]", r"constraint_ratio: expected a number .*, got \[1.0, 1.0, 1.0\]"),
+        ("constraint_ratio = [1.0, true]", r"constraint_ratio: expected a number .*, got \[1.0, True\]"),
         ("constraint_lr = -1.0", r"\[train\] constraint_lr: expected a positive number, got -1.0"),
     ],
 )

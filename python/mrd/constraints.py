@@ -5,8 +5,8 @@ PPO maximises a weighted sum of three penalties, so a weighting fixes where on t
 agent lands, not whether it ends below passive in deflection and tire load. Here the weights
 of those two terms become Lagrange multipliers, one pair per road class, adapted during
 training so that the agent's RMS suspension deflection and RMS dynamic tire load on each class
-stay at ``constraint_ratio`` x the passive car's (the linear ``c_s``, as the evaluation's
-ratios), while body acceleration keeps its fixed weight:
+stay at ``constraint_ratio`` x the passive car's (one ratio for both, or one each; passive is
+the linear ``c_s``, as in the evaluation's ratios), while body acceleration keeps its weight:
 
     r = C - K1 p(a/ā) - m_x[class] K2 p(x/x̄) - m_t[class] K3 p(F/F̄)
 
@@ -93,21 +93,25 @@ class PassiveLagrangian:
     """The per-class multipliers of ``constraint = "passive"`` (module docstring).
 
     ``references`` maps each training road class to the passive car's (RMS deflection m, RMS
-    tire load N); ``target_ratio`` is the ratio to passive each is held at; ``lr`` the dual
+    tire load N); ``target_ratio`` is the ratio to passive both are held at, or a pair
+    (deflection, tire load); ``lr`` the dual
     step. :meth:`observe` takes a finished episode's summary, :meth:`update` (after every
     rollout) moves the multipliers, :meth:`weigh` gives the rewards of a step."""
 
-    def __init__(self, references: Mapping[str, tuple[float, float]], target_ratio: float, lr: float) -> None:
+    def __init__(
+        self, references: Mapping[str, tuple[float, float]], target_ratio: float | Sequence[float], lr: float
+    ) -> None:
         if not references:
             raise ConfigError("constraint: no road class to constrain")
         for road, ref in references.items():
             if len(ref) != 2 or not all(np.isfinite(v) and v > 0 for v in ref):
                 raise ConfigError(f"constraint: passive references of class {road} must be two positive numbers")
-        if not (np.isfinite(target_ratio) and target_ratio > 0 and np.isfinite(lr) and lr > 0):
-            raise ConfigError(f"constraint: expected a positive ratio and step, got {target_ratio!r} and {lr!r}")
+        targets = np.broadcast_to(np.asarray(target_ratio, dtype=np.float64), (2,)).copy()
+        if not (np.isfinite(targets).all() and (targets > 0).all() and np.isfinite(lr) and lr > 0):
+            raise ConfigError(f"constraint: expected positive ratios and step, got {target_ratio!r} and {lr!r}")
         self.classes = tuple(references)
         self.references = np.array([references[c] for c in self.classes], dtype=np.float64)
-        self.target_ratio = float(target_ratio)
+        self.targets = targets
         self.lr = float(lr)
         self.multipliers = np.ones((len(self.classes), 2))
         self.mean_squares = np.full((len(self.classes), 2), np.nan)
@@ -143,8 +147,8 @@ class PassiveLagrangian:
     def update(self) -> None:
         """One dual step on every multiplier whose class has been seen."""
         r = self.ratios()
-        level = np.where(np.isnan(r), self.target_ratio, r)
-        step = np.exp(self.lr * (level / self.target_ratio - 1.0))
+        level = np.where(np.isnan(r), self.targets, r)
+        step = np.exp(self.lr * (level / self.targets - 1.0))
         self.multipliers = np.clip(self.multipliers * step, *MULTIPLIER_RANGE)
         self.updates += 1
 

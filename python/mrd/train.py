@@ -193,10 +193,11 @@ class TrainConfig:
     training road class at ``constraint_ratio`` x the passive car's, by weighing K2 and K3 with
     per-class multipliers adapted after every rollout (they start at 1, the ``[reward]`` as it
     is); ``constraint.csv`` records them. Body acceleration keeps its weight."""
-    constraint_ratio: float = 0.97
+    constraint_ratio: float | list[float] = 0.97
     """Ratio to passive (linear c_s) that ``constraint = "passive"`` holds deflection and tire
-    load at, on each class: below 1 leaves a margin for the stochastic policy PPO trains and
-    for roads other than the training ones."""
+    load at, on each class: one number for both, or [deflection, tire load]. Below 1 leaves a
+    margin for roads other than the training ones; above 1 lets a comfort agent spend up to that
+    much of each (for example the levels of the comfort-tuned clipped LQR)."""
     constraint_lr: float = 0.5
     """Dual step of ``constraint = "passive"``: a multiplier changes by a factor
     exp(constraint_lr (ratio / constraint_ratio - 1)) per rollout."""
@@ -225,8 +226,12 @@ class TrainConfig:
         if self.constraint not in CONSTRAINT_KINDS:
             raise ConfigError(f"[train] constraint: expected one of {CONSTRAINT_KINDS}, got {self.constraint!r}")
         ratio = self.constraint_ratio
-        if isinstance(ratio, bool) or not (isinstance(ratio, int | float) and 0 < ratio <= 2):
-            raise ConfigError(f"[train] constraint_ratio: expected a number in (0, 2], got {ratio!r}")
+        ratios = ratio if isinstance(ratio, list) and len(ratio) == 2 else [ratio]
+        if any(isinstance(r, bool) or not (isinstance(r, int | float) and 0 < r <= 2) for r in ratios):
+            raise ConfigError(
+                f"[train] constraint_ratio: expected a number in (0, 2] or two of them "
+                f"[deflection, tire load], got {ratio!r}"
+            )
         teachers = ("", *_core.teacher_names())
         if not isinstance(self.warm_start, str) or self.warm_start not in teachers:
             raise ConfigError(f"[train] warm_start: expected one of {teachers}, got {self.warm_start!r}")

@@ -56,8 +56,9 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="train a PPO agent (A: nominal plant, B: +-20 %% randomisation) on the Rust vector env",
         description="stable-baselines3 PPO with the paper's settings (see `python -m pydoc mrd.train.TrainConfig`).\n"
         "Writes DIR/model.zip, checkpoint.zip, config.toml, episodes.csv, training_curve.png and tb/\n"
-        "(TensorBoard), and constraint.csv with [train] constraint = \"passive\" (the Lagrange\n"
-        "multipliers that hold deflection and tire load below passive per road class).\nA checkpoint is saved after every update (default checkpoint_every = 1), so\n"
+        '(TensorBoard), and constraint.csv with [train] constraint = "passive" (the Lagrange\n'
+        "multipliers that hold deflection and tire load below passive per road class).\n"
+        "A checkpoint is saved after every update (default checkpoint_every = 1), so\n"
         "SIGKILL or a power cut loses at most one update; Ctrl-C or SIGTERM lets the current update\n"
         "finish and saves it (exit 130 / 143). --resume DIR continues bit-identically. A DIR that\n"
         "already holds a run is refused unless --resume or --force. Limits: --num-envs <= 1024,\n"
