@@ -118,7 +118,8 @@ def test_the_rewards_ppo_sees_are_the_env_terms_reweighed_per_class() -> None:
             assert np.array_equal(rewards, inner.batch.rewards.astype(np.float32))
         else:
             m = lag.multipliers[[lag.classes.index(c) for c in classes]]
-            expected = terms[:, 0] + terms[:, 1] + m[:, 0] * terms[:, 2] + m[:, 1] * terms[:, 3]
+            n = (1 + m[:, 0] + m[:, 1]) / 3
+            expected = terms[:, 0] + (terms[:, 1] + m[:, 0] * terms[:, 2] + m[:, 1] * terms[:, 3]) / n
             assert np.allclose(rewards, expected, rtol=1e-6)
             assert not np.allclose(rewards, inner.batch.rewards, rtol=1e-3)
         ended += sum("episode_summary" in i for i in infos)

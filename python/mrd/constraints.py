@@ -6,9 +6,10 @@ agent lands, not whether it ends below passive in deflection and tire load. Here
 of those two terms become Lagrange multipliers, one pair per road class, adapted during
 training so that the agent's RMS suspension deflection and RMS dynamic tire load on each class
 stay at ``constraint_ratio`` x the passive car's (one ratio for both, or one each; passive is
-the linear ``c_s``, as in the evaluation's ratios), while body acceleration keeps its weight:
+the linear ``c_s``, as in the evaluation's ratios); body acceleration's weight stays 1:
 
-    r = C - K1 p(a/ā) - m_x[class] K2 p(x/x̄) - m_t[class] K3 p(F/F̄)
+    r = C - (K1 p(a/ā) + m_x[class] K2 p(x/x̄) + m_t[class] K3 p(F/F̄)) / n,
+    n = (1 + m_x[class] + m_t[class]) / 3
 
 The env's reward terms come from Rust (``EnvBatch.terms``); this only reweights them, so with
 every multiplier at 1 the rewards are the env's to the bit. After each rollout a multiplier
@@ -126,9 +127,16 @@ class PassiveLagrangian:
     def weigh(self, terms: npt.NDArray[np.float64], class_rows: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
         """The rewards of ``terms`` (``(n, 4)``, ``EnvBatch.terms``) for envs on the classes of
         rows ``class_rows``: the env's own sum, ((C + body) + deflection) + tire load, with the
-        last two weighed, so with multipliers of 1 it is the env's reward to the bit."""
+        three penalties weighed by (1, m_x, m_t) / n, n = (1 + m_x + m_t) / 3. The normaliser n
+        keeps the penalties' scale that of the env's reward however large a multiplier grows
+        (without it, multipliers in the hundreds made the returns too large for the critic to
+        follow and the policy stopped responding, docs/results.md); with multipliers of 1 it is
+        1 and the rewards are the env's to the bit."""
         m = self.multipliers[class_rows]
-        out: npt.NDArray[np.float64] = ((terms[:, 0] + terms[:, 1]) + m[:, 0] * terms[:, 2]) + m[:, 1] * terms[:, 3]
+        n = (1.0 + m[:, 0] + m[:, 1]) / 3.0
+        out: npt.NDArray[np.float64] = ((terms[:, 0] + terms[:, 1] / n) + (m[:, 0] / n) * terms[:, 2]) + (
+            m[:, 1] / n
+        ) * terms[:, 3]
         return out
 
     def observe(self, summary: Mapping[str, Any]) -> None:

@@ -142,12 +142,13 @@ BUDGETS = {
 }
 
 #: The second trained weighting (issue 11): Agent A with reward scales that weigh deflection and
-#: tire load more (``[reward]`` overrides; K1..K3 and C stay the paper's), trained as
+#: tire load more (overrides by section; K1..K3 and C stay the paper's), trained as
 #: ``agent_a2``. See docs/results.md for the sweep behind it.
-SECOND_WEIGHTING: dict[str, Any] = {"deflection_scale_m": 0.04, "tire_load_scale_n": 600.0}
-#: The agents ``mrd reproduce`` trains: directory -> (agent, ``[reward]`` overrides). Agent B is
-#: last: its evaluation log is the one replayed through the runner.
-AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
+SECOND_WEIGHTING: dict[str, dict[str, Any]] = {"reward": {"deflection_scale_m": 0.04, "tire_load_scale_n": 600.0}}
+#: The agents ``mrd reproduce`` trains: directory -> (agent, config overrides by section, such
+#: as ``{"reward": {...}}``). Agent B is last: its evaluation log is the one replayed through
+#: the runner.
+AGENTS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
     "agent_a": ("A", {}),
     "agent_a2": ("A", SECOND_WEIGHTING),
     "agent_b": ("B", {}),
@@ -167,14 +168,18 @@ def _train_agent(
     seed: int,
     progress: bool,
     damper: dict[str, float],
-    reward: dict[str, Any] | None = None,
+    overrides: dict[str, dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """Train one agent into ``out`` (reusing a finished run of the same settings) on the
-    ``[damper]`` ``damper`` (the identified one), with the ``[reward]`` overrides ``reward``."""
+    ``[damper]`` ``damper`` (the identified one), with the config ``overrides`` by section
+    (``[train]`` keys of the budget win)."""
     from mrd.train import run_toml, train, train_config_from_data
 
+    sections = {name: dict(table) for name, table in (overrides or {}).items()}
+    if "damper" in sections:
+        raise ValueError("agent overrides: [damper] is the identified damper's")
     tc, env_cfg = train_config_from_data(
-        {"reward": dict(reward or {}), "damper": dict(damper)},
+        {**sections, "damper": dict(damper)},
         f"agent {out.name}",
         agent=agent,
         timesteps=budget.timesteps,
@@ -284,15 +289,16 @@ def reproduce(
         plot_histories(shown, out / f"histories_{road}.png", window_s=3.0)
 
     training = {
-        name: _train_agent(out / name, agent, b, seed, progress, cfg["damper"], reward)
-        for name, (agent, reward) in AGENTS.items()
+        name: _train_agent(out / name, agent, b, seed, progress, cfg["damper"], overrides)
+        for name, (agent, overrides) in AGENTS.items()
     }
     for name in AGENTS:
         shutil.copyfile(out / name / "training_curve.png", out / f"fig7_training_{name}.png")
     models = [out / name / "model.zip" for name in AGENTS]
     log = out / "agent_b_eval_log.csv"
     # Agents and baselines are compared at the agents' control period (Agent A's physics; the
-    # second weighting differs in [reward] only), with every law re-tuned there.
+    # second weighting differs in [train], [control] and [reward] only, none of them physics),
+    # with every law re-tuned there.
     ev_cfg = evaluation_config(models[:1])
     tune_seeds = (seed + 100, seed + 101)
     ev_tuning = tune_skyhook("CD", seeds=tune_seeds, config=ev_cfg, progress=progress)
@@ -731,7 +737,9 @@ def _report(
             *frequency,
             "## Pareto comparison and the preview-optimal bound (issue 11)",
             "",
-            f"`agent_a2` is Agent A trained with the second weighting `[reward]` {SECOND_WEIGHTING}. Every law is "
+            "`agent_a2` is Agent A trained with the second weighting "
+            + ", ".join(f"`[{section}]` {table}" for section, table in SECOND_WEIGHTING.items())
+            + ". Every law is "
             "tuned on road seeds "
             + ", ".join(map(str, ev.get("baseline_tuning", {}).get("seeds", [])))
             + " of classes C and D, once for comfort and once for the training reward.",

@@ -192,7 +192,8 @@ class TrainConfig:
     (``mrd.constraints``) holds the RMS suspension deflection and RMS dynamic tire load on each
     training road class at ``constraint_ratio`` x the passive car's, by weighing K2 and K3 with
     per-class multipliers adapted after every rollout (they start at 1, the ``[reward]`` as it
-    is); ``constraint.csv`` records them. Body acceleration keeps its weight."""
+    is; the three penalties are divided by (1 + m_x + m_t) / 3, so the rewards keep their
+    scale); ``constraint.csv`` records them."""
     constraint_ratio: float | list[float] = 0.97
     """Ratio to passive (linear c_s) that ``constraint = "passive"`` holds deflection and tire
     load at, on each class: one number for both, or [deflection, tire load]. Below 1 leaves a
