@@ -13,6 +13,7 @@ pytest.importorskip("stable_baselines3")
 from mrd import ConfigError, default_config
 from mrd.constraints import (
     CONSTRAINT_FILE,
+    CONSTRAINT_PLOT,
     EPISODE_WEIGHT,
     MULTIPLIER_RANGE,
     ConstraintState,
@@ -150,6 +151,7 @@ def test_a_constrained_run_records_its_multipliers_and_resumes_bit_identically(t
     with open(tmp_path / "whole" / CONSTRAINT_FILE) as f:
         rows = list(csv.DictReader(f))
     assert [int(r["update"]) for r in rows] == list(range(1, 9))  # 2048 / (4 x 64)
+    assert (tmp_path / "whole" / CONSTRAINT_PLOT).stat().st_size > 10_000
     last = rows[-1]
     for road in "BCD":
         # A target of half of passive is out of reach of a 2 048-step agent: every multiplier

@@ -34,6 +34,8 @@ from mrd.errors import ConfigError
 CONSTRAINT_KINDS = ("none", "passive")
 #: The run file with the multipliers and ratios after every rollout.
 CONSTRAINT_FILE = "constraint.csv"
+#: The run's plot of that file.
+CONSTRAINT_PLOT = "constraint.png"
 #: The two constrained metrics, as episode-summary keys, in the order of the multiplier columns.
 CONSTRAINED_METRICS = ("rms_suspension_deflection_m", "rms_dynamic_tire_load_n")
 #: Reward-term columns (``EnvBatch.terms``) the two multipliers weigh, in the same order.

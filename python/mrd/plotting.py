@@ -404,3 +404,44 @@ def save_figure(fig: Figure, path: str | Path) -> None:
 def plot_axes(rows: int, cols: int, size_in: tuple[float, float]) -> tuple[Figure, Any]:
     """A new figure of ``size_in`` inches with a ``rows`` x ``cols`` array of axes (always 2-D)."""
     return plt.subplots(rows, cols, figsize=size_in, squeeze=False)
+
+
+def plot_constraint(
+    rows: Sequence[dict[str, Any]], classes: Sequence[str], targets: Sequence[float], path: str | Path
+) -> None:
+    """A constrained run's ``constraint.csv`` rows: per road class, the training episodes' RMS
+    deflection and tire load over passive's against their targets (top), and the two Lagrange
+    multipliers on a log scale (bottom), both against the training steps."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    steps = np.array([float(r["timesteps"]) for r in rows])
+    for k, (metric, style) in enumerate((("deflection", "-"), ("tire_load", "--"))):
+        for i, road in enumerate(classes):
+            color = f"C{i}"
+            top.plot(
+                steps,
+                [float(r[f"{road}_{metric}_ratio"]) for r in rows],
+                style,
+                color=color,
+                lw=1,
+                label=f"{road} {metric.replace('_', ' ')}",
+            )
+            bottom.plot(
+                steps,
+                [float(r[f"{road}_{metric}_multiplier"]) for r in rows],
+                style,
+                color=color,
+                lw=1,
+                label=f"{road} m_{'x' if k == 0 else 't'}",
+            )
+        top.axhline(targets[k], color="k", ls=style, lw=0.8, alpha=0.6)
+    top.set_ylabel("RMS / passive (training episodes)")
+    top.legend(fontsize=7, ncol=2)
+    top.grid(alpha=0.3)
+    bottom.set_yscale("log")
+    bottom.set_ylabel("multiplier")
+    bottom.set_xlabel("training steps")
+    bottom.legend(fontsize=7, ncol=2)
+    bottom.grid(alpha=0.3)
+    top.set_title("Lagrangian constraint: ratios to passive and multipliers per road class")
+    fig.tight_layout()
+    _save(fig, path)

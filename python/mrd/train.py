@@ -31,6 +31,7 @@ from mrd.config import Config, default_config, merge, read_toml, to_toml, valida
 from mrd.constraints import (
     CONSTRAINT_FILE,
     CONSTRAINT_KINDS,
+    CONSTRAINT_PLOT,
     ConstraintState,
     PassiveLagrangian,
     passive_references,
@@ -64,10 +65,11 @@ RUN_FILES = (
     "warm_start.json",
     STATS_FILE,
     CONSTRAINT_FILE,
+    CONSTRAINT_PLOT,
 )
 #: The run files every finished run has (``warm_start.json`` only a warm-started one,
 #: ``observation_normalization.json`` only one with ``observation_normalization = "rollout"``,
-#: ``constraint.csv`` only one with ``constraint = "passive"``).
+#: ``constraint.csv`` and ``constraint.png`` only one with ``constraint = "passive"``).
 FINISHED_RUN_FILES = RUN_FILES[:5]
 #: Most envs of one batch (``num_envs``).
 MAX_NUM_ENVS = 1024
@@ -724,4 +726,8 @@ def _train(
         model.observation_space = model.policy.observation_space = raw_env.observation_space
     atomic_save(out / "model.zip", lambda tmp: model.save(tmp))
     plot_training_curve(rows, out / "training_curve.png", tc.agent)
+    if lagrangian is not None:
+        from mrd.plotting import plot_constraint
+
+        plot_constraint(constraint_rows, lagrangian.classes, lagrangian.targets.tolist(), out / CONSTRAINT_PLOT)
     return out / "model.zip"

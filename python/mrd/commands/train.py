@@ -56,7 +56,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="train a PPO agent (A: nominal plant, B: +-20 %% randomisation) on the Rust vector env",
         description="stable-baselines3 PPO with the paper's settings (see `python -m pydoc mrd.train.TrainConfig`).\n"
         "Writes DIR/model.zip, checkpoint.zip, config.toml, episodes.csv, training_curve.png and tb/\n"
-        '(TensorBoard), and constraint.csv with [train] constraint = "passive" (the Lagrange\n'
+        '(TensorBoard), and constraint.csv and .png with [train] constraint = "passive" (the Lagrange\n'
         "multipliers that hold deflection and tire load below passive per road class).\n"
         "A checkpoint is saved after every update (default checkpoint_every = 1), so\n"
         "SIGKILL or a power cut loses at most one update; Ctrl-C or SIGTERM lets the current update\n"
