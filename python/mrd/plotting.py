@@ -416,23 +416,12 @@ def plot_constraint(
     steps = np.array([float(r["timesteps"]) for r in rows])
     for k, (metric, style) in enumerate((("deflection", "-"), ("tire_load", "--"))):
         for i, road in enumerate(classes):
-            color = f"C{i}"
-            top.plot(
-                steps,
-                [float(r[f"{road}_{metric}_ratio"]) for r in rows],
-                style,
-                color=color,
-                lw=1,
-                label=f"{road} {metric.replace('_', ' ')}",
-            )
-            bottom.plot(
-                steps,
-                [float(r[f"{road}_{metric}_multiplier"]) for r in rows],
-                style,
-                color=color,
-                lw=1,
-                label=f"{road} m_{'x' if k == 0 else 't'}",
-            )
+            for ax, column, label in (
+                (top, "ratio", f"{road} {metric.replace('_', ' ')}"),
+                (bottom, "multiplier", f"{road} m_{'x' if k == 0 else 't'}"),
+            ):
+                values = [float(r[f"{road}_{metric}_{column}"]) for r in rows]
+                ax.plot(steps, values, style, color=f"C{i}", lw=1, label=label)
         top.axhline(targets[k], color="k", ls=style, lw=0.8, alpha=0.6)
     top.set_ylabel("RMS / passive (training episodes)")
     top.legend(fontsize=7, ncol=2)
