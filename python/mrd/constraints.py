@@ -38,8 +38,6 @@ CONSTRAINT_FILE = "constraint.csv"
 CONSTRAINT_PLOT = "constraint.png"
 #: The two constrained metrics, as episode-summary keys, in the order of the multiplier columns.
 CONSTRAINED_METRICS = ("rms_suspension_deflection_m", "rms_dynamic_tire_load_n")
-#: Reward-term columns (``EnvBatch.terms``) the two multipliers weigh, in the same order.
-CONSTRAINED_TERMS = (2, 3)
 #: Bounds of a multiplier (relative to the config's K2 or K3).
 MULTIPLIER_RANGE = (1e-3, 1e3)
 #: Weight of the newest episode in a class's moving mean squares.
