@@ -40,8 +40,28 @@ def test_teacher_labels_follow_the_teacher_and_its_gains() -> None:
         seen.update(batch.teacher_levels("lqr-clipped").tolist())
         batch.step(batch.teacher_levels("lqr-clipped"))
     assert len(seen) >= 3  # the law modulates the current, it is not stuck at one level
-    with pytest.raises(ValueError, match=r'teacher: unknown law "x" \(use one of lqr-clipped, skyhook-passive\)'):
+    known = r"lqr-clipped, skyhook-passive, lqr-rollout"
+    with pytest.raises(ValueError, match=rf'teacher: unknown law "x" \(use one of {known}\)'):
         batch.teacher_levels("x")
+
+
+def test_rollout_teacher_labels_are_reproducible_whatever_the_threads() -> None:
+    cfg = default_config()
+    cfg["sim"].update(control_period_s=0.005, substeps=10)
+    cfg["control"].update(rollout_horizon_s=0.1, rollout_samples=2)
+    batches = [_core.EnvBatch(cfg, 6, 3, num_threads=n) for n in (1, 2)]
+    departs = 0
+    for _ in range(40):
+        labels = [b.teacher_levels("lqr-rollout") for b in batches]
+        np.testing.assert_array_equal(labels[0], labels[1])
+        assert labels[0].dtype == np.int64 and np.all((labels[0] >= 0) & (labels[0] < 7))
+        departs += int((labels[0] != batches[0].teacher_levels("lqr-clipped")).sum())
+        for b in batches:
+            b.step(labels[0])
+    assert 0 < departs < 240  # it improves on its base law, it does not ignore it
+    bad = dict(cfg, control={**cfg["control"], "rollout_samples": 0})
+    with pytest.raises(ValueError, match=r"\[control\] rollout_samples"):
+        _core.EnvBatch(bad, 2, 1)
 
 
 def test_warm_start_imitates_the_teacher_and_is_seeded(tmp_path) -> None:

@@ -43,6 +43,7 @@ __all__ = [
     "ride_quality_limits",
     "rig_fitness",
     "road_profile",
+    "rollout_law",
     "simulate",
     "spencer_sinusoid",
     "substeps_for_period",
@@ -103,6 +104,12 @@ def preview_bound(
 ) -> dict[str, Any]:
     """The non-causal preview-optimal bound on the seeded ``[road]``: ``simulate``'s dict plus ``"search"``;
     with ``causal``, the ``mpc-causal`` variant, whose rollouts see only the road's present height."""
+
+def rollout_law(
+    config: dict[str, dict[str, Any]], duration_s: float, seed: int, record: bool = False
+) -> dict[str, Any]:
+    """The causal lqr-rollout law (the clipped LQR improved by one step of stochastic rollout) on the
+    seeded ``[road]``: ``simulate``'s dict plus ``"search"``."""
 
 def preview_weightings() -> list[tuple[str, tuple[float, float, float]]]:
     """(name, (w_a, w_x, w_t)) of the bound's named weightings, comfort first."""

@@ -67,6 +67,10 @@ KINDS = ("passive", "mr", "ideal", "agent")
 BOUND_WEIGHTINGS = ("comfort", "comfort-weighted", "balanced", "handling")
 
 
+#: Name prefix of the ``lqr-rollout`` laws in an evaluation (``lqr-rollout@<objective>``).
+ROLLOUT_PREFIX = "lqr-rollout@"
+
+
 @dataclass
 class Baseline:
     """A baseline of the comparison: the ``simulate`` controller and its config (tuned gains)."""
@@ -399,7 +403,7 @@ class Evaluation:
             entries = {
                 c: _entry(v, None if c == "passive" else passive)
                 for c, v in per.items()
-                if c not in self.baseline_gains and not c.startswith("mpc-causal[")
+                if c not in self.baseline_gains and not c.startswith(("mpc-causal[", ROLLOUT_PREFIX))
             }
             best = min(SKYHOOK_LAWS.values(), key=lambda law: entries[law]["rms_body_acc_mps2"])
             ordered = {"passive": entries["passive"], "skyhook": {**entries[best], "law": best}}
@@ -447,6 +451,7 @@ def evaluate(
     names: Sequence[str] | None = None,
     frequency: bool = False,
     mpc_weightings: Sequence[str] = (),
+    rollout_objectives: Sequence[str] = (),
 ) -> Evaluation:
     """Table 4/5 data: passive, every Skyhook law (with ``skyhook_gains_nspm``, e.g. from
     :func:`mrd.tuning.tune_skyhook`) and each model on ``roads`` x ``seeds``, with
@@ -456,7 +461,10 @@ def evaluate(
     comparison of issue 11, and ``bound_weightings`` the preview-optimal bound on every road and
     seed; ``table()["pareto"]`` then holds both. ``mpc_weightings`` adds, as causal laws through
     the MR damper, the bound's search without the road ahead (``mpc-causal[<weighting>]``,
-    :func:`mrd.simulate.preview_bound` with ``causal``). ``names`` overrides :func:`agent_name`.
+    :func:`mrd.simulate.preview_bound` with ``causal``). ``rollout_objectives`` adds, for each
+    objective ``O`` of the tuned baselines, ``lqr-rollout@O``: the tuned ``lqr-clipped@O``
+    improved by one step of stochastic rollout (:func:`mrd.simulate.rollout_law`), another
+    causal law through the MR damper. ``names`` overrides :func:`agent_name`.
     ``frequency`` records the first seed of every road for passive, the Skyhook laws and the
     agents and adds their frequency analysis (:mod:`mrd.frequency`, ``table()["frequency"]``)."""
     if frequency:
@@ -465,6 +473,15 @@ def evaluate(
         check_duration(duration_s)
     if mpc_weightings and baselines is None:
         raise ConfigError("mpc_weightings: the causal MPC is reported in the Pareto evaluation; give baselines")
+    if rollout_objectives:
+        if baselines is None:
+            raise ConfigError("rollout_objectives: lqr-rollout is reported in the Pareto evaluation; give baselines")
+        tuned = sorted(n.split("@", 1)[1] for n in baselines if n.startswith("lqr-clipped@"))
+        for o in rollout_objectives:
+            if o not in tuned:
+                raise ConfigError(
+                    f"rollout_objectives: no tuned lqr-clipped@{o} to improve; tuned: {', '.join(tuned) or 'none'}"
+                )
     cfg = evaluation_config(models, config)
     gains = dict(skyhook_gains_nspm or {})
     seeds = list(seeds)
@@ -520,6 +537,16 @@ def evaluate(
             ]
             if ev.kinds:
                 ev.kinds[name] = "mr"
+    if rollout_objectives and baselines is not None:
+        from mrd.simulate import rollout_law
+
+        rollout_jobs = [(r, o, s) for r in roads for o in rollout_objectives for s in seeds]
+        for road, o, s in tqdm(rollout_jobs, desc="lqr-rollout", unit="run", disable=not progress):
+            name = f"{ROLLOUT_PREFIX}{o}"
+            base = baselines[f"lqr-clipped@{o}"]
+            m = rollout_law(road_class=road, duration_s=duration_s, seed=s, config=base.config).metrics
+            per_seed[road].setdefault(name, []).append(m)
+            ev.kinds[name] = "mr"
     if names is not None and len(names) != len(models):
         raise ConfigError(f"names: expected {len(models)} agent names, got {len(names)}")
     for i, path in enumerate(models):

@@ -17,7 +17,10 @@ PPO from scratch stays far from the tuned clipped-optimal LQR on its own reward
 The teacher law acts through the MR damper, with the config's ``[control]`` gains or, with
 ``tune``, the gains :func:`mrd.tuning.tune_baselines` finds best for the run's own reward (road
 seeds 101-102 of C and D, disjoint from every evaluation seed): the strongest causal law at
-the agent's objective is where PPO starts. Every
+the agent's objective is where PPO starts. ``lqr-rollout`` (the clipped LQR improved by one
+step of stochastic rollout, :func:`mrd.simulate.rollout_law`) is tuned through its base law's
+gains, and costs thousands of simulated periods per label (the envs are split over the
+batch's threads). Every
 decision of the warm start is counted in ``warm_start.json`` next to the run, so budgets stay
 comparable. Everything is seeded by ``[train] seed``: the same seed gives the same networks.
 """
@@ -50,7 +53,8 @@ class WarmStartReport:
     decisions: int = 0
     #: Per DAgger round: labels so far, and the fraction the actor reproduces after its fit.
     rounds: list[dict[str, float]] = field(default_factory=list)
-    #: Student's agreement with the teacher on the critic's rollout (states it visits itself).
+    #: Student's agreement with the teacher on the critic's rollout (states it visits itself; every
+    #: decision, or every :data:`AGREEMENT_STRIDE`-th one).
     student_agreement: float = 0.0
     critic_targets: int = 0
     #: RMS error of the fitted critic on its targets (None when there were none).
@@ -108,6 +112,11 @@ def _fit(
             opt.step()
 
 
+#: Every how many decisions of the critic's rollout the student's agreement with a teacher is
+#: measured (every one by default): ``lqr-rollout`` costs thousands of simulated periods a label.
+AGREEMENT_STRIDE = {"lqr-rollout": 10}
+#: The law whose gains are tuned for a teacher that is not tuned itself (``tune``).
+TUNED_AS = {"lqr-rollout": "lqr-clipped"}
 #: Road classes and seeds the teacher is tuned on (``tune``).
 TUNING_ROADS = "CD"
 TUNING_SEEDS = (101, 102)
@@ -141,9 +150,11 @@ def warm_start(
     if tune is not None:
         from mrd.tuning import tune_baselines
 
-        tuning = tune_baselines(laws=(teacher,), roads=TUNING_ROADS, seeds=TUNING_SEEDS, config=tune, progress=progress)
-        env.batch.set_teachers(tuning.config_for(teacher, "reward", tune))
-        report.teacher_gains = dict(tuning.best["reward"][teacher])
+        # lqr-rollout is tuned through its base law: its own search is far too slow to sweep.
+        law = TUNED_AS.get(teacher, teacher)
+        tuning = tune_baselines(laws=(law,), roads=TUNING_ROADS, seeds=TUNING_SEEDS, config=tune, progress=progress)
+        env.batch.set_teachers(tuning.config_for(law, "reward", tune))
+        report.teacher_gains = dict(tuning.best["reward"][law])
     n_envs = int(env.num_envs)
     per_round = max(1, decisions // 2 // rounds // n_envs)
     critic_steps = max(RETURN_HORIZON * 2, decisions // 2 // n_envs)
@@ -184,17 +195,20 @@ def warm_start(
     obs_seq = np.empty((critic_steps, n_envs, obs.shape[1]), dtype=np.float32)
     rew_seq = np.empty((critic_steps, n_envs))
     done_seq = np.empty((critic_steps, n_envs), dtype=bool)
-    agree_n = 0
+    agree_n, asked = 0, 0
+    stride = AGREEMENT_STRIDE.get(teacher, 1)
     for t in range(critic_steps):
         act = _student_levels(policy, obs)
-        agree_n += int((act == env.batch.teacher_levels(teacher)).sum())
+        if t % stride == 0:
+            agree_n += int((act == env.batch.teacher_levels(teacher)).sum())
+            asked += 1
         obs_seq[t] = obs
         obs, rew, done, _ = env.step(act)
         rew_seq[t] = rew
         done_seq[t] = done
         bar.update(n_envs)
     bar.close()
-    report.student_agreement = agree_n / (critic_steps * n_envs)
+    report.student_agreement = agree_n / (asked * n_envs)
     ret = np.zeros((critic_steps, n_envs))
     left = np.zeros((critic_steps, n_envs), dtype=np.int64)  # decisions of the episode from t on
     acc = np.zeros(n_envs)

@@ -191,3 +191,25 @@ def preview_bound(
         raise ConfigError(str(e)) from e
     name = "mpc-causal" if causal else "preview-optimal"
     return _result(f"{name}[{label}]", str(cfg["road"]["class"]), duration_s, seed, cfg, out)
+
+
+def rollout_law(**run: Unpack[RoadRun]) -> SimulationResult:
+    """The causal ``lqr-rollout`` law on the road ``simulate`` drives for the same
+    :class:`RoadRun` keywords ``run``.
+
+    At every decision it tries the clipped LQR's own current and each ``[env]
+    current_levels_a`` for one control period, follows the clipped LQR (``[control] lqr_*``)
+    for the rest of ``[control] rollout_horizon_s``, and applies the current with the lowest
+    mean LQR cost over ``[control] rollout_samples`` draws of the road's future given its
+    present height (``mrd_core::rollout``). It never sees the road ahead. It costs about
+    ``(levels + 1) * samples * horizon periods`` simulated periods per decision, so it is a
+    reference for what a causal law with the whole plant state and an exact damper model
+    reaches, not a law for a controller board. The search's own figures (work, the share of
+    decisions that depart from the LQR) are in the dict of :func:`mrd._core.rollout_law`.
+    """
+    cfg, duration_s, seed, record = _run_config("rollout_law", run)
+    try:
+        out = _core.rollout_law(cfg, float(duration_s), seed, record)
+    except ValueError as e:
+        raise ConfigError(str(e)) from e
+    return _result("lqr-rollout", str(cfg["road"]["class"]), duration_s, seed, cfg, out)

@@ -169,7 +169,8 @@ class TrainConfig:
     reaches it. SIGINT and SIGTERM always save the last completed update."""
     warm_start: str = "lqr-clipped"
     """Teacher of an imitation warm start before PPO (chosen; ``mrd.imitation``): a full-state
-    law of ``_core.teacher_names()`` ("lqr-clipped", the default, or "skyhook-passive"), or ""
+    law of ``_core.teacher_names()`` ("lqr-clipped", the default, "skyhook-passive", or
+    "lqr-rollout", the clipped LQR improved by stochastic rollout: slow), or ""
     for none (PPO from scratch, as in the paper). A resumed run does not redo it."""
     warm_start_decisions: int = 0
     """Decisions the warm start takes (half DAgger, half the critic's rollout), on top of

@@ -13,6 +13,7 @@ use crate::metrics::RideMetrics;
 use crate::quarter_car::{CarState, Outputs, QuarterCarParams};
 use crate::rng::Xoshiro256PlusPlus;
 use crate::road::{IsoRoad, IsoRoadParams, RoadClass};
+use crate::rollout::RolloutLaw;
 use crate::simulation::Simulation;
 
 /// Most observation components any [`ObservationKind`] has.
@@ -728,6 +729,20 @@ impl QuarterCarEnv {
     pub fn teacher_level<C: Controller>(&self, teacher: &mut C) -> usize {
         let current_a = teacher.current_full_state_a(&self.measurement, &self.sim.plant_state());
         self.params.levels.nearest(current_a)
+    }
+
+    /// The level nearest to the current the rollout law `law` chooses in the present state
+    /// (the label of imitation learning from `lqr-rollout`). Its road futures have this
+    /// episode's road class; the decision is named by the episode's road seed and step, so a
+    /// label depends only on the env's state and the law's seed.
+    pub fn rollout_teacher_level(&self, law: &RolloutLaw) -> usize {
+        let road = IsoRoadParams {
+            class: self.setup.road_class,
+            speed_mps: self.params.speed_mps,
+            sample_period_s: self.params.integrator.control_period_s,
+        };
+        let decision = self.setup.road_seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ u64::from(self.step_in_episode);
+        self.params.levels.nearest(law.decide(&self.sim, road, decision).current_a)
     }
 
     /// Summary of the episode so far.

@@ -19,6 +19,7 @@ pub mod ride_quality;
 pub mod rng;
 pub mod road;
 pub mod road_holding;
+pub mod rollout;
 pub mod simulation;
 
 pub use error::{Diverged, ParamError, ParamErrorKind};

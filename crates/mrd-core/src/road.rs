@@ -153,6 +153,16 @@ impl IsoRoad {
         road
     }
 
+    /// One draw of the road's future given its present height `z_now_m`: its first sample
+    /// is the one after `z_now_m` (a sampling planner's road, `crate::rollout`).
+    pub fn continuing_from(params: IsoRoadParams, z_now_m: f64, rng: Xoshiro256PlusPlus) -> Self {
+        let phi = params.decay_per_sample();
+        let std = params.stationary_std_m();
+        let mut road = Self { phi, innovation_std_m: std * libm::sqrt(1.0 - phi * phi), z_m: z_now_m, rng };
+        road.next_m();
+        road
+    }
+
     /// A road for `seed` on stream 0.
     pub fn seeded(params: IsoRoadParams, seed: u64) -> Self {
         Self::new(params, Xoshiro256PlusPlus::new(seed, 0))

@@ -123,6 +123,25 @@ impl<D: Damper, C: Controller, R: RoadProfile> Simulation<D, C, R> {
         self.is_finite()
     }
 
+    /// A copy of the plant now (car, state, damper with its internal state, time) driven by
+    /// `controller` on `road`, whose first sample is the one after the present height: a
+    /// planner's copy ([`crate::rollout`]).
+    pub fn fork<C2, R2>(&self, controller: C2, road: R2) -> Simulation<D, C2, R2>
+    where
+        D: Clone,
+    {
+        Simulation {
+            car: self.car,
+            integrator: self.integrator,
+            damper: self.damper.clone(),
+            controller,
+            road,
+            state: self.state,
+            road_now_m: self.road_now_m,
+            time_s: self.time_s,
+        }
+    }
+
     /// True while every state is finite and within [`DIVERGENCE_LIMIT`] (m, m/s).
     pub fn is_finite(&self) -> bool {
         self.state.is_bounded(DIVERGENCE_LIMIT) && self.damper.internal_state().is_finite()

@@ -12,6 +12,7 @@ use mrd_core::preview::PreviewParams;
 use mrd_core::quarter_car::QuarterCarParams;
 use mrd_core::quarter_car::DEFAULT_PASSIVE_DAMPING_NSPM;
 use mrd_core::road::{IsoRoadParams, RoadClass, DEFAULT_ROAD_CLASS, DEFAULT_SPEED_MPS};
+use mrd_core::rollout::RolloutParams;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
 
@@ -32,6 +33,8 @@ pub struct Config {
     pub lqr_gain: [f64; 4],
     /// Search settings of the preview bound.
     pub preview: PreviewParams,
+    /// Settings of the `lqr-rollout` law.
+    pub rollout: RolloutParams,
     /// The `[reward]` section (the env's reward, also reported by `simulate`).
     pub reward: RewardParams,
 }
@@ -226,6 +229,24 @@ pub fn parse(config: &Bound<'_, PyDict>) -> PyResult<Config> {
             preview.horizon_s, integrator.control_period_s
         )));
     }
+    let rollout_samples = integer(&c, "control", "rollout_samples")?;
+    let rollout_seed = integer(&c, "control", "rollout_seed")?;
+    let rollout = RolloutParams {
+        horizon_s: number(&c, "control", "rollout_horizon_s")?,
+        samples: u32::try_from(rollout_samples).map_err(|_| {
+            value_error(format!("[control] rollout_samples: must be between 1 and 256, got {rollout_samples}"))
+        })?,
+        seed: u64::try_from(rollout_seed)
+            .map_err(|_| value_error(format!("[control] rollout_seed: must be >= 0, got {rollout_seed}")))?,
+    }
+    .validate()
+    .map_err(|e| param_error("control", e))?;
+    if rollout.horizon_s < integrator.control_period_s {
+        return Err(value_error(format!(
+            "[control] rollout_horizon_s: {} s is shorter than one control period ({} s)",
+            rollout.horizon_s, integrator.control_period_s
+        )));
+    }
 
     let r = section(config, "reward")?;
     let n = |k: &str| number(&r, "reward", k);
@@ -255,6 +276,7 @@ pub fn parse(config: &Bound<'_, PyDict>) -> PyResult<Config> {
         baseline,
         lqr_gain,
         preview,
+        rollout,
         reward,
     })
 }
@@ -424,6 +446,10 @@ fn schema(py: Python<'_>) -> PyResult<Schema<'_>> {
     s.put("preview_horizon_s", p.horizon_s, "look-ahead of the preview-optimal bound, s")?;
     s.put("preview_replan_s", p.replan_s, "time between re-optimisations of the preview bound, s")?;
     s.put("preview_sweeps", p.sweeps, "coordinate-descent passes per re-optimisation of the preview bound")?;
+    let r = RolloutParams::default();
+    s.put("rollout_horizon_s", r.horizon_s, "look-ahead of each rollout of the causal lqr-rollout law, s")?;
+    s.put("rollout_samples", r.samples, "road futures the lqr-rollout law draws per decision (1..256)")?;
+    s.put("rollout_seed", r.seed, "seed of the lqr-rollout law's road futures (>= 0)")?;
     s.finish()?;
 
     let env = EnvParams::default_for(MrDamperParams::default()).map_err(|e| param_error("env", e))?;

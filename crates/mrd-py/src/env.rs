@@ -9,6 +9,7 @@ use mrd_core::env::{
     step_batch, BatchOutput, EnvBuildError, EnvError, EnvParams, EpisodeSetup, EpisodeSummary, ObservationKind,
     QuarterCarEnv, OBSERVATION_LIMIT, OBSERVATION_NAMES, OBSERVATION_SCALE, OBSERVATION_SIZE, REWARD_TERMS,
 };
+use mrd_core::rollout::RolloutLaw;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
@@ -214,14 +215,21 @@ pub struct EnvBatch {
 struct Teachers {
     lqr_clipped: ClippedLqr<MrDamperParams>,
     skyhook_passive: SkyhookPassive<MrDamperParams>,
+    /// The clipped LQR improved by stochastic rollout (`[control] rollout_*`).
+    lqr_rollout: RolloutLaw,
 }
 
 impl Teachers {
     /// The teachers with the `[control]` gains and the damper of `config`.
     fn from_config(config: &Bound<'_, PyDict>) -> PyResult<Self> {
         let cfg = parse(config)?;
+        let lqr_clipped = ClippedLqr { gain: cfg.lqr_gain, map: cfg.damper };
+        let levels = parse_env(config)?.levels;
+        let period = cfg.integrator.control_period_s;
         Ok(Self {
-            lqr_clipped: ClippedLqr { gain: cfg.lqr_gain, map: cfg.damper },
+            lqr_rollout: RolloutLaw::new(lqr_clipped, cfg.baseline.lqr, levels, cfg.rollout, period)
+                .map_err(|e| param_error("control", e))?,
+            lqr_clipped,
             skyhook_passive: SkyhookPassive {
                 skyhook_nspm: cfg.gains.skyhook_nspm,
                 passive_part_nspm: cfg.baseline.passive_part_nspm,
@@ -232,7 +240,7 @@ impl Teachers {
 }
 
 /// Names of the teachers of `EnvBatch.teacher_levels`.
-pub const TEACHERS: [&str; 2] = ["lqr-clipped", "skyhook-passive"];
+pub const TEACHERS: [&str; 3] = ["lqr-clipped", "skyhook-passive", "lqr-rollout"];
 
 impl EnvBatch {
     fn threads_for_step(&self) -> usize {
@@ -327,6 +335,11 @@ impl EnvBatch {
             }
             "skyhook-passive" => {
                 self.envs.iter().map(|e| e.teacher_level(&mut self.teachers.skyhook_passive.clone()) as i64).collect()
+            }
+            "lqr-rollout" => {
+                // Thousands of simulated periods per label: the envs are split over the pool.
+                let (law, envs, pool) = (self.teachers.lqr_rollout, &self.envs, self.pool.as_ref());
+                py.detach(|| rollout_labels(pool, &law, envs))
             }
             other => {
                 return Err(value_error(format!("teacher: unknown law {other:?} (use one of {})", TEACHERS.join(", "))))
@@ -519,6 +532,32 @@ impl EnvBatch {
     fn final_observations<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f32>> {
         self.final_observations.bind(py).clone()
     }
+}
+
+/// The `lqr-rollout` label of every env, the envs split into contiguous chunks over `pool`
+/// (each label depends on its env alone, so the result does not depend on the thread count).
+fn rollout_labels(pool: Option<&rayon::ThreadPool>, law: &RolloutLaw, envs: &[QuarterCarEnv]) -> Vec<i64> {
+    let mut labels = vec![0i64; envs.len()];
+    match pool {
+        Some(pool) if envs.len() > 1 => {
+            let chunk = envs.len().div_ceil(pool.current_num_threads());
+            pool.scope(|scope| {
+                for (e, l) in envs.chunks(chunk).zip(labels.chunks_mut(chunk)) {
+                    scope.spawn(move |_| {
+                        for (env, label) in e.iter().zip(l.iter_mut()) {
+                            *label = env.rollout_teacher_level(law) as i64;
+                        }
+                    });
+                }
+            });
+        }
+        _ => {
+            for (env, label) in envs.iter().zip(labels.iter_mut()) {
+                *label = env.rollout_teacher_level(law) as i64;
+            }
+        }
+    }
+    labels
 }
 
 /// Splits the batch into `threads` contiguous chunks stepped in parallel. Each env is

@@ -10,6 +10,7 @@ mod errors;
 mod identify;
 mod preview;
 mod road;
+mod rollout;
 mod runner;
 mod simulate;
 mod weights;
@@ -26,6 +27,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::controllers, m)?)?;
     m.add_function(wrap_pyfunction!(preview::preview_bound, m)?)?;
+    m.add_function(wrap_pyfunction!(rollout::rollout_law, m)?)?;
     m.add_function(wrap_pyfunction!(preview::preview_weightings, m)?)?;
     m.add_function(wrap_pyfunction!(preview::lqr_gain, m)?)?;
     m.add_function(wrap_pyfunction!(preview::objective_scales, m)?)?;

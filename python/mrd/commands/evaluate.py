@@ -88,6 +88,18 @@ def _weightings(text: str) -> list[str]:
     return names
 
 
+def _objectives(text: str) -> list[str]:
+    from mrd.tuning import OBJECTIVES
+
+    if text.strip().lower() == "none":
+        return []
+    names = [o.strip() for o in text.split(",") if o.strip()]
+    bad = [o for o in names if o not in OBJECTIVES]
+    if not names or bad:
+        raise argparse.ArgumentTypeError(f"expected objectives among {', '.join(OBJECTIVES)} (or none), got {text!r}")
+    return names
+
+
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``mrd evaluate``."""
     ev = add_command(
@@ -134,6 +146,16 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="also the causal MPC mpc-causal[W] for these weightings, a causal law through the MR damper: the "
         "bound's search with the road ahead replaced by its expected value given the present height (default: "
         "none; about 40 s of CPU per weighting for 5 seeds x 100 s of one road)",
+    )
+    ev.add_argument(
+        "--rollout",
+        type=_objectives,
+        default=[],
+        metavar="O1,O2",
+        help="also lqr-rollout@O for these objectives of the tuned baselines (comfort, reward, all-better): the "
+        "tuned lqr-clipped@O improved by one step of stochastic rollout, a causal law through the MR damper that "
+        "never sees the road ahead ([control] rollout_horizon_s, rollout_samples, rollout_seed). Slow: about "
+        "90 CPU s per 100 s of road at the defaults (default: none)",
     )
     ev.add_argument("--robustness", type=positive_int, default=None, metavar="N", help="also N plants within +-20 %%")
     ev.add_argument("--robustness-road", type=roads, default="C", help="road class of the robustness study")
@@ -187,6 +209,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--robustness-road: give one road class")
     if args.mpc and args.no_tune:
         raise ConfigError("--mpc: the causal MPC is reported in the Pareto evaluation, which --no-tune skips")
+    if args.rollout and args.no_tune:
+        raise ConfigError("--rollout: lqr-rollout improves the tuned LQR laws, which --no-tune skips")
     from mrd.evaluate import evaluation_config
 
     cfg = evaluation_config(args.model, load_config(args.config) if args.config else None)
@@ -212,6 +236,7 @@ def run(args: argparse.Namespace) -> int:
         bound_weightings=args.bound,
         frequency=args.frequency,
         mpc_weightings=args.mpc,
+        rollout_objectives=args.rollout,
     )
     if args.robustness:
         robustness(

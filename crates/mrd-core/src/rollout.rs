@@ -1,0 +1,394 @@
+//! `lqr-rollout`: a causal law, the clipped-optimal LQR improved by one step of stochastic
+//! rollout (the rollout algorithm of approximate dynamic programming, with the clipped LQR
+//! as its base policy).
+//!
+//! **Decision.** At every control instant each candidate current (the base law's own current
+//! first, then the env's current levels) is applied for one period to a copy of the real
+//! simulation: the car, the MR damper with its hysteresis state and coil lag, and the
+//! integrator. The copy then follows the base law for the rest of the horizon. The candidate
+//! with the lowest mean cost over `samples` road futures is applied. With the base law's
+//! own current among the candidates, the law can only improve on the base law's expected
+//! cost over the horizon, up to the sampling error.
+//!
+//! **Road futures.** No rollout sees the road ahead. Each one drives on a fresh draw of the
+//! road's future given its present height, from the same Ornstein–Uhlenbeck model as
+//! [`IsoRoad`] ([`IsoRoad::continuing_from`]). All candidates of one decision drive on the same
+//! draws (common random numbers), so their differences are not drowned in the roads'
+//! spread. The draws come from generator streams that depend only on `seed`, the decision
+//! index and the sample index: the law is deterministic, and never reads the real road's
+//! generator.
+//!
+//! **Cost** of a period: `w_a (z̈_s/ā)² + w_x ((z_s − z_u)/x̄)² + w_t (F_t/F̄)² + w_u (F_d/ū)²`
+//! at its end, with the base law's own [`LqrWeights`] and [`OBJECTIVE_SCALES`]. Nothing is
+//! charged beyond the horizon; every candidate follows the same law after its first period,
+//! so their trajectories merge and the truncation charges them alike.
+//!
+//! **Cost of computing it**: (levels + 1) × samples × horizon periods per decision, before
+//! pruning (a candidate stops once its sum passes the best one's). It is a reference for
+//! what a causal law with the whole plant state and an exact model reaches, not a law for a
+//! controller board.
+
+use crate::control::{ClippedLqr, Controller};
+use crate::damper::{Damper, MrDamper, MrDamperParams};
+use crate::env::CurrentLevels;
+use crate::error::{in_range, ParamError, ParamErrorKind};
+use crate::integrate::IntegratorParams;
+use crate::lqr::{LqrWeights, OBJECTIVE_SCALES};
+use crate::quarter_car::QuarterCarParams;
+use crate::rng::Xoshiro256PlusPlus;
+use crate::road::{IsoRoad, IsoRoadParams, RoadProfile};
+use crate::simulation::{Simulation, StepRecord};
+
+/// Most road futures per decision.
+pub const MAX_ROLLOUT_SAMPLES: u32 = 256;
+
+/// Settings of the rollout law (`[control] rollout_*`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RolloutParams {
+    /// How far each rollout looks ahead, s.
+    pub horizon_s: f64,
+    /// Road futures per decision (≥ 1).
+    pub samples: u32,
+    /// Seed of the road futures' generator streams.
+    pub seed: u64,
+}
+
+impl Default for RolloutParams {
+    /// 0.25 s and 8 futures: at 5 ms on C, the most comfortable of the horizons measured
+    /// (0.125, 0.25, 0.5 s) whose deflection stays below the base law's; 16 futures gain 0.4
+    /// points of body acc for twice the work (docs/results.md, ninth round).
+    fn default() -> Self {
+        Self { horizon_s: 0.25, samples: 8, seed: 0 }
+    }
+}
+
+impl RolloutParams {
+    /// Checks the horizon (0 < h ≤ 5 s) and the number of futures.
+    pub fn validate(self) -> Result<Self, ParamError> {
+        in_range("rollout_horizon_s", self.horizon_s, 0.0, 5.0)?;
+        if self.horizon_s <= 0.0 {
+            return Err(ParamError {
+                field: "rollout_horizon_s",
+                kind: ParamErrorKind::OutOfRange,
+                value: self.horizon_s,
+                bounds: (0.0, 5.0),
+            });
+        }
+        if self.samples == 0 || self.samples > MAX_ROLLOUT_SAMPLES {
+            return Err(ParamError {
+                field: "rollout_samples",
+                kind: ParamErrorKind::OutOfRange,
+                value: self.samples as f64,
+                bounds: (1.0, MAX_ROLLOUT_SAMPLES as f64),
+            });
+        }
+        Ok(self)
+    }
+}
+
+/// The base law: the clipped-optimal LQR through the MR damper's force inversion.
+pub type BaseLaw = ClippedLqr<MrDamperParams>;
+
+/// The law's fixed data: its base law, cost, candidates and search settings.
+#[derive(Debug, Clone, Copy)]
+pub struct RolloutLaw {
+    base: BaseLaw,
+    levels: CurrentLevels,
+    /// Weights divided by the squared scales: body acc, deflection, tire load, damper force.
+    w: [f64; 4],
+    horizon_periods: u32,
+    params: RolloutParams,
+}
+
+/// What one decision found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RolloutDecision {
+    /// The current to apply, A.
+    pub current_a: f64,
+    /// The base law's own current, A (clipped to the damper's range).
+    pub base_current_a: f64,
+    /// Control periods simulated in rollouts.
+    pub rollout_periods: u64,
+}
+
+impl RolloutLaw {
+    /// The law improving `base`, whose cost `weights` it charges, among `levels`, with
+    /// `params` at the control period `control_period_s`.
+    pub fn new(
+        base: BaseLaw,
+        weights: LqrWeights,
+        levels: CurrentLevels,
+        params: RolloutParams,
+        control_period_s: f64,
+    ) -> Result<Self, ParamError> {
+        let weights = weights.validate()?;
+        let params = params.validate()?;
+        let periods = libm::round(params.horizon_s / control_period_s);
+        if periods < 1.0 {
+            return Err(ParamError {
+                field: "rollout_horizon_s",
+                kind: ParamErrorKind::OutOfRange,
+                value: params.horizon_s,
+                bounds: (control_period_s, 5.0),
+            });
+        }
+        let s = OBJECTIVE_SCALES;
+        Ok(Self {
+            base,
+            levels,
+            w: [
+                weights.body_acc / (s.body_acc_mps2 * s.body_acc_mps2),
+                weights.deflection / (s.deflection_m * s.deflection_m),
+                weights.tire_load / (s.tire_load_n * s.tire_load_n),
+                weights.force / (s.damper_force_n * s.damper_force_n),
+            ],
+            horizon_periods: periods as u32,
+            params,
+        })
+    }
+
+    /// Control periods of each rollout.
+    pub fn horizon_periods(&self) -> u32 {
+        self.horizon_periods
+    }
+
+    /// The settings.
+    pub fn params(&self) -> &RolloutParams {
+        &self.params
+    }
+
+    /// Cost of one period's outputs.
+    #[inline]
+    pub fn stage_cost(&self, r: &StepRecord) -> f64 {
+        let o = &r.outputs;
+        let (a, x, t, f) = (o.body_acc_mps2, o.suspension_deflection_m, o.dynamic_tire_load_n, r.damper_force_n);
+        self.w[0] * a * a + self.w[1] * x * x + self.w[2] * t * t + self.w[3] * f * f
+    }
+
+    /// The current for the plant of `sim` now, on a road with the statistics of `road`.
+    /// `decision` names the decision (a run counts them): the road futures are drawn from the
+    /// generator streams `1 + decision · samples + i` of the law's seed, so equal arguments
+    /// give the same current, bit for bit.
+    pub fn decide<C, R>(&self, sim: &Simulation<MrDamper, C, R>, road: IsoRoadParams, decision: u64) -> RolloutDecision
+    where
+        C: Controller,
+        R: RoadProfile,
+    {
+        let measurement = sim.measurement();
+        let plant = sim.plant_state();
+        let mut base = self.base;
+        let own = base.current_full_state_a(&measurement, &plant);
+        // As the simulation would apply it: NaN as 0 A, the rest clipped to the damper's range.
+        let own = if own.is_nan() { 0.0 } else { own.clamp(0.0, sim.damper().max_current_a()) };
+        let mut work = 0;
+        let mut cost_of = |current: f64, bound: f64| -> f64 {
+            let mut total = 0.0;
+            for sample in 0..self.params.samples {
+                let stream = 1 + decision.wrapping_mul(u64::from(self.params.samples)).wrapping_add(u64::from(sample));
+                let rng = Xoshiro256PlusPlus::new(self.params.seed, stream);
+                let mut copy = sim.fork(self.base, IsoRoad::continuing_from(road, plant.road_m, rng));
+                total += self.stage_cost(&copy.step_with_current(measurement, current));
+                work += 1;
+                for _ in 1..self.horizon_periods {
+                    total += self.stage_cost(&copy.step());
+                    work += 1;
+                    // Stage costs are never negative, so a candidate past the best sum stays
+                    // past it; NaN (a diverged rollout) is rejected too.
+                    if total.is_nan() || total >= bound {
+                        return f64::INFINITY;
+                    }
+                }
+            }
+            total
+        };
+        let mut best = (cost_of(own, f64::INFINITY), own);
+        for &level in self.levels.levels() {
+            if level != own {
+                let c = cost_of(level, best.0);
+                if c < best.0 {
+                    best = (c, level);
+                }
+            }
+        }
+        RolloutDecision { current_a: best.1, base_current_a: own, rollout_periods: work }
+    }
+}
+
+/// A run of the rollout law on the road `R`: step it like a [`Simulation`].
+#[derive(Debug, Clone)]
+pub struct RolloutRun<R> {
+    sim: Simulation<MrDamper, BaseLaw, R>,
+    law: RolloutLaw,
+    road: IsoRoadParams,
+    decisions: u64,
+    rollout_periods: u64,
+    changed_decisions: u64,
+}
+
+impl<R: RoadProfile> RolloutRun<R> {
+    /// A run of `car` with `damper` on `real_road` (starting at rest on its first sample) with
+    /// `law`. `road` gives the statistics of the road futures; it should describe `real_road`
+    /// (car, integrator and damper already validated).
+    pub fn new(
+        car: QuarterCarParams,
+        integrator: IntegratorParams,
+        damper: MrDamper,
+        law: RolloutLaw,
+        road: IsoRoadParams,
+        real_road: R,
+    ) -> Self {
+        Self {
+            sim: Simulation::new(car, integrator, damper, law.base, real_road),
+            law,
+            road,
+            decisions: 0,
+            rollout_periods: 0,
+            changed_decisions: 0,
+        }
+    }
+
+    /// The real simulation.
+    pub fn simulation(&self) -> &Simulation<MrDamper, BaseLaw, R> {
+        &self.sim
+    }
+
+    /// The law.
+    pub fn law(&self) -> &RolloutLaw {
+        &self.law
+    }
+
+    /// Control periods simulated in rollouts so far (the search's work).
+    pub fn rollout_periods(&self) -> u64 {
+        self.rollout_periods
+    }
+
+    /// Decisions so far.
+    pub fn decisions(&self) -> u64 {
+        self.decisions
+    }
+
+    /// Decisions at which a current other than the base law's was applied.
+    pub fn changed_decisions(&self) -> u64 {
+        self.changed_decisions
+    }
+
+    /// True while the real simulation is finite (see [`Simulation::is_finite`]).
+    pub fn is_finite(&self) -> bool {
+        self.sim.is_finite()
+    }
+
+    /// One control period at the best candidate current.
+    pub fn step(&mut self) -> StepRecord {
+        let d = self.law.decide(&self.sim, self.road, self.decisions);
+        self.decisions += 1;
+        self.rollout_periods += d.rollout_periods;
+        if d.current_a != d.base_current_a {
+            self.changed_decisions += 1;
+        }
+        let measurement = self.sim.measurement();
+        self.sim.step_with_current(measurement, d.current_a)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::EnvParams;
+    use crate::metrics::RideMetrics;
+    use crate::road::{RoadClass, SampledRoad};
+
+    const PERIOD_S: f64 = 0.005;
+
+    fn setup() -> (QuarterCarParams, IntegratorParams, MrDamperParams, IsoRoadParams, CurrentLevels, LqrWeights) {
+        let car = QuarterCarParams::default();
+        let integ = IntegratorParams { control_period_s: PERIOD_S, substeps: 10, ..Default::default() };
+        let dp = MrDamperParams::default();
+        let road = IsoRoadParams::new(RoadClass::C, 20.0, PERIOD_S).unwrap();
+        let levels = EnvParams::default_for(dp).unwrap().levels;
+        (car, integ, dp, road, levels, LqrWeights::default())
+    }
+
+    fn run_on<R: RoadProfile>(real: R, params: RolloutParams, steps: usize) -> (RolloutRun<R>, Vec<StepRecord>) {
+        let (car, integ, dp, road, levels, w) = setup();
+        let base = ClippedLqr::new(&car, &w, dp).unwrap();
+        let law = RolloutLaw::new(base, w, levels, params, PERIOD_S).unwrap();
+        let mut run = RolloutRun::new(car, integ, MrDamper::new(dp).unwrap(), law, road, real);
+        let records = (0..steps).map(|_| run.step()).collect();
+        (run, records)
+    }
+
+    fn quick() -> RolloutParams {
+        RolloutParams { horizon_s: 0.05, samples: 2, seed: 7 }
+    }
+
+    #[test]
+    fn never_reads_the_road_ahead() {
+        // The same road up to sample 60, then two different continuations: the first 59
+        // decisions (which have seen samples up to 59) must agree to the bit.
+        let mut a: Vec<f64> = {
+            let mut r = IsoRoad::seeded(setup().3, 3);
+            (0..200).map(|_| r.next_m()).collect()
+        };
+        let (_, ra) = run_on(SampledRoad::new(&a).unwrap(), quick(), 120);
+        for z in &mut a[60..] {
+            *z += 0.05;
+        }
+        let (_, rb) = run_on(SampledRoad::new(&a).unwrap(), quick(), 120);
+        assert_eq!(ra[..59], rb[..59]);
+        assert_ne!(ra[60..], rb[60..]);
+    }
+
+    #[test]
+    fn deterministic_and_seeded() {
+        let road = IsoRoad::seeded(setup().3, 5);
+        let (_, a) = run_on(road.clone(), quick(), 100);
+        let (_, b) = run_on(road.clone(), quick(), 100);
+        assert_eq!(a, b);
+        let (_, c) = run_on(road, RolloutParams { seed: 8, ..quick() }, 100);
+        assert_ne!(a, c, "another seed draws other road futures");
+    }
+
+    #[test]
+    fn lowers_the_base_laws_cost() {
+        // On 4 s of a class C road the law's charged cost (the base law's own weights) is below
+        // the base law's, and it departs from the base law at some decisions.
+        let (car, integ, dp, road, _, w) = setup();
+        let base = ClippedLqr::new(&car, &w, dp).unwrap();
+        let mut lqr = Simulation::new(car, integ, MrDamper::new(dp).unwrap(), base, IsoRoad::seeded(road, 11));
+        let params = RolloutParams { horizon_s: 0.25, samples: 4, seed: 1 };
+        let (mut run, _) = run_on(IsoRoad::seeded(road, 11), params, 0);
+        let (mut cost_lqr, mut cost_rollout) = (0.0, 0.0);
+        let (mut m_lqr, mut m_rollout) = (RideMetrics::default(), RideMetrics::default());
+        for _ in 0..800 {
+            let r = lqr.step();
+            cost_lqr += run.law().stage_cost(&r);
+            m_lqr.push(&r.outputs, r.damper_force_n, r.effective_current_a);
+            let r = run.step();
+            cost_rollout += run.law().stage_cost(&r);
+            m_rollout.push(&r.outputs, r.damper_force_n, r.effective_current_a);
+        }
+        assert!(run.is_finite());
+        assert!(run.changed_decisions() > 0 && run.changed_decisions() < run.decisions());
+        assert!(cost_rollout < 0.97 * cost_lqr, "rollout {cost_rollout} vs base {cost_lqr}");
+        assert_eq!(run.decisions(), 800);
+    }
+
+    #[test]
+    fn refuses_bad_settings() {
+        let bad = [
+            RolloutParams { samples: 0, ..quick() },
+            RolloutParams { samples: MAX_ROLLOUT_SAMPLES + 1, ..quick() },
+            RolloutParams { horizon_s: 0.0, ..quick() },
+            RolloutParams { horizon_s: f64::NAN, ..quick() },
+            RolloutParams { horizon_s: 6.0, ..quick() },
+        ];
+        for p in bad {
+            assert!(p.validate().is_err(), "{p:?}");
+        }
+        let (car, _, dp, _, levels, w) = setup();
+        let base = ClippedLqr::new(&car, &w, dp).unwrap();
+        let short = RolloutParams { horizon_s: 0.001, ..quick() };
+        let err = RolloutLaw::new(base, w, levels, short, PERIOD_S).unwrap_err();
+        assert_eq!(err.field, "rollout_horizon_s");
+    }
+}

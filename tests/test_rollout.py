@@ -1,0 +1,109 @@
+"""The causal ``lqr-rollout`` law: the clipped LQR improved by one step of stochastic rollout."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+from mrd import _core
+from mrd.config import ConfigError, default_config, validate
+from mrd.simulate import rollout_law, simulate
+
+
+def quick_config() -> dict:
+    """The agents' 5 ms period and a short, cheap search."""
+    cfg = default_config()
+    cfg["sim"].update(control_period_s=0.005, substeps=_core.substeps_for_period(0.005), warmup_s=0.5)
+    cfg["control"].update(rollout_horizon_s=0.2, rollout_samples=3, rollout_seed=4)
+    return cfg
+
+
+def lqr_cost(metrics: dict[str, float], cfg: dict) -> float:
+    """Mean stage cost of the LQR's objective, from the RMS values (means of squares)."""
+    s, w = _core.objective_scales(), cfg["control"]
+    return (
+        w["lqr_body_acc_weight"] * (metrics["rms_body_acc_mps2"] / s["body_acc_mps2"]) ** 2
+        + w["lqr_deflection_weight"] * (metrics["rms_suspension_deflection_m"] / s["deflection_m"]) ** 2
+        + w["lqr_tire_load_weight"] * (metrics["rms_dynamic_tire_load_n"] / s["tire_load_n"]) ** 2
+        + w["lqr_force_weight"] * (metrics["rms_damper_force_n"] / s["damper_force_n"]) ** 2
+    )
+
+
+def test_defaults_are_in_the_schema() -> None:
+    c = default_config()["control"]
+    assert (c["rollout_horizon_s"], c["rollout_samples"], c["rollout_seed"]) == (0.25, 8, 0)
+
+
+def test_rollout_is_deterministic_and_lowers_the_lqr_cost() -> None:
+    cfg = quick_config()
+    a = rollout_law(road_class="C", duration_s=3.0, seed=2, config=cfg)
+    b = rollout_law(road_class="C", duration_s=3.0, seed=2, config=cfg)
+    assert a.metrics == b.metrics
+    assert a.controller == "lqr-rollout" and a.metrics["samples"] == 600
+    base = simulate("lqr-clipped", road_class="C", duration_s=3.0, seed=2, config=cfg)
+    # The same road (same seed) and the LQR's own cost: the rollout must lower it.
+    assert lqr_cost(a.metrics, cfg) < 0.98 * lqr_cost(base.metrics, cfg)
+    other = dict(cfg, control={**cfg["control"], "rollout_seed": 5})
+    assert rollout_law(road_class="C", duration_s=3.0, seed=2, config=other).metrics != a.metrics
+
+
+def test_search_figures() -> None:
+    cfg = quick_config()
+    validate(cfg)
+    out = _core.rollout_law(cfg, 1.0, 1)
+    search = out["search"]
+    assert search["horizon_periods"] == 40 and search["samples"] == 3
+    assert search["decisions"] == 300  # 0.5 s of warm-up and 1 s, at 5 ms
+    assert 0.0 < search["changed_share"] < 1.0
+    # At most (7 levels + the LQR's own current) x 3 futures x 40 periods per decision.
+    assert 0 < search["rollout_periods"] <= 300 * 8 * 3 * 40
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("rollout_samples", 0),
+        ("rollout_samples", 257),
+        ("rollout_samples", 2.5),
+        ("rollout_seed", -1),
+        ("rollout_horizon_s", 0.001),
+        ("rollout_horizon_s", float("nan")),
+        ("rollout_horizon_s", 9.0),
+    ],
+)
+def test_bad_settings_name_the_key(key: str, value: float) -> None:
+    cfg = quick_config()
+    cfg["control"][key] = value
+    with pytest.raises(ConfigError, match=rf"\[control\] {key}"):
+        rollout_law(road_class="C", duration_s=1.0, seed=1, config=cfg)
+
+
+def test_evaluate_refuses_an_untuned_objective() -> None:
+    from mrd.commands.evaluate import _objectives
+    from mrd.evaluate import Baseline, evaluate
+
+    with pytest.raises(argparse.ArgumentTypeError, match="comfort"):
+        _objectives("comfy")
+    assert _objectives("none") == []
+    only = {"lqr-clipped@comfort": Baseline("lqr-clipped", default_config(), "mr")}
+    with pytest.raises(ConfigError, match=r"no tuned lqr-clipped@reward.*tuned: comfort"):
+        evaluate([], roads="C", seeds=[1], duration_s=1.0, baselines=only, rollout_objectives=["reward"])
+    with pytest.raises(ConfigError, match="give baselines"):
+        evaluate([], roads="C", seeds=[1], duration_s=1.0, rollout_objectives=["comfort"])
+
+
+def test_evaluate_reports_the_rollout_law_in_the_pareto_comparison_only() -> None:
+    from mrd.evaluate import Baseline, evaluate
+
+    cfg = quick_config()
+    cfg["control"].update(rollout_horizon_s=0.1, rollout_samples=2)
+    base = {"lqr-clipped@comfort": Baseline("lqr-clipped", cfg, "mr")}
+    ev = evaluate(
+        [], roads="C", seeds=[1, 2], duration_s=1.0, config=cfg, baselines=base, rollout_objectives=["comfort"]
+    )
+    table = ev.table()
+    assert "lqr-rollout@comfort" not in table["roads"]["C"]  # Tables 4-5 keep the paper's set
+    entry = table["pareto"]["C"]["controllers"]["lqr-rollout@comfort"]
+    assert entry["kind"] == "mr"
+    direct = [rollout_law(road_class="C", duration_s=1.0, seed=s, config=cfg).metrics for s in (1, 2)]
+    assert ev.per_seed["C"]["lqr-rollout@comfort"] == direct
