@@ -107,3 +107,14 @@ def test_evaluate_reports_the_rollout_law_in_the_pareto_comparison_only() -> Non
     assert entry["kind"] == "mr"
     direct = [rollout_law(road_class="C", duration_s=1.0, seed=s, config=cfg).metrics for s in (1, 2)]
     assert ev.per_seed["C"]["lqr-rollout@comfort"] == direct
+
+
+def test_cli_refuses_rollout_without_tuning_and_unknown_objectives(capsys) -> None:
+    from mrd.cli import main
+
+    model = "tests/data/agent_regression/model.zip"
+    assert main(["evaluate", "--model", model, "--rollout", "comfort", "--no-tune"]) == 2
+    assert "--rollout: lqr-rollout improves the tuned LQR laws, which --no-tune skips" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--model", model, "--rollout", "comfy"])
+    assert "expected objectives among comfort, reward, all-better" in capsys.readouterr().err

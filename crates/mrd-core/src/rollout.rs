@@ -308,12 +308,14 @@ mod tests {
         (car, integ, dp, road, levels, LqrWeights::default())
     }
 
-    fn run_on<R: RoadProfile>(real: R, params: RolloutParams, steps: usize) -> (RolloutRun<R>, Vec<StepRecord>) {
+    /// A run's first `N` steps (no allocation: the crate's tests run without `std` too).
+    fn run_on<R: RoadProfile, const N: usize>(real: R, params: RolloutParams) -> (RolloutRun<R>, [StepRecord; N]) {
         let (car, integ, dp, road, levels, w) = setup();
         let base = ClippedLqr::new(&car, &w, dp).unwrap();
         let law = RolloutLaw::new(base, w, levels, params, PERIOD_S).unwrap();
         let mut run = RolloutRun::new(car, integ, MrDamper::new(dp).unwrap(), law, road, real);
-        let records = (0..steps).map(|_| run.step()).collect();
+        // `from_fn` calls in index order, so record `k` is step `k`.
+        let records = core::array::from_fn(|_| run.step());
         (run, records)
     }
 
@@ -325,15 +327,15 @@ mod tests {
     fn never_reads_the_road_ahead() {
         // The same road up to sample 60, then two different continuations: the first 59
         // decisions (which have seen samples up to 59) must agree to the bit.
-        let mut a: Vec<f64> = {
+        let mut a: [f64; 200] = {
             let mut r = IsoRoad::seeded(setup().3, 3);
-            (0..200).map(|_| r.next_m()).collect()
+            core::array::from_fn(|_| r.next_m())
         };
-        let (_, ra) = run_on(SampledRoad::new(&a).unwrap(), quick(), 120);
+        let (_, ra) = run_on::<_, 120>(SampledRoad::new(&a).unwrap(), quick());
         for z in &mut a[60..] {
             *z += 0.05;
         }
-        let (_, rb) = run_on(SampledRoad::new(&a).unwrap(), quick(), 120);
+        let (_, rb) = run_on::<_, 120>(SampledRoad::new(&a).unwrap(), quick());
         assert_eq!(ra[..59], rb[..59]);
         assert_ne!(ra[60..], rb[60..]);
     }
@@ -341,10 +343,10 @@ mod tests {
     #[test]
     fn deterministic_and_seeded() {
         let road = IsoRoad::seeded(setup().3, 5);
-        let (_, a) = run_on(road.clone(), quick(), 100);
-        let (_, b) = run_on(road.clone(), quick(), 100);
+        let (_, a) = run_on::<_, 100>(road.clone(), quick());
+        let (_, b) = run_on::<_, 100>(road.clone(), quick());
         assert_eq!(a, b);
-        let (_, c) = run_on(road, RolloutParams { seed: 8, ..quick() }, 100);
+        let (_, c) = run_on::<_, 100>(road, RolloutParams { seed: 8, ..quick() });
         assert_ne!(a, c, "another seed draws other road futures");
     }
 
@@ -356,7 +358,7 @@ mod tests {
         let base = ClippedLqr::new(&car, &w, dp).unwrap();
         let mut lqr = Simulation::new(car, integ, MrDamper::new(dp).unwrap(), base, IsoRoad::seeded(road, 11));
         let params = RolloutParams { horizon_s: 0.25, samples: 4, seed: 1 };
-        let (mut run, _) = run_on(IsoRoad::seeded(road, 11), params, 0);
+        let (mut run, _) = run_on::<_, 0>(IsoRoad::seeded(road, 11), params);
         let (mut cost_lqr, mut cost_rollout) = (0.0, 0.0);
         let (mut m_lqr, mut m_rollout) = (RideMetrics::default(), RideMetrics::default());
         for _ in 0..800 {
