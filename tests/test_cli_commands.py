@@ -90,6 +90,16 @@ def test_bench_preview_times_the_weighting_asked_for(capsys) -> None:
     assert "invalid choice: 'fastest'" in capsys.readouterr().err
 
 
+def test_bench_rollout_compares_with_its_base_law(capsys) -> None:
+    import json
+
+    assert cli.main(["bench", "rollout", "--duration", "0.5", "--road", "D"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["benchmark"] == "rollout" and out["road_class"] == "D" and out["samples"] == 8
+    assert out["rollout_cpu_s"] > out["lqr_clipped_cpu_s"] > 0
+    assert 0 < out["periods_per_decision"] <= 8 * 8 * 50  # (7 levels + the LQR's) x futures x periods
+
+
 def test_top_level_help_says_what_the_tool_does() -> None:
     text = " ".join(help_of().split())
     for words in ("MRFO", "ISO 8608", "PPO", "Agent A", "Agent B", "Pareto", "ISO 2631", "robustness", "Ray Tune"):

@@ -490,3 +490,52 @@ def bench_preview(
         "target_cpu_s": TARGET_PREVIEW_S,
         "meets_target": t_bound <= TARGET_PREVIEW_S,
     }
+
+
+def bench_rollout(
+    road_class: str = "C",
+    seeds: tuple[int, ...] = (1, 2, 3),
+    duration_s: float = 30.0,
+    control_period_s: float = 0.005,
+    config: Config | None = None,
+) -> dict[str, Any]:
+    """CPU seconds (one thread) of the causal ``lqr-rollout`` law on ``seeds`` x ``duration_s``
+    of ``road_class`` at the agents' control period, and of its base law ``lqr-clipped`` on the
+    same roads in the same run, with both laws' metrics against passive and the search's work."""
+    from mrd import _core
+    from mrd.simulate import rollout_law
+
+    cfg = default_config() if config is None else {k: dict(v) for k, v in config.items()}
+    cfg["sim"].update(control_period_s=control_period_s, substeps=_core.substeps_for_period(control_period_s))
+    kw: dict[str, Any] = {"road_class": road_class, "duration_s": duration_s, "config": cfg}
+    t0 = time.process_time()
+    law = [rollout_law(seed=s, **kw).metrics for s in seeds]
+    t_law = time.process_time() - t0
+    t0 = time.process_time()
+    base = [simulate("lqr-clipped", seed=s, **kw).metrics for s in seeds]
+    t_base = time.process_time() - t0
+    passive = [simulate("passive", seed=s, **kw).metrics for s in seeds]
+    search = _core.rollout_law(cfg, 1.0, seeds[0])["search"]
+
+    def rel(runs: list[dict[str, float]]) -> dict[str, float]:
+        return {m: sum(r[m] / p[m] for r, p in zip(runs, passive, strict=True)) / len(seeds) for m in RMS_METRICS}
+
+    return {
+        "benchmark": "rollout",
+        "date": date.today().isoformat(),
+        "machine": platform.processor() or platform.machine(),
+        "road_class": road_class,
+        "seeds": list(seeds),
+        "duration_s_per_seed": duration_s,
+        "warmup_s": cfg["sim"]["warmup_s"],
+        "control_period_s": control_period_s,
+        "horizon_s": cfg["control"]["rollout_horizon_s"],
+        "samples": cfg["control"]["rollout_samples"],
+        "periods_per_decision": search["rollout_periods"] / search["decisions"],
+        "rollout_cpu_s": t_law,
+        "lqr_clipped_cpu_s": t_base,
+        "rollout_over_lqr_clipped": t_law / t_base if t_base > 0 else float("inf"),
+        "rollout_cpu_s_per_100_s": t_law * 100.0 / (len(seeds) * (duration_s + cfg["sim"]["warmup_s"])),
+        "rollout_relative_to_passive": rel(law),
+        "lqr_clipped_relative_to_passive": rel(base),
+    }

@@ -1,5 +1,5 @@
 """``mrd bench WHAT``: the benchmarks of docs/benchmarks.md (sim, env, train, runner, sweep,
-preview, identify)."""
+preview, rollout, identify)."""
 
 from __future__ import annotations
 
@@ -78,6 +78,12 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="the bound's weighting (default comfort; handling is the slowest)",
     )
     bpv.add_argument("--json", action="store_true", help="(always JSON)")
+    bro = bsub.add_parser(
+        "rollout", help="CPU time of the causal lqr-rollout law against its base law lqr-clipped, 3 seeds x 30 s"
+    )
+    bro.add_argument("--road", default="C", help="ISO 8608 road class (default C)")
+    bro.add_argument("--duration", type=positive_float, default=30.0, help="simulated seconds per seed")
+    bro.add_argument("--json", action="store_true", help="(always JSON)")
     bi = bsub.add_parser("identify", help="MRFO vs differential evolution at equal budget, and timing")
     bi.add_argument(
         "--data",
@@ -153,6 +159,12 @@ def _preview(args: argparse.Namespace) -> int:
     return _print_json(bench_preview(road_class=args.road, duration_s=args.duration, weights=args.weights))
 
 
+def _rollout(args: argparse.Namespace) -> int:
+    from mrd.bench import bench_rollout
+
+    return _print_json(bench_rollout(road_class=args.road, duration_s=args.duration))
+
+
 def _identify(args: argparse.Namespace) -> int:
     from contextlib import ExitStack
 
@@ -175,6 +187,7 @@ BENCHES: dict[str, Callable[[argparse.Namespace], int]] = {
     "runner": _runner,
     "sweep": _sweep,
     "preview": _preview,
+    "rollout": _rollout,
     "identify": _identify,
 }
 

@@ -155,7 +155,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="also lqr-rollout@O for these objectives of the tuned baselines (comfort, reward, all-better): the "
         "tuned lqr-clipped@O improved by one step of stochastic rollout, a causal law through the MR damper that "
         "never sees the road ahead ([control] rollout_horizon_s, rollout_samples, rollout_seed). Slow: about "
-        "70 CPU s per 100 s of road at the defaults (default: none)",
+        "67 CPU s per 100 s of road at the defaults, mrd bench rollout (default: none)",
     )
     ev.add_argument("--robustness", type=positive_int, default=None, metavar="N", help="also N plants within +-20 %%")
     ev.add_argument("--robustness-road", type=roads, default="C", help="road class of the robustness study")
