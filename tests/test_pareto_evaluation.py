@@ -128,3 +128,34 @@ def test_targets_say_met_and_missed() -> None:
     rows = control_targets({"pareto": {"D": p}, "seeds": [1], "duration_s": 1.0})
     second = next(r for r in rows if "second weighting" in r["target"])
     assert "D: lqr-clipped@all-better -8.0 %" in second["measured"]
+
+
+def test_the_imitation_agent_is_a_best_agent_candidate() -> None:
+    from mrd.reproduce import control_targets
+
+    def entry(kind, acc, dfl, tire):
+        values = dict(zip(METRICS, (acc, dfl, tire), strict=True))
+        return {"kind": kind, "vs_passive": {k: {"mean": v, "ci95": math.nan} for k, v in values.items()}}
+
+    controllers = {
+        "passive": entry("passive", 1, 1, 1),
+        "lqr-clipped@comfort": entry("mr", 0.75, 1.05, 1.35),
+        "lqr-rollout@comfort": entry("mr", 0.72, 0.99, 1.33),
+        "agent_a": entry("agent", 0.74, 1.04, 1.34),
+        "agent_a_imitation": entry("agent", 0.715, 1.02, 1.34),
+        "agent_b": entry("agent", 0.80, 1.1, 1.4),
+    }
+    dominated = {
+        "agent_a": ["lqr-rollout@comfort"],
+        "agent_a_imitation": [],
+        "agent_b": ["lqr-clipped@comfort", "lqr-rollout@comfort"],
+    }
+    p = {"controllers": controllers, "dominated_by": dominated, "gap_to_bound": {}}
+    rows = control_targets({"pareto": {"D": p}, "seeds": [1], "duration_s": 1.0})
+    first = next(r for r in rows if "dominated by no causal baseline" in r["target"])
+    assert first["met"] is True and "agent_a_imitation by none" in first["measured"]
+    lqr = next(r for r in rows if "clipped LQR" in r["target"])
+    assert lqr["met"] is True and "3.5 points below lqr-clipped@comfort" in lqr["measured"]
+    dominated["agent_a_imitation"] = ["lqr-rollout@comfort"]
+    rows = control_targets({"pareto": {"D": p}, "seeds": [1], "duration_s": 1.0})
+    assert next(r for r in rows if "dominated by no causal baseline" in r["target"])["met"] is False

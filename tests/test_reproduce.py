@@ -42,13 +42,18 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
     assert on_disk["deployment"]["replay_f32"]["runner"] == "built-in (mrd._core.policy_runner)"
     assert on_disk["deployment"]["replay_int8"]["rows"] == on_disk["deployment"]["replay_f32"]["rows"] > 0
     assert {"identification", "skyhook_tuning", "baselines", "training", "evaluation", "deployment"} <= set(on_disk)
-    assert set(on_disk["training"]) == {"agent_a", "agent_a2", "agent_b"}
+    assert set(on_disk["training"]) == {"agent_a", "agent_a2", "agent_a_imitation", "agent_b"}
+    # The imitation agent: a warm start of a tenth of the budget from lqr-rollout, one PPO update.
+    imitation = on_disk["training"]["agent_a_imitation"]
+    assert imitation["warm_start"] == "lqr-rollout" and imitation["timesteps"] == 4 * 128
+    assert imitation["warm_start_report"]["teacher"] == "lqr-rollout"
+    assert imitation["warm_start_report"]["decisions"] >= on_disk["budget"]["timesteps"] // 10
     ident = on_disk["identification"]
     assert ident["equals_default_damper"] is True
     # The pipeline is connected: the identified damper is written and every agent trains on it.
     written = tomllib.loads((tmp_path / ident["file"]).read_text())["damper"]
     assert all(written[k] == v for k, v in ident["params"].items())
-    for name in ("agent_a", "agent_a2", "agent_b"):
+    for name in ("agent_a", "agent_a2", "agent_a_imitation", "agent_b"):
         assert on_disk["training"][name]["damper_is_identified"] is True
         run_damper = tomllib.loads((tmp_path / name / "config.toml").read_text())["damper"]
         assert all(run_damper[k] == v for k, v in ident["params"].items())
@@ -65,14 +70,32 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
     ev = on_disk["evaluation"]
     for road in "BCD":
         per = ev["roads"][road]
-        assert {"passive", "skyhook", "skyhook-continuous", "skyhook-ideal", "agent_a", "agent_a2", "agent_b"} <= set(
-            per
-        )
+        assert {
+            "passive",
+            "skyhook",
+            "skyhook-continuous",
+            "skyhook-ideal",
+            "agent_a",
+            "agent_a2",
+            "agent_a_imitation",
+            "agent_b",
+        } <= set(per)
         pareto = ev["pareto"][road]
-        assert {"lqr-clipped@comfort", "sh-add@reward", "skyhook-passive-ideal@comfort", "mrd-min"} <= set(
-            pareto["controllers"]
-        )
-        assert set(pareto["bound"]) == {"comfort"} and set(pareto["dominated_by"]) == {"agent_a", "agent_a2", "agent_b"}
+        assert {
+            "lqr-clipped@comfort",
+            "lqr-rollout@comfort",
+            "sh-add@reward",
+            "skyhook-passive-ideal@comfort",
+            "mrd-min",
+        } <= set(pareto["controllers"])
+        # The rollout law is a causal baseline: the first target weighs it.
+        assert pareto["controllers"]["lqr-rollout@comfort"]["kind"] == "mr"
+        assert set(pareto["bound"]) == {"comfort"} and set(pareto["dominated_by"]) == {
+            "agent_a",
+            "agent_a2",
+            "agent_a_imitation",
+            "agent_b",
+        }
         assert per["skyhook"]["law"] in ("skyhook-onoff", "skyhook-continuous", "skyhook-ideal")
         assert "rms_body_acc_mps2" in per["agent_b"] and "change_vs_passive_pct" in per["agent_b"]
     rob = ev["robustness"]

@@ -99,14 +99,16 @@ def test_evaluate_reports_the_rollout_law_in_the_pareto_comparison_only() -> Non
     cfg["control"].update(rollout_horizon_s=0.1, rollout_samples=2)
     base = {"lqr-clipped@comfort": Baseline("lqr-clipped", cfg, "mr")}
     ev = evaluate(
-        [], roads="C", seeds=[1, 2], duration_s=1.0, config=cfg, baselines=base, rollout_objectives=["comfort"]
+        [], roads="CD", seeds=[1, 2], duration_s=1.0, config=cfg, baselines=base, rollout_objectives=["comfort"]
     )
     table = ev.table()
     assert "lqr-rollout@comfort" not in table["roads"]["C"]  # Tables 4-5 keep the paper's set
     entry = table["pareto"]["C"]["controllers"]["lqr-rollout@comfort"]
     assert entry["kind"] == "mr"
-    direct = [rollout_law(road_class="C", duration_s=1.0, seed=s, config=cfg).metrics for s in (1, 2)]
-    assert ev.per_seed["C"]["lqr-rollout@comfort"] == direct
+    # The runs share the cores; each road's seeds still come back in order, bit for bit.
+    for road in "CD":
+        direct = [rollout_law(road_class=road, duration_s=1.0, seed=s, config=cfg).metrics for s in (1, 2)]
+        assert ev.per_seed[road]["lqr-rollout@comfort"] == direct
 
 
 def test_cli_refuses_rollout_without_tuning_and_unknown_objectives(capsys) -> None:

@@ -11,9 +11,11 @@ with torch choosing the action at every control period). Metrics are taken after
 from __future__ import annotations
 
 import math
+import os
 import re
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -464,7 +466,8 @@ def evaluate(
     :func:`mrd.simulate.preview_bound` with ``causal``). ``rollout_objectives`` adds, for each
     objective ``O`` of the tuned baselines, ``lqr-rollout@O``: the tuned ``lqr-clipped@O``
     improved by one step of stochastic rollout (:func:`mrd.simulate.rollout_law`), another
-    causal law through the MR damper. ``names`` overrides :func:`agent_name`.
+    causal law through the MR damper (its runs share the machine's cores). ``names`` overrides
+    :func:`agent_name`.
     ``frequency`` records the first seed of every road for passive, the Skyhook laws and the
     agents and adds their frequency analysis (:mod:`mrd.frequency`, ``table()["frequency"]``)."""
     if frequency:
@@ -541,12 +544,26 @@ def evaluate(
         from mrd.simulate import rollout_law
 
         rollout_jobs = [(r, o, s) for r in roads for o in rollout_objectives for s in seeds]
-        for road, o, s in tqdm(rollout_jobs, desc="lqr-rollout", unit="run", disable=not progress):
-            name = f"{ROLLOUT_PREFIX}{o}"
+
+        def rollout_run(job: tuple[str, str, int]) -> dict[str, float]:
+            road, o, s = job
             base = baselines[f"lqr-clipped@{o}"]
-            m = rollout_law(road_class=road, duration_s=duration_s, seed=s, config=base.config).metrics
-            per_seed[road].setdefault(name, []).append(m)
-            ev.kinds[name] = "mr"
+            return rollout_law(road_class=road, duration_s=duration_s, seed=s, config=base.config).metrics
+
+        # Each run is independent and releases the GIL in Rust, so they share the cores; map
+        # keeps the jobs' order, so the table is the same whatever the thread count.
+        with ThreadPoolExecutor(max_workers=min(len(rollout_jobs), os.cpu_count() or 1)) as pool:
+            done = pool.map(rollout_run, rollout_jobs)
+            for (road, o, _), m in tqdm(
+                zip(rollout_jobs, done, strict=True),
+                total=len(rollout_jobs),
+                desc="lqr-rollout",
+                unit="run",
+                disable=not progress,
+            ):
+                name = f"{ROLLOUT_PREFIX}{o}"
+                per_seed[road].setdefault(name, []).append(m)
+                ev.kinds[name] = "mr"
     if names is not None and len(names) != len(models):
         raise ConfigError(f"names: expected {len(models)} agent names, got {len(names)}")
     for i, path in enumerate(models):

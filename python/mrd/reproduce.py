@@ -120,6 +120,11 @@ class Budget:
     train_overrides: dict[str, Any] = field(default_factory=dict)
     #: Weightings of the preview-optimal bound in the Pareto comparison.
     bound_weightings: tuple[str, ...] = ("comfort", "comfort-weighted", "balanced", "handling")
+    #: Objectives ``O`` whose tuned clipped LQR is also run improved by stochastic rollout
+    #: (``lqr-rollout@O``, a causal baseline of the Pareto comparison: the strongest causal law
+    #: of this project at comfort, docs/results.md, ninth round). It costs about 0.67 CPU s per
+    #: second of road, split over the cores.
+    rollout_objectives: tuple[str, ...] = ("comfort",)
 
 
 #: ``quick`` (2 000 episodes per agent) fits 30 minutes on the 2-core target; ``paper`` trains
@@ -145,14 +150,40 @@ BUDGETS = {
 #: tire load more (overrides by section; K1..K3 and C stay the paper's), trained as
 #: ``agent_a2``. See docs/results.md for the sweep behind it.
 SECOND_WEIGHTING: dict[str, dict[str, Any]] = {"reward": {"deflection_scale_m": 0.04, "tire_load_scale_n": 600.0}}
-#: The agents ``mrd reproduce`` trains: directory -> (agent, config overrides by section, such
-#: as ``{"reward": {...}}``). Agent B is last: its evaluation log is the one replayed through
-#: the runner.
-AGENTS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
-    "agent_a": ("A", {}),
-    "agent_a2": ("A", SECOND_WEIGHTING),
-    "agent_b": ("B", {}),
+#: The imitation agent (issue 11, docs/results.md, ninth and tenth rounds): Agent A's actor
+#: fitted by DAgger to the causal ``lqr-rollout`` law at the ``[control]`` defaults (the
+#: comfort-weighted clipped LQR improved by one step of stochastic rollout), 20 passes over the
+#: labels per round, then one PPO update. PPO for longer walks back to its reward's trade-off
+#: (ninth round), so this agent is the imitation's, not PPO's. Trained as ``agent_a_imitation``.
+IMITATION: dict[str, dict[str, Any]] = {
+    "train": {"warm_start": "lqr-rollout", "warm_start_tune": False, "warm_start_epochs": 20}
 }
+
+
+@dataclass(frozen=True)
+class AgentRun:
+    """One agent ``mrd reproduce`` trains."""
+
+    #: "A" (nominal plant) or "B" (±20 % randomisation).
+    agent: str
+    #: Config overrides by section, such as ``{"reward": {...}}`` (not ``[damper]``).
+    overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: None: PPO for the budget's ``timesteps``. An int ``k``: a warm start of a tenth of the
+    #: budget's ``timesteps`` decisions, then ``k`` PPO updates (``num_envs * n_steps`` steps
+    #: each, at most the budget's ``timesteps``).
+    ppo_updates: int | None = None
+
+
+#: The agents ``mrd reproduce`` trains, by directory. Agent B is last: its evaluation log is
+#: the one replayed through the runner.
+AGENTS: dict[str, AgentRun] = {
+    "agent_a": AgentRun("A"),
+    "agent_a2": AgentRun("A", SECOND_WEIGHTING),
+    "agent_a_imitation": AgentRun("A", IMITATION, ppo_updates=1),
+    "agent_b": AgentRun("B"),
+}
+#: The agents the targets' "best agent" is chosen from (the second weighting has its own row).
+BEST_AGENT_CANDIDATES = ("agent_a", "agent_a_imitation", "agent_b")
 
 
 def _settings(run_config: str) -> list[str]:
@@ -163,27 +194,36 @@ def _settings(run_config: str) -> list[str]:
 
 def _train_agent(
     out: Path,
-    agent: str,
+    run: AgentRun,
     budget: Budget,
     seed: int,
     progress: bool,
     damper: dict[str, float],
-    overrides: dict[str, dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """Train one agent into ``out`` (reusing a finished run of the same settings) on the
-    ``[damper]`` ``damper`` (the identified one), with the config ``overrides`` by section
+    ``[damper]`` ``damper`` (the identified one), with the run's config overrides by section
     (``[train]`` keys of the budget win)."""
     from mrd.train import run_toml, train, train_config_from_data
 
-    sections = {name: dict(table) for name, table in (overrides or {}).items()}
+    sections = {name: dict(table) for name, table in run.overrides.items()}
     if "damper" in sections:
         raise ValueError("agent overrides: [damper] is the identified damper's")
+    data = {**sections, "damper": dict(damper)}
+    timesteps: dict[str, int] = {"timesteps": budget.timesteps}
+    if run.ppo_updates is not None:
+        # The warm start gets the budget's tenth (the default share), PPO only its updates.
+        tc0, _ = train_config_from_data(data, f"agent {out.name}", agent=run.agent, **budget.train_overrides)
+        per_update = tc0.num_envs * tc0.n_steps
+        timesteps = {
+            "timesteps": min(budget.timesteps, run.ppo_updates * per_update),
+            "warm_start_decisions": budget.timesteps // 10,
+        }
     tc, env_cfg = train_config_from_data(
-        {**sections, "damper": dict(damper)},
+        data,
         f"agent {out.name}",
-        agent=agent,
-        timesteps=budget.timesteps,
+        agent=run.agent,
         seed=seed,
+        **timesteps,
         **budget.train_overrides,
     )
     model = out / "model.zip"
@@ -288,10 +328,7 @@ def reproduce(
         shown = [runs[road][c] for c in ("passive", "mrd-max", "skyhook", "skyhook-onoff")]
         plot_histories(shown, out / f"histories_{road}.png", window_s=3.0)
 
-    training = {
-        name: _train_agent(out / name, agent, b, seed, progress, cfg["damper"], overrides)
-        for name, (agent, overrides) in AGENTS.items()
-    }
+    training = {name: _train_agent(out / name, run, b, seed, progress, cfg["damper"]) for name, run in AGENTS.items()}
     for name in AGENTS:
         shutil.copyfile(out / name / "training_curve.png", out / f"fig7_training_{name}.png")
     models = [out / name / "model.zip" for name in AGENTS]
@@ -315,6 +352,7 @@ def reproduce(
         log_out=log,
         baselines=baselines,
         bound_weightings=b.bound_weightings,
+        rollout_objectives=b.rollout_objectives,
         names=list(AGENTS),
         frequency=b.eval_duration_s >= FREQUENCY_MIN_DURATION_S,
     )
@@ -469,7 +507,7 @@ def control_targets(ev: dict[str, Any]) -> list[dict[str, Any]]:
         out.append({"target": target, "measured": measured, "met": met})
 
     pareto = ev.get("pareto", {})
-    main_agents = [a for a in ("agent_a", "agent_b") if any(a in p["controllers"] for p in pareto.values())]
+    main_agents = [a for a in BEST_AGENT_CANDIDATES if any(a in p["controllers"] for p in pareto.values())]
     for road in ("B", "C", "D"):
         p = pareto.get(road)
         if p is None:
@@ -739,7 +777,8 @@ def _report(
             "",
             "`agent_a2` is Agent A trained with the second weighting "
             + ", ".join(f"`[{section}]` {table}" for section, table in SECOND_WEIGHTING.items())
-            + ". Every law is "
+            + ". `agent_a_imitation` is Agent A's actor fitted by DAgger to the causal `lqr-rollout` "
+            "law, then one PPO update: an imitation, not PPO's own result. Every law is "
             "tuned on road seeds "
             + ", ".join(map(str, ev.get("baseline_tuning", {}).get("seeds", [])))
             + " of classes C and D, once for comfort and once for the training reward.",
