@@ -89,12 +89,14 @@ def test_text_and_json(table) -> None:
     json.loads(json.dumps(json_ready(table), allow_nan=False))
 
 
+def entry(kind: str, acc: float, dfl: float, tire: float) -> dict:
+    """A Pareto entry with these mean ratios to passive (no CI)."""
+    values = dict(zip(METRICS, (acc, dfl, tire), strict=True))
+    return {"kind": kind, "vs_passive": {k: {"mean": v, "ci95": math.nan} for k, v in values.items()}}
+
+
 def test_targets_say_met_and_missed() -> None:
     from mrd.reproduce import control_targets
-
-    def entry(kind, acc, dfl, tire):
-        values = dict(zip(METRICS, (acc, dfl, tire), strict=True))
-        return {"kind": kind, "vs_passive": {k: {"mean": v, "ci95": math.nan} for k, v in values.items()}}
 
     controllers = {
         "passive": entry("passive", 1, 1, 1),
@@ -132,10 +134,6 @@ def test_targets_say_met_and_missed() -> None:
 
 def test_the_imitation_agent_is_a_best_agent_candidate() -> None:
     from mrd.reproduce import control_targets
-
-    def entry(kind, acc, dfl, tire):
-        values = dict(zip(METRICS, (acc, dfl, tire), strict=True))
-        return {"kind": kind, "vs_passive": {k: {"mean": v, "ci95": math.nan} for k, v in values.items()}}
 
     controllers = {
         "passive": entry("passive", 1, 1, 1),
