@@ -157,3 +157,36 @@ def test_the_imitation_agent_is_a_best_agent_candidate() -> None:
     dominated["agent_a_imitation"] = ["lqr-rollout@comfort"]
     rows = control_targets({"pareto": {"D": p}, "seeds": [1], "duration_s": 1.0})
     assert next(r for r in rows if "dominated by no causal baseline" in r["target"])["met"] is False
+
+
+def robust_entry(mean: float, worst: float) -> dict:
+    """A robustness-study entry with this mean and worst body acc, m/s²."""
+    return {"rms_body_acc_mps2": {"mean": mean, "std": 0.0}, "worst": {"rms_body_acc_mps2": worst}}
+
+
+def test_robustness_targets_compare_each_recipes_agent_b_with_its_agent_a() -> None:
+    from mrd.reproduce import control_targets
+
+    rob = {
+        "n_plants": 50,
+        "controllers": {
+            "agent_a": robust_entry(1.063, 1.297),
+            "agent_b": robust_entry(1.069, 1.296),
+            "agent_a_imitation": robust_entry(1.025, 1.253),
+            "agent_b_imitation": robust_entry(1.019, 1.235),
+        },
+        "best_causal": "lqr-clipped@comfort",
+        "paired": {"agent_b": {"lqr-clipped@comfort": 0.32}, "agent_b_imitation": {"lqr-clipped@comfort": 0.96}},
+    }
+    got = {r["target"]: (r["met"], r["measured"]) for r in control_targets({"robustness": rob})}
+    assert got["50 plants: agent_b mean body acc <= agent_a's"] == (False, "1.069 vs 1.063 m/s²")
+    assert got["50 plants: agent_b worst case better than agent_a's"][0] is True
+    assert got["50 plants: agent_b beats the best causal baseline (lqr-clipped@comfort) on >= 90 %, paired"] == (
+        False,
+        "32 %",
+    )
+    imitation = [v for k, v in got.items() if "agent_b_imitation" in k]
+    assert len(imitation) == 3 and all(met for met, _ in imitation)
+    # A pair is reported only when both of its agents ran.
+    del rob["controllers"]["agent_a_imitation"]
+    assert not any("agent_b_imitation" in r["target"] for r in control_targets({"robustness": rob}))

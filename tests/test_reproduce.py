@@ -9,7 +9,8 @@ import subprocess
 import tomllib
 
 from conftest import ROOT, make_venv
-from mrd.reproduce import BASELINES, BUDGETS
+from mrd.reproduce import AGENTS, BASELINES, BUDGETS, ROBUST_PAIRS
+from mrd.train import AGENT_RANDOMIZATION
 
 
 def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> None:
@@ -42,18 +43,26 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
     assert on_disk["deployment"]["replay_f32"]["runner"] == "built-in (mrd._core.policy_runner)"
     assert on_disk["deployment"]["replay_int8"]["rows"] == on_disk["deployment"]["replay_f32"]["rows"] > 0
     assert {"identification", "skyhook_tuning", "baselines", "training", "evaluation", "deployment"} <= set(on_disk)
-    assert set(on_disk["training"]) == {"agent_a", "agent_a2", "agent_a_imitation", "agent_b"}
-    # The imitation agent: a warm start of a tenth of the budget from lqr-rollout, one PPO update.
-    imitation = on_disk["training"]["agent_a_imitation"]
-    assert imitation["warm_start"] == "lqr-rollout" and imitation["timesteps"] == 4 * 128
-    assert imitation["warm_start_report"]["teacher"] == "lqr-rollout"
-    assert imitation["warm_start_report"]["decisions"] >= on_disk["budget"]["timesteps"] // 10
+    assert set(on_disk["training"]) == set(AGENTS)
+    # The imitation agents: a warm start of a tenth of the budget from lqr-rollout, one PPO update.
+    for name in ("agent_a_imitation", "agent_b_imitation"):
+        imitation = on_disk["training"][name]
+        assert imitation["warm_start"] == "lqr-rollout" and imitation["timesteps"] == 4 * 128
+        assert imitation["warm_start_report"]["teacher"] == "lqr-rollout"
+        assert imitation["warm_start_report"]["decisions"] >= on_disk["budget"]["timesteps"] // 10
+
+    # Agent B's imitation trains on the randomised plants, as Agent B does.
+    def randomization(name: str) -> float:
+        return float(tomllib.loads((tmp_path / name / "config.toml").read_text())["env"]["randomization"])
+
+    assert randomization("agent_b_imitation") == randomization("agent_b") == AGENT_RANDOMIZATION["B"] > 0
+    assert randomization("agent_a_imitation") == 0
     ident = on_disk["identification"]
     assert ident["equals_default_damper"] is True
     # The pipeline is connected: the identified damper is written and every agent trains on it.
     written = tomllib.loads((tmp_path / ident["file"]).read_text())["damper"]
     assert all(written[k] == v for k, v in ident["params"].items())
-    for name in ("agent_a", "agent_a2", "agent_a_imitation", "agent_b"):
+    for name in AGENTS:
         assert on_disk["training"][name]["damper_is_identified"] is True
         run_damper = tomllib.loads((tmp_path / name / "config.toml").read_text())["damper"]
         assert all(run_damper[k] == v for k, v in ident["params"].items())
@@ -75,10 +84,7 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
             "skyhook",
             "skyhook-continuous",
             "skyhook-ideal",
-            "agent_a",
-            "agent_a2",
-            "agent_a_imitation",
-            "agent_b",
+            *AGENTS,
         } <= set(per)
         pareto = ev["pareto"][road]
         assert {
@@ -90,12 +96,7 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
         } <= set(pareto["controllers"])
         # The rollout law is a causal baseline: the first target weighs it.
         assert pareto["controllers"]["lqr-rollout@comfort"]["kind"] == "mr"
-        assert set(pareto["bound"]) == {"comfort"} and set(pareto["dominated_by"]) == {
-            "agent_a",
-            "agent_a2",
-            "agent_a_imitation",
-            "agent_b",
-        }
+        assert set(pareto["bound"]) == {"comfort"} and set(pareto["dominated_by"]) == set(AGENTS)
         assert per["skyhook"]["law"] in ("skyhook-onoff", "skyhook-continuous", "skyhook-ideal")
         assert "rms_body_acc_mps2" in per["agent_b"] and "change_vs_passive_pct" in per["agent_b"]
     rob = ev["robustness"]
@@ -105,6 +106,10 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
     assert rob["kinds"][rob["best_causal"]] == "mr"
     assert "lqr-clipped@comfort+plant" in rob["paired"]["agent_b"]
     targets = {t["target"] for t in on_disk["control_targets"]}
+    # The robustness targets compare each recipe's Agent B with its own Agent A.
+    for name_a, name_b in ROBUST_PAIRS:
+        assert f"2 plants: {name_b} mean body acc <= {name_a}'s" in targets
+        assert f"2 plants: {name_b} worst case better than {name_a}'s" in targets
     assert any("dominated by no causal baseline" in t for t in targets) and any("bound" in t for t in targets)
     assert "Issue 11's targets" in report and "pareto.png" in report
     for name in ("fig7_training_agent_a.png", "fig8_responses_C.png", "fig11_agents_C.png", "robustness_boxplots.png"):

@@ -175,15 +175,21 @@ class AgentRun:
 
 
 #: The agents ``mrd reproduce`` trains, by directory. Agent B is last: its evaluation log is
-#: the one replayed through the runner.
+#: the one replayed through the runner. ``agent_b_imitation`` is the imitation recipe on Agent
+#: B's randomised plants (the teacher's rollouts see each env's own plant; the student only its
+#: observation).
 AGENTS: dict[str, AgentRun] = {
     "agent_a": AgentRun("A"),
     "agent_a2": AgentRun("A", SECOND_WEIGHTING),
     "agent_a_imitation": AgentRun("A", IMITATION, ppo_updates=1),
+    "agent_b_imitation": AgentRun("B", IMITATION, ppo_updates=1),
     "agent_b": AgentRun("B"),
 }
 #: The agents the targets' "best agent" is chosen from (the second weighting has its own row).
-BEST_AGENT_CANDIDATES = ("agent_a", "agent_a_imitation", "agent_b")
+BEST_AGENT_CANDIDATES = ("agent_a", "agent_a_imitation", "agent_b", "agent_b_imitation")
+#: The (Agent A, Agent B) pairs of one training recipe that the robustness targets compare: the
+#: paper's PPO, and the imitation.
+ROBUST_PAIRS = (("agent_a", "agent_b"), ("agent_a_imitation", "agent_b_imitation"))
 
 
 def _settings(run_config: str) -> list[str]:
@@ -563,23 +569,25 @@ def control_targets(ev: dict[str, Any]) -> list[dict[str, Any]]:
     rob = ev.get("robustness") or {}
     c = rob.get("controllers", {})
     acc = METRICS[0]
-    if "agent_a" in c and "agent_b" in c:
-        a, b = c["agent_a"], c["agent_b"]
+    for name_a, name_b in ROBUST_PAIRS:
+        if name_a not in c or name_b not in c:
+            continue
+        a, b = c[name_a], c[name_b]
         row(
-            f"{rob['n_plants']} plants: agent_b mean body acc <= agent_a's",
+            f"{rob['n_plants']} plants: {name_b} mean body acc <= {name_a}'s",
             f"{b[acc]['mean']:.3f} vs {a[acc]['mean']:.3f} m/s²",
             b[acc]["mean"] <= a[acc]["mean"],
         )
         row(
-            f"{rob['n_plants']} plants: agent_b worst case better than agent_a's",
+            f"{rob['n_plants']} plants: {name_b} worst case better than {name_a}'s",
             f"{b['worst'][acc]:.3f} vs {a['worst'][acc]:.3f} m/s²",
             b["worst"][acc] < a["worst"][acc],
         )
         if "paired" in rob:
             best = rob["best_causal"]
-            w = rob["paired"]["agent_b"][best]
+            w = rob["paired"][name_b][best]
             row(
-                f"{rob['n_plants']} plants: agent_b beats the best causal baseline ({best}) on >= 90 %, paired",
+                f"{rob['n_plants']} plants: {name_b} beats the best causal baseline ({best}) on >= 90 %, paired",
                 f"{100 * w:.0f} %",
                 w >= 0.9,
             )
