@@ -190,3 +190,24 @@ def test_robustness_targets_compare_each_recipes_agent_b_with_its_agent_a() -> N
     # A pair is reported only when both of its agents ran.
     del rob["controllers"]["agent_a_imitation"]
     assert not any("agent_b_imitation" in r["target"] for r in control_targets({"robustness": rob}))
+
+
+def test_each_second_weighting_agent_has_its_own_row() -> None:
+    from mrd.reproduce import control_targets
+
+    controllers = {
+        "passive": entry("passive", 1, 1, 1),
+        "agent_a2": entry("agent", 0.97, 0.88, 0.98),
+        "agent_a2_imitation": entry("agent", 0.88, 0.85, 0.95),
+    }
+    p = {"controllers": controllers, "dominated_by": {}, "gap_to_bound": {}}
+    rows = {r["target"]: r for r in control_targets({"pareto": {"B": p}}) if "second weighting" in r["target"]}
+    assert len(rows) == 2
+    ppo = next(r for t, r in rows.items() if "(agent_a2)" in t)
+    imitation = next(r for t, r in rows.items() if "(agent_a2_imitation)" in t)
+    assert ppo["met"] is False and "B: -3.0 % / -12.0 % / -2.0 %" in ppo["measured"]
+    assert imitation["met"] is True and "B: -12.0 % / -15.0 % / -5.0 %" in imitation["measured"]
+    # Tire load at passive is not below it: missed.
+    controllers["agent_a2_imitation"] = entry("agent", 0.88, 0.85, 1.0)
+    rows = {r["target"]: r for r in control_targets({"pareto": {"B": p}}) if "(agent_a2_imitation)" in r["target"]}
+    assert next(iter(rows.values()))["met"] is False

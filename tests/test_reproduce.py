@@ -9,7 +9,7 @@ import subprocess
 import tomllib
 
 from conftest import ROOT, make_venv
-from mrd.reproduce import AGENTS, BASELINES, BUDGETS, ROBUST_PAIRS
+from mrd.reproduce import AGENTS, BASELINES, BUDGETS, ROBUST_PAIRS, SECOND_WEIGHTING_IMITATION
 from mrd.train import AGENT_RANDOMIZATION
 
 
@@ -57,6 +57,9 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
 
     assert randomization("agent_b_imitation") == randomization("agent_b") == AGENT_RANDOMIZATION["B"] > 0
     assert randomization("agent_a_imitation") == 0
+    # The imitation's second weighting: its teacher's LQR weights are the run's [control].
+    control = tomllib.loads((tmp_path / "agent_a2_imitation" / "config.toml").read_text())["control"]
+    assert all(control[k] == v for k, v in SECOND_WEIGHTING_IMITATION["control"].items())
     ident = on_disk["identification"]
     assert ident["equals_default_damper"] is True
     # The pipeline is connected: the identified damper is written and every agent trains on it.

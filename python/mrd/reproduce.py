@@ -160,6 +160,16 @@ IMITATION: dict[str, dict[str, Any]] = {
 }
 
 
+#: The second weighting of the imitation recipe (issue 11, docs/results.md, eleventh round):
+#: the same DAgger from ``lqr-rollout``, with the teacher's clipped LQR weighted for road holding
+#: (``[control]`` w_x 0.1, w_t 0.8, w_u 0.01 against w_a 1; the defaults are the comfort weights).
+#: Trained as ``agent_a2_imitation``.
+SECOND_WEIGHTING_IMITATION: dict[str, dict[str, Any]] = {
+    **IMITATION,
+    "control": {"lqr_deflection_weight": 0.1, "lqr_tire_load_weight": 0.8, "lqr_force_weight": 0.01},
+}
+
+
 @dataclass(frozen=True)
 class AgentRun:
     """One agent ``mrd reproduce`` trains."""
@@ -182,11 +192,14 @@ AGENTS: dict[str, AgentRun] = {
     "agent_a": AgentRun("A"),
     "agent_a2": AgentRun("A", SECOND_WEIGHTING),
     "agent_a_imitation": AgentRun("A", IMITATION, ppo_updates=1),
+    "agent_a2_imitation": AgentRun("A", SECOND_WEIGHTING_IMITATION, ppo_updates=1),
     "agent_b_imitation": AgentRun("B", IMITATION, ppo_updates=1),
     "agent_b": AgentRun("B"),
 }
 #: The agents the targets' "best agent" is chosen from (the second weighting has its own row).
 BEST_AGENT_CANDIDATES = ("agent_a", "agent_a_imitation", "agent_b", "agent_b_imitation")
+#: The agents the second-weighting target is measured on, each in its own row.
+SECOND_WEIGHTING_AGENTS = ("agent_a2", "agent_a2_imitation")
 #: The (Agent A, Agent B) pairs of one training recipe that the robustness targets compare: the
 #: paper's PPO, and the imitation.
 ROBUST_PAIRS = (("agent_a", "agent_b"), ("agent_a_imitation", "agent_b_imitation"))
@@ -554,18 +567,20 @@ def control_targets(ev: dict[str, Any]) -> list[dict[str, Any]]:
             ", ".join("n/a" if f is None else f"{100 * f:.0f} %" for f in fracs) or "n/a",
             bool(known) and max(known) >= 0.5,
         )
-    second = [
-        (road, means(p["controllers"]["agent_a2"]["vs_passive"]))
-        for road, p in pareto.items()
-        if "agent_a2" in p["controllers"]
-    ]
-    if second:
-        row(
-            "a second weighting (agent_a2) better than passive on all three metrics, body acc <= -10 % (every road)",
-            "; ".join(f"{r}: " + " / ".join(f"{100 * (v - 1):+.1f} %" for v in m) for r, m in second)
-            + reachable_all_better(pareto),
-            all(m[0] <= 0.90 and m[1] < 1 and m[2] < 1 for _, m in second),
-        )
+    for agent in SECOND_WEIGHTING_AGENTS:
+        second = [
+            (road, means(p["controllers"][agent]["vs_passive"]))
+            for road, p in pareto.items()
+            if agent in p["controllers"]
+        ]
+        if second:
+            row(
+                f"a second weighting ({agent}) better than passive on all three metrics, "
+                "body acc <= -10 % (every road)",
+                "; ".join(f"{r}: " + " / ".join(f"{100 * (v - 1):+.1f} %" for v in m) for r, m in second)
+                + reachable_all_better(pareto),
+                all(m[0] <= 0.90 and m[1] < 1 and m[2] < 1 for _, m in second),
+            )
     rob = ev.get("robustness") or {}
     c = rob.get("controllers", {})
     acc = METRICS[0]
@@ -786,7 +801,11 @@ def _report(
             "`agent_a2` is Agent A trained with the second weighting "
             + ", ".join(f"`[{section}]` {table}" for section, table in SECOND_WEIGHTING.items())
             + ". `agent_a_imitation` is Agent A's actor fitted by DAgger to the causal `lqr-rollout` "
-            "law, then one PPO update: an imitation, not PPO's own result. Every law is "
+            "law, then one PPO update: an imitation, not PPO's own result; `agent_b_imitation` the same "
+            "on Agent B's randomised plants, and `agent_a2_imitation` the same with the teacher weighted "
+            "for road holding ("
+            + ", ".join(f"`{k}` {v:g}" for k, v in SECOND_WEIGHTING_IMITATION["control"].items())
+            + "). Every law is "
             "tuned on road seeds "
             + ", ".join(map(str, ev.get("baseline_tuning", {}).get("seeds", [])))
             + " of classes C and D, once for comfort and once for the training reward.",
