@@ -16,13 +16,14 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "reproduce",
         help="the whole pipeline: identification, Skyhook tuning, Agents A and B, evaluation, export, replay",
         description="Runs every stage and writes OUT/report.md (every table and figure) and OUT/results.json\n"
-        "(every number, and issue 11's targets with met / missed). It trains five agents into OUT/<name>/:\n"
+        "(every number, and issue 11's targets with met / missed). It trains six agents into OUT/<name>/:\n"
         "agent_a and agent_b (the paper's PPO on the nominal and the +-20 % plants), agent_a2 (a second\n"
-        "reward weighting), and agent_a_imitation and agent_b_imitation (DAgger from the causal\n"
-        "lqr-rollout law, then one PPO update). Budgets: quick (2 000 episodes = 2e6 steps of 5 ms per\n"
-        "PPO agent; the time on 2 cores is in docs/results.md), paper (5 000 episodes = 5e6 steps per\n"
-        "agent), smoke (seconds; for tests). A finished agent with the same settings in OUT is reused;\n"
-        "an interrupted one is resumed.",
+        "reward weighting), and agent_a_imitation, agent_b_imitation and agent_a2_imitation (DAgger from\n"
+        "the causal lqr-rollout law, then one PPO update; the last with the teacher weighted for road\n"
+        "holding). Budgets: quick (2 000 episodes = 2e6 steps of 5 ms per PPO agent; the time on 2\n"
+        "cores is in docs/results.md), paper (5 000 episodes = 5e6 steps per agent), smoke (seconds;\n"
+        "for tests). A finished agent with the same settings in OUT is reused; an interrupted one is\n"
+        "resumed.",
     )
     rp.add_argument("--out", default="report", help="output directory (default report/)")
     rp.add_argument("--budget", choices=["quick", "paper", "smoke"], default="quick")
