@@ -45,7 +45,9 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
     assert {"identification", "skyhook_tuning", "baselines", "training", "evaluation", "deployment"} <= set(on_disk)
     assert set(on_disk["training"]) == set(AGENTS)
     # The imitation agents: a warm start of a tenth of the budget from lqr-rollout, one PPO update.
-    for name in ("agent_a_imitation", "agent_b_imitation"):
+    imitations = [name for name, run in AGENTS.items() if run.ppo_updates is not None]
+    assert {"agent_a_imitation", "agent_b_imitation", "agent_a2_imitation"} <= set(imitations)
+    for name in imitations:
         imitation = on_disk["training"][name]
         assert imitation["warm_start"] == "lqr-rollout" and imitation["timesteps"] == 4 * 128
         assert imitation["warm_start_report"]["teacher"] == "lqr-rollout"
