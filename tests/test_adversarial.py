@@ -509,6 +509,7 @@ for ident, args in {
     "seed-neg": ("--out", "{tmp}/r", "--seed", "-1"),
     "seed-2-40": ("--out", "{tmp}/r", "--seed", str(2**40)),
     "agent": ("--out", "{tmp}/r", "--agent", "C"),
+    "recipe": ("--out", "{tmp}/r", "--recipe", "dagger"),
     "resume-missing": ("--resume", "{missing}"),
     "resume-empty": ("--resume", "{empty_dir}"),
     "resume-file": ("--resume", "{w.bin}"),

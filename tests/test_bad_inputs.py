@@ -26,6 +26,7 @@ from mrd.cli import main
 TINY_TRAIN = textwrap.dedent(
     """\
     [train]
+    recipe = "ppo"
     n_steps = 64
     batch_size = 64
     n_epochs = 1

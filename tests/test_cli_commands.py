@@ -143,7 +143,7 @@ def test_train_options_reach_the_config(tmp_path) -> None:
         ["train", "--out", str(tmp_path / "run"), "--agent", "B", "--timesteps", "1000", "--seed", "0"]
     )
     given = {name: getattr(args, name) for name in train_command.FIELD_FLAGS}
-    assert given == {"agent": "B", "timesteps": 1000, "seed": 0, "num_envs": None}
+    assert given == {"agent": "B", "recipe": None, "timesteps": 1000, "seed": 0, "num_envs": None}
     tc, _ = load_train_config(None, **given)
     assert (tc.agent, tc.timesteps, tc.seed, tc.num_envs) == ("B", 1000, 0, TrainConfig().num_envs)
 

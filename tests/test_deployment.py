@@ -155,7 +155,9 @@ def test_runner_closed_loop_equals_evaluate_at_the_agents_5_ms_period(tmp_path) 
     from mrd.train import load_train_config, train
 
     cfg_file = tmp_path / "run.toml"
-    cfg_file.write_text("[train]\nn_steps = 64\nbatch_size = 64\nn_epochs = 1\n[env]\nepisode_duration_s = 0.5\n")
+    cfg_file.write_text(
+        '[train]\nrecipe = "ppo"\nn_steps = 64\nbatch_size = 64\nn_epochs = 1\n[env]\nepisode_duration_s = 0.5\n'
+    )
     tc, env_cfg = load_train_config(cfg_file, timesteps=256, num_envs=2, seed=3)
     assert tc.control_period_s == 0.005 and env_cfg["sim"]["substeps"] == 10
     model = train(tmp_path / "run", tc, env_cfg, progress=False)
@@ -187,7 +189,7 @@ def test_an_agent_observing_current_and_wheel_acc_deploys_bit_exactly(tmp_path) 
 
     cfg_file = tmp_path / "run.toml"
     cfg_file.write_text(
-        "[train]\nn_steps = 64\nbatch_size = 64\nn_epochs = 1\n"
+        '[train]\nrecipe = "ppo"\nn_steps = 64\nbatch_size = 64\nn_epochs = 1\n'
         '[env]\nepisode_duration_s = 0.5\nobservation = "paper+current+wheel_acc"\n'
     )
     tc, env_cfg = load_train_config(cfg_file, timesteps=256, num_envs=2, seed=4)

@@ -15,6 +15,7 @@ from mrd.train import load_train_config, train
 
 RUN_TOML = """
 [train]
+recipe = "ppo"
 warm_start = "lqr-clipped"
 warm_start_decisions = 60000
 warm_start_rounds = 3
@@ -76,7 +77,7 @@ def test_warm_start_imitates_the_teacher_and_is_seeded(tmp_path) -> None:
     assert report["rounds"][-1]["fit_agreement"] >= 0.85
     assert report["student_agreement"] >= 0.85
     assert report["critic_targets"] > 0 and np.isfinite(report["critic_rmse"])
-    # The teacher was tuned for the run's reward (warm_start_tune defaults to true).
+    # The teacher was tuned for the run's reward (warm_start_tune is true in the "ppo" recipe).
     assert set(report["teacher_gains"]) == {"lqr_deflection_weight", "lqr_tire_load_weight", "lqr_force_weight"}
     b = train(tmp_path / "b", tc, env_cfg, progress=False)
     assert a.read_bytes() != b""  # both written

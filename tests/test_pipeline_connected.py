@@ -29,7 +29,7 @@ def test_train_on_an_identified_damper(tmp_path, cli) -> None:
     assert any(identified[k] != default[k] for k in PARAMETER_NAMES), "the test needs a non-default damper"
 
     out = tmp_path / "run"
-    cli("train", "--agent", "A", "--timesteps", "512", "--num-envs", "2", "--seed", "1",
+    cli("train", "--agent", "A", "--recipe", "ppo", "--timesteps", "512", "--num-envs", "2", "--seed", "1",
         "--config", str(damper_toml), "--out", str(out), "--quiet")  # fmt: skip
     _, env_cfg = load_train_config(out / "config.toml")
     assert all(env_cfg["damper"][k] == identified[k] for k in PARAMETER_NAMES)

@@ -52,6 +52,11 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
         assert imitation["warm_start"] == "lqr-rollout" and imitation["timesteps"] == 4 * 128
         assert imitation["warm_start_report"]["teacher"] == "lqr-rollout"
         assert imitation["warm_start_report"]["decisions"] >= on_disk["budget"]["timesteps"] // 10
+    # The others are the paper's PPO (`[train] recipe = "ppo"`), not `mrd train`'s default recipe.
+    for name in AGENTS:
+        assert on_disk["training"][name]["recipe"] == ("imitation" if name in imitations else "ppo"), name
+    assert on_disk["training"]["agent_b"]["warm_start"] == "lqr-clipped"
+    assert on_disk["training"]["agent_b"]["timesteps"] == on_disk["budget"]["timesteps"]
 
     # Agent B's imitation trains on the randomised plants, as Agent B does.
     def randomization(name: str) -> float:

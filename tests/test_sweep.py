@@ -24,7 +24,7 @@ from mrd.sweep import SweepSpec, mean_ci95, parse_seeds, parse_set, run_sweep
 
 #: A tiny training run: 4 envs, 1 s episodes, one epoch over 512-step rollouts.
 TINY_BASE = {
-    "train": {"num_envs": 4, "n_steps": 128, "batch_size": 128, "n_epochs": 1},
+    "train": {"recipe": "ppo", "num_envs": 4, "n_steps": 128, "batch_size": 128, "n_epochs": 1},
     "env": {"episode_duration_s": 1.0, "warmup_s": 0.05},
 }
 TINY_SWEEP = {"eval_roads": "C", "eval_seeds": [201], "eval_duration_s": 2.0}
@@ -34,7 +34,7 @@ def _tiny_toml(path, seeds: str, timesteps: int, grid: str = "") -> None:
     path.write_text(
         f'[sweep]\nagent = "A"\nseeds = "{seeds}"\ntimesteps = {timesteps}\neval_roads = "C"\n'
         f"eval_seeds = [201]\neval_duration_s = 2.0\nreport_every = 2048\n{grid}"
-        "[train]\nnum_envs = 4\nn_steps = 128\nbatch_size = 128\nn_epochs = 1\n"
+        '[train]\nrecipe = "ppo"\nnum_envs = 4\nn_steps = 128\nbatch_size = 128\nn_epochs = 1\n'
         "[env]\nepisode_duration_s = 1.0\nwarmup_s = 0.05\n"
     )
 
@@ -67,7 +67,7 @@ def test_two_trials_equal_plain_train_and_evaluate_runs(tmp_path, local_ray, cli
 
     run_cfg = tmp_path / "plain.toml"
     run_cfg.write_text(
-        "[train]\nnum_envs = 4\nn_steps = 128\nbatch_size = 128\nn_epochs = 1\n"
+        '[train]\nrecipe = "ppo"\nnum_envs = 4\nn_steps = 128\nbatch_size = 128\nn_epochs = 1\n'
         "[env]\nepisode_duration_s = 1.0\nwarmup_s = 0.05\n"
     )
     for seed in (1, 2):
@@ -278,3 +278,12 @@ def test_the_sweep_files_behind_docs_results_are_valid() -> None:
         sweep, base = read_sweep_file(f)
         spec = SweepSpec.from_dict(sweep, base, str(f))
         assert spec.points() and len(spec.seeds) >= 2
+
+
+def test_a_sweep_without_timesteps_takes_its_recipes() -> None:
+    assert SweepSpec.from_dict({}, {}, "f.toml").timesteps == 4096
+    assert SweepSpec.from_dict({}, {"train": {"recipe": "ppo"}}, "f.toml").timesteps == 200_000
+    assert SweepSpec.from_dict({}, {"train": {"recipe": "ppo", "timesteps": 1000}}, "f.toml").timesteps == 1000
+    assert SweepSpec.from_dict({"timesteps": 2048}, {"train": {"recipe": "ppo"}}, "f.toml").timesteps == 2048
+    with pytest.raises(ConfigError, match=r"f\.toml: \[train\] recipe: expected one of 'imitation', 'ppo'"):
+        SweepSpec.from_dict({}, {"train": {"recipe": "dagger"}}, "f.toml")

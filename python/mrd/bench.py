@@ -441,6 +441,37 @@ def bench_sweep(trials: int = 4, timesteps: int = 200_000, num_cpus: int = 2) ->
 TARGET_PREVIEW_S = 60.0
 
 
+def _road_bench_config(config: Config | None, control_period_s: float) -> Config:
+    """A copy of ``config`` (default: the defaults) at the control period ``control_period_s``."""
+    from mrd import _core
+
+    cfg = default_config() if config is None else {k: dict(v) for k, v in config.items()}
+    cfg["sim"].update(control_period_s=control_period_s, substeps=_core.substeps_for_period(control_period_s))
+    return cfg
+
+
+def _road_bench_header(
+    name: str, road_class: str, seeds: tuple[int, ...], duration_s: float, cfg: Config
+) -> dict[str, Any]:
+    """The JSON fields every benchmark of a law on ``seeds`` x ``duration_s`` of ``road_class``
+    starts with."""
+    return {
+        "benchmark": name,
+        "date": date.today().isoformat(),
+        "machine": platform.processor() or platform.machine(),
+        "road_class": road_class,
+        "seeds": list(seeds),
+        "duration_s_per_seed": duration_s,
+        "warmup_s": cfg["sim"]["warmup_s"],
+        "control_period_s": cfg["sim"]["control_period_s"],
+    }
+
+
+def _relative_to(runs: list[dict[str, float]], passive: list[dict[str, float]]) -> dict[str, float]:
+    """Each RMS metric of ``runs`` against ``passive`` on the same roads, as a mean of ratios."""
+    return {m: sum(r[m] / p[m] for r, p in zip(runs, passive, strict=True)) / len(runs) for m in RMS_METRICS}
+
+
 def bench_preview(
     road_class: str = "C",
     seeds: tuple[int, ...] = (1, 2, 3, 4, 5),
@@ -455,8 +486,7 @@ def bench_preview(
     from mrd import _core
     from mrd.simulate import preview_bound
 
-    cfg = default_config() if config is None else {k: dict(v) for k, v in config.items()}
-    cfg["sim"].update(control_period_s=control_period_s, substeps=_core.substeps_for_period(control_period_s))
+    cfg = _road_bench_config(config, control_period_s)
     kw: dict[str, Any] = {"road_class": road_class, "duration_s": duration_s, "config": cfg}
     t0 = time.process_time()
     bound = [preview_bound(weights, seed=s, **kw).metrics for s in seeds]
@@ -467,16 +497,8 @@ def bench_preview(
     t_sim = time.process_time() - t0
     passive = [simulate("passive", seed=s, **kw).metrics for s in seeds]
     search = _core.preview_bound(cfg, weights, 1.0, 1)["search"]
-    rel = {m: sum(b[m] / p[m] for b, p in zip(bound, passive, strict=True)) / len(seeds) for m in RMS_METRICS}
     return {
-        "benchmark": "preview",
-        "date": date.today().isoformat(),
-        "machine": platform.processor() or platform.machine(),
-        "road_class": road_class,
-        "seeds": list(seeds),
-        "duration_s_per_seed": duration_s,
-        "warmup_s": cfg["sim"]["warmup_s"],
-        "control_period_s": control_period_s,
+        **_road_bench_header("preview", road_class, seeds, duration_s, cfg),
         "substeps": cfg["sim"]["substeps"],
         "weights": weights,
         "horizon_s": cfg["control"]["preview_horizon_s"],
@@ -486,7 +508,7 @@ def bench_preview(
         "bound_cpu_s": t_bound,
         "simulate_cpu_s": t_sim,
         "bound_over_simulate": t_bound / t_sim if t_sim > 0 else float("inf"),
-        "bound_relative_to_passive": rel,
+        "bound_relative_to_passive": _relative_to(bound, passive),
         "target_cpu_s": TARGET_PREVIEW_S,
         "meets_target": t_bound <= TARGET_PREVIEW_S,
     }
@@ -505,8 +527,7 @@ def bench_rollout(
     from mrd import _core
     from mrd.simulate import rollout_law
 
-    cfg = default_config() if config is None else {k: dict(v) for k, v in config.items()}
-    cfg["sim"].update(control_period_s=control_period_s, substeps=_core.substeps_for_period(control_period_s))
+    cfg = _road_bench_config(config, control_period_s)
     kw: dict[str, Any] = {"road_class": road_class, "duration_s": duration_s, "config": cfg}
     t0 = time.process_time()
     law = [rollout_law(seed=s, **kw).metrics for s in seeds]
@@ -516,19 +537,8 @@ def bench_rollout(
     t_base = time.process_time() - t0
     passive = [simulate("passive", seed=s, **kw).metrics for s in seeds]
     search = _core.rollout_law(cfg, 1.0, seeds[0])["search"]
-
-    def rel(runs: list[dict[str, float]]) -> dict[str, float]:
-        return {m: sum(r[m] / p[m] for r, p in zip(runs, passive, strict=True)) / len(seeds) for m in RMS_METRICS}
-
     return {
-        "benchmark": "rollout",
-        "date": date.today().isoformat(),
-        "machine": platform.processor() or platform.machine(),
-        "road_class": road_class,
-        "seeds": list(seeds),
-        "duration_s_per_seed": duration_s,
-        "warmup_s": cfg["sim"]["warmup_s"],
-        "control_period_s": control_period_s,
+        **_road_bench_header("rollout", road_class, seeds, duration_s, cfg),
         "horizon_s": cfg["control"]["rollout_horizon_s"],
         "samples": cfg["control"]["rollout_samples"],
         "periods_per_decision": search["rollout_periods"] / search["decisions"],
@@ -536,6 +546,6 @@ def bench_rollout(
         "lqr_clipped_cpu_s": t_base,
         "rollout_over_lqr_clipped": t_law / t_base if t_base > 0 else float("inf"),
         "rollout_cpu_s_per_100_s": t_law * 100.0 / (len(seeds) * (duration_s + cfg["sim"]["warmup_s"])),
-        "rollout_relative_to_passive": rel(law),
-        "lqr_clipped_relative_to_passive": rel(base),
+        "rollout_relative_to_passive": _relative_to(law, passive),
+        "lqr_clipped_relative_to_passive": _relative_to(base, passive),
     }

@@ -149,15 +149,20 @@ BUDGETS = {
 #: The second trained weighting (issue 11): Agent A with reward scales that weigh deflection and
 #: tire load more (overrides by section; K1..K3 and C stay the paper's), trained as
 #: ``agent_a2``. See docs/results.md for the sweep behind it.
-SECOND_WEIGHTING: dict[str, dict[str, Any]] = {"reward": {"deflection_scale_m": 0.04, "tire_load_scale_n": 600.0}}
-#: The imitation agent (issue 11, docs/results.md, ninth and tenth rounds): Agent A's actor
-#: fitted by DAgger to the causal ``lqr-rollout`` law at the ``[control]`` defaults (the
-#: comfort-weighted clipped LQR improved by one step of stochastic rollout), 20 passes over the
-#: labels per round, then one PPO update. PPO for longer walks back to its reward's trade-off
-#: (ninth round), so this agent is the imitation's, not PPO's. Trained as ``agent_a_imitation``.
-IMITATION: dict[str, dict[str, Any]] = {
-    "train": {"warm_start": "lqr-rollout", "warm_start_tune": False, "warm_start_epochs": 20}
+SECOND_WEIGHTING: dict[str, dict[str, Any]] = {
+    "train": {"recipe": "ppo"},
+    "reward": {"deflection_scale_m": 0.04, "tire_load_scale_n": 600.0},
 }
+#: The paper's PPO agent (``[train] recipe = "ppo"``: the budget's ``timesteps`` of PPO after a
+#: warm start from the tuned clipped LQR), trained as ``agent_a`` and ``agent_b``.
+PPO: dict[str, dict[str, Any]] = {"train": {"recipe": "ppo"}}
+#: The imitation agent (issue 11, docs/results.md, ninth and tenth rounds), ``mrd train``'s
+#: default recipe: Agent A's actor fitted by DAgger to the causal ``lqr-rollout`` law at the
+#: ``[control]`` defaults (the comfort-weighted clipped LQR improved by one step of stochastic
+#: rollout), 20 passes over the labels per round, then one PPO update. PPO for longer walks back
+#: to its reward's trade-off (ninth round), so this agent is the imitation's, not PPO's. Trained
+#: as ``agent_a_imitation``.
+IMITATION: dict[str, dict[str, Any]] = {"train": {"recipe": "imitation"}}
 
 
 #: The second weighting of the imitation recipe (issue 11, docs/results.md, eleventh round):
@@ -178,7 +183,7 @@ class AgentRun:
     agent: str
     #: Config overrides by section, such as ``{"reward": {...}}`` (not ``[damper]``).
     overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
-    #: None: PPO for the budget's ``timesteps``. An int ``k``: a warm start of a tenth of the
+    #: None: the budget's ``timesteps`` (of PPO, with the "ppo" recipe). An int ``k``: a warm start of a tenth of the
     #: budget's ``timesteps`` decisions, then ``k`` PPO updates (``num_envs * n_steps`` steps
     #: each, at most the budget's ``timesteps``).
     ppo_updates: int | None = None
@@ -189,12 +194,12 @@ class AgentRun:
 #: B's randomised plants (the teacher's rollouts see each env's own plant; the student only its
 #: observation).
 AGENTS: dict[str, AgentRun] = {
-    "agent_a": AgentRun("A"),
+    "agent_a": AgentRun("A", PPO),
     "agent_a2": AgentRun("A", SECOND_WEIGHTING),
     "agent_a_imitation": AgentRun("A", IMITATION, ppo_updates=1),
     "agent_a2_imitation": AgentRun("A", SECOND_WEIGHTING_IMITATION, ppo_updates=1),
     "agent_b_imitation": AgentRun("B", IMITATION, ppo_updates=1),
-    "agent_b": AgentRun("B"),
+    "agent_b": AgentRun("B", PPO),
 }
 #: The agents the targets' "best agent" is chosen from (the second weighting has its own row).
 BEST_AGENT_CANDIDATES = ("agent_a", "agent_a_imitation", "agent_b", "agent_b_imitation")
@@ -230,7 +235,7 @@ def _train_agent(
     data = {**sections, "damper": dict(damper)}
     timesteps: dict[str, int] = {"timesteps": budget.timesteps}
     if run.ppo_updates is not None:
-        # The warm start gets the budget's tenth (the default share), PPO only its updates.
+        # The warm start gets a tenth of the budget (at quick the recipe's 200 000), PPO only its updates.
         tc0, _ = train_config_from_data(data, f"agent {out.name}", agent=run.agent, **budget.train_overrides)
         per_update = tc0.num_envs * tc0.n_steps
         timesteps = {
@@ -256,6 +261,7 @@ def _train_agent(
         "reward_form": env_cfg["reward"]["form"],
         "reward_scaling": env_cfg["reward"]["scaling"],
         "road_classes": env_cfg["env"]["road_classes"],
+        "recipe": tc.recipe,
         "warm_start": tc.warm_start,
     }
     if model.exists() and same:

@@ -151,8 +151,10 @@ class SweepSpec:
     """Agent trained in every trial: "A" (nominal plant) or "B" (±20 % randomisation)."""
     seeds: list[int] = field(default_factory=lambda: [1])
     """Training seeds; every point is trained once per seed."""
-    timesteps: int = 200_000
-    """Env steps per trial."""
+    timesteps: int | None = None
+    """Env steps per trial (PPO's, after any warm start). Default: the base ``[train]``'s
+    ``timesteps``, else its recipe's (``mrd.train.RECIPES``; 4 096, one PPO update, for the
+    default "imitation")."""
     objective: str = "body_acc"
     """What ranks the points (a key of :data:`OBJECTIVES`)."""
     search: str = "grid"
@@ -227,6 +229,8 @@ class SweepSpec:
             raise bad(f"agent: expected 'A' or 'B', got {self.agent!r}")
         self.seeds = parse_seeds(self.seeds, f"{source}: seeds")
         self.eval_seeds = parse_seeds(self.eval_seeds, f"{source}: eval_seeds")
+        if self.timesteps is None:
+            self.timesteps = self._base_timesteps(source)
         for name in ("timesteps", "num_samples"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -335,6 +339,22 @@ class SweepSpec:
                         p[key] = args[int(rng.integers(len(args)))]
                 pts.append(p)
         return [{"point": i, **p} for i, p in enumerate(pts)]
+
+    def _base_timesteps(self, source: str) -> Any:
+        """The base ``[train]``'s ``timesteps``, else its recipe's."""
+        from mrd.train import RECIPES, TrainConfig
+
+        train = self.base.get("train", {})
+        if not isinstance(train, dict):
+            raise ConfigError(f"{source}: [train] must be a table")
+        if "timesteps" in train:
+            return train["timesteps"]
+        recipe = train.get("recipe", TrainConfig.recipe)
+        if not isinstance(recipe, str) or recipe not in RECIPES:
+            raise ConfigError(
+                f"{source}: [train] recipe: expected one of {', '.join(map(repr, RECIPES))}, got {recipe!r}"
+            )
+        return RECIPES[recipe]["timesteps"]
 
     def trial_data(self, point: dict[str, Any], seed: int) -> dict[str, Any]:
         """The TOML data of one trial's run config: ``base`` with the point's values, the
@@ -632,6 +652,7 @@ def _tuner(spec: SweepSpec, out: Path, restore: bool, trainable: Trainable, retr
         )
     scheduler = None
     if spec.early_stopping:
+        assert spec.timesteps is not None, "SweepSpec.validate sets it"
         scheduler = ASHAScheduler(
             metric="episode_return_mean",
             mode="max",

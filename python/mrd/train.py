@@ -1,9 +1,13 @@
 """PPO training of the current-choosing agent (``mrd train``), MODEL.md §4 and §7.
 
 Agent A trains on the nominal plant, Agent B with m_s, m_u, k_s, k_t drawn within ±20 % per
-episode. stable-baselines3 PPO runs on the Rust vector env with the paper's settings:
-separate actor and critic 4 → 64 → 64 → 64 (ReLU), softmax over the current levels, Adam
-5e-4, gradient clipping 1, clip 0.2, gamma 0.99, GAE lambda 0.95, minibatch 256.
+episode. stable-baselines3 PPO runs on the Rust vector env with the paper's network and PPO
+settings: separate actor and critic 4 → 64 → 64 → 64 (ReLU), softmax over the current levels,
+gradient clipping 1, clip 0.2, gamma 0.99, GAE lambda 0.95, minibatch 256 (Adam at 1e-4, not
+the paper's 5e-4). Before PPO the actor is warm-started by imitation of a causal law
+(``mrd.imitation``). ``[train] recipe`` chooses how much of each: "imitation" (the default)
+is the best configuration found, a long DAgger fit of ``lqr-rollout`` and one PPO update;
+"ppo" is 200 000 PPO steps after a short warm start from the tuned clipped LQR.
 
 A run stopped at any point (Ctrl-C, a crash) resumes from its last checkpoint and ends with
 exactly the model an uninterrupted run with the same seed ends with.
@@ -121,8 +125,18 @@ class TrainConfig:
 
     agent: str = "A"
     """Which agent: "A" (nominal plant) or "B" (±20 % randomisation)."""
-    timesteps: int = 200_000
-    """Environment steps to train for (chosen; one step is one control period, ``control_period_s``)."""
+    recipe: str = "imitation"
+    """How the agent is trained (chosen; issue 11, docs/results.md). "imitation" (the default,
+    the best configuration found: no causal baseline dominates it on B, C or D) fits the actor
+    by DAgger to the causal "lqr-rollout" law with the ``[control]`` gains as they are (200 000
+    decisions, 20 passes over the labels per round), then runs one PPO update (4 096 steps): PPO
+    for longer walks back to its reward's trade-off. "ppo" is the paper's PPO: 200 000 steps after
+    a warm start of a tenth as many decisions from the clipped LQR tuned for the run's reward. A
+    recipe sets the defaults of :data:`RECIPE_KEYS`; a key given in ``[train]`` or on the command
+    line wins, and the run's config.toml records every one."""
+    timesteps: int = 4096
+    """PPO steps to train for, after the warm start (one step is one control period,
+    ``control_period_s``); the default is the recipe's."""
     seed: int = 1
     """Seed of the env batch and of torch/NumPy."""
     num_envs: int = 16
@@ -167,22 +181,23 @@ class TrainConfig:
     1 (the default) saves after every update, so SIGKILL or a power cut loses at most one
     update (``num_envs * n_steps`` steps); a larger value saves after the first update that
     reaches it. SIGINT and SIGTERM always save the last completed update."""
-    warm_start: str = "lqr-clipped"
+    warm_start: str = "lqr-rollout"
     """Teacher of an imitation warm start before PPO (chosen; ``mrd.imitation``): a full-state
-    law of ``_core.teacher_names()`` ("lqr-clipped", the default, "skyhook-passive", or
-    "lqr-rollout", the clipped LQR improved by stochastic rollout: slow), or ""
-    for none (PPO from scratch, as in the paper). A resumed run does not redo it."""
-    warm_start_decisions: int = 0
+    law of ``_core.teacher_names()`` ("lqr-rollout", the clipped LQR improved by stochastic
+    rollout: about 3 ms per label; "lqr-clipped"; "skyhook-passive"), or "" for none (PPO from
+    scratch, as in the paper); the default is the recipe's. A resumed run does not redo it."""
+    warm_start_decisions: int = 200_000
     """Decisions the warm start takes (half DAgger, half the critic's rollout), on top of
-    ``timesteps``: 0 (the default) takes a tenth of ``timesteps``. The critic's rollout takes at
-    least 1 000 decisions per env; ``warm_start.json`` records them all."""
+    ``timesteps``: 0 takes a tenth of ``timesteps``; the default is the recipe's. The critic's
+    rollout takes at least 1 000 decisions per env; ``warm_start.json`` records them all."""
     warm_start_rounds: int = 4
     """DAgger rounds of the warm start."""
-    warm_start_epochs: int = 5
-    """Passes over the labels after each DAgger round (the critic gets four times as many)."""
-    warm_start_tune: bool = True
+    warm_start_epochs: int = 20
+    """Passes over the labels after each DAgger round (the critic gets four times as many); the
+    default is the recipe's."""
+    warm_start_tune: bool = False
     """Tune the teacher's gains for the run's reward first (``mrd.tuning``, road seeds 101-102 of
-    C and D); false keeps the config's ``[control]`` gains."""
+    C and D); false keeps the config's ``[control]`` gains. The default is the recipe's."""
     observation_normalization: str = "none"
     """"none" (the default): PPO sees the env's observations, divided by fixed physical scales.
     "rollout": their mean and standard deviation on a rollout of the policy training starts
@@ -209,6 +224,7 @@ class TrainConfig:
     def validate(self) -> TrainConfig:
         if not isinstance(self.agent, str) or self.agent not in AGENT_RANDOMIZATION:
             raise ConfigError(f"[train] agent: expected 'A' or 'B', got {self.agent!r}")
+        _check_recipe(self.recipe, "[train] recipe")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**32:
             raise ConfigError(f"[train] seed: expected an integer in 0..2^32, got {self.seed!r}")
         if (
@@ -291,6 +307,29 @@ class TrainConfig:
         return self
 
 
+#: The ``[train]`` keys whose defaults a recipe sets.
+RECIPE_KEYS = ("timesteps", "warm_start", "warm_start_decisions", "warm_start_epochs", "warm_start_tune")
+#: The defaults each ``[train] recipe`` sets (``recipe`` documents them): "imitation"'s are the
+#: :class:`TrainConfig` fields' defaults; "ppo" is the seventh round's PPO agent
+#: (docs/results.md), the one ``mrd reproduce`` trains as agent_a and agent_b.
+RECIPES: dict[str, dict[str, Any]] = {
+    "imitation": {f.name: f.default for f in dataclasses.fields(TrainConfig) if f.name in RECIPE_KEYS},
+    "ppo": {
+        "timesteps": 200_000,
+        "warm_start": "lqr-clipped",
+        "warm_start_decisions": 0,
+        "warm_start_epochs": 5,
+        "warm_start_tune": True,
+    },
+}
+
+
+def _check_recipe(recipe: object, where: str) -> str:
+    if not isinstance(recipe, str) or recipe not in RECIPES:
+        raise ConfigError(f"{where}: expected one of {', '.join(map(repr, RECIPES))}, got {recipe!r}")
+    return recipe
+
+
 def field_docs(cls: type = TrainConfig) -> dict[str, str]:
     """The documentation of each field of the dataclass ``cls`` (by default :class:`TrainConfig`):
     the string literal that follows the field in the class body, with its indentation removed.
@@ -351,6 +390,10 @@ def train_config_from_data(data: dict[str, Any] | None, source: str, **overrides
             values["control_period_s"] = file_sim["control_period_s"]
         env_cfg = merge(env_cfg, data, str(path))
     values.update({k: v for k, v in overrides.items() if v is not None})
+    # The recipe's defaults fill the keys it sets that neither the file nor an override gives.
+    recipe = _check_recipe(values.get("recipe", TrainConfig.recipe), f"{path}: [train] recipe")
+    for key, value in RECIPES[recipe].items():
+        values.setdefault(key, value)
     tc = TrainConfig(**values).validate()
     env_cfg["env"]["randomization"] = AGENT_RANDOMIZATION[tc.agent]
     period = float(tc.control_period_s)
@@ -378,21 +421,16 @@ def run_toml(tc: TrainConfig, env_cfg: Config) -> str:
     return "\n".join(lines) + "\n\n" + to_toml(env_cfg)
 
 
-def _rows_to_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    """``rows`` (dicts with the same keys) as a CSV file, written atomically."""
+def _rows_to_csv(path: Path, rows: list[dict[str, Any]], fieldnames: list[str] | None = None) -> None:
+    """``rows`` as a CSV file, written atomically: the columns ``fieldnames`` (other keys are
+    left out, and the header is written even without rows), else the keys of the first row
+    (and an empty file without rows)."""
     with atomic_open(path) as f:
-        if rows:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
+        keys = fieldnames if fieldnames is not None else list(rows[0]) if rows else None
+        if keys is not None:
+            w = csv.DictWriter(f, fieldnames=keys, lineterminator="\n", extrasaction="ignore")
             w.writeheader()
             w.writerows(rows)
-
-
-def _episode_rows_to_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    keys = ["episode", "timesteps", *EPISODE_KEYS]
-    with atomic_open(path) as f:
-        w = csv.DictWriter(f, fieldnames=keys, lineterminator="\n", extrasaction="ignore")
-        w.writeheader()
-        w.writerows(rows)
 
 
 def plot_training_curve(rows: list[dict[str, Any]], path: Path, agent: str) -> None:
@@ -623,7 +661,7 @@ def _train(
         setattr(model, RESUME_ATTR, resume_state())
         atomic_save(checkpoint, lambda tmp: model.save(tmp))
         setattr(model, RESUME_ATTR, None)
-        _episode_rows_to_csv(out / "episodes.csv", rows)
+        _rows_to_csv(out / "episodes.csv", rows, ["episode", "timesteps", *EPISODE_KEYS])
         if lagrangian is not None:
             _rows_to_csv(out / CONSTRAINT_FILE, constraint_rows)
         if on_checkpoint is not None:

@@ -3,7 +3,7 @@
 
 use crate::config::{parse, parse_env};
 use crate::errors::{diverged, param_error, value_error};
-use crate::simulate::{result_dict, steps_for, History, Recorder};
+use crate::simulate::{drive, result_dict, steps_for, History, Recorder};
 use mrd_core::damper::MrDamper;
 use mrd_core::preview::{preview_weighting, PreviewBlocks, PreviewRun, PreviewWeights, PREVIEW_WEIGHTINGS};
 use mrd_core::road::{IsoRoad, RoadProfile};
@@ -85,20 +85,9 @@ pub fn preview_bound<'py>(
             run = run.with_predicted_road(cfg.road.decay_per_sample()).map_err(|e| param_error("road", e))?;
         }
         let mut rec = Recorder::new(&cfg, history.as_mut());
-        for k in 0..warmup_steps + steps {
-            let r = run.step();
-            if !run.is_finite() {
-                return Ok((Err(run.simulation().time_s()), rec.metrics, rec.quality, 0.0, run.rollout_periods()));
-            }
-            if k >= warmup_steps {
-                let s = run.simulation().state();
-                rec.push(&r, s.body_vel_mps, s.wheel_vel_mps);
-            } else {
-                rec.observe_unrecorded(&r);
-            }
-        }
-        let mean_reward = rec.mean_reward();
-        Ok((Ok(()), rec.metrics, rec.quality, mean_reward, run.rollout_periods()))
+        let outcome = drive(&mut run, warmup_steps, steps, &mut rec);
+        let mean_reward = if outcome.is_ok() { rec.mean_reward() } else { 0.0 };
+        Ok((outcome, rec.metrics, rec.quality, mean_reward, run.rollout_periods()))
     })?;
     outcome.map_err(|t| diverged("preview_bound", t))?;
     let out = result_dict(py, &metrics, &quality, mean_reward, history)?;

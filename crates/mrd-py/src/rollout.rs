@@ -3,7 +3,7 @@
 
 use crate::config::{parse, parse_env};
 use crate::errors::{diverged, param_error};
-use crate::simulate::{result_dict, steps_for, History, Recorder};
+use crate::simulate::{drive, result_dict, steps_for, History, Recorder};
 use mrd_core::control::ClippedLqr;
 use mrd_core::damper::MrDamper;
 use mrd_core::road::IsoRoad;
@@ -45,20 +45,9 @@ pub fn rollout_law<'py>(
         let work = |run: &RolloutRun<IsoRoad>| {
             [u64::from(run.law().horizon_periods()), run.rollout_periods(), run.decisions(), run.changed_decisions()]
         };
-        for k in 0..warmup_steps + steps {
-            let r = run.step();
-            if !run.is_finite() {
-                return Ok((Err(run.simulation().time_s()), rec.metrics, rec.quality, 0.0, work(&run)));
-            }
-            if k >= warmup_steps {
-                let s = run.simulation().state();
-                rec.push(&r, s.body_vel_mps, s.wheel_vel_mps);
-            } else {
-                rec.observe_unrecorded(&r);
-            }
-        }
-        let mean_reward = rec.mean_reward();
-        Ok((Ok(()), rec.metrics, rec.quality, mean_reward, work(&run)))
+        let outcome = drive(&mut run, warmup_steps, steps, &mut rec);
+        let mean_reward = if outcome.is_ok() { rec.mean_reward() } else { 0.0 };
+        Ok((outcome, rec.metrics, rec.quality, mean_reward, work(&run)))
     })?;
     outcome.map_err(|t| diverged("rollout_law", t))?;
     let out = result_dict(py, &metrics, &quality, mean_reward, history)?;

@@ -9,9 +9,12 @@ use mrd_core::control::{
 use mrd_core::damper::{Damper, LinearDamper, MrDamper, VariableLinearDamper};
 use mrd_core::env::{reward_from_terms, RewardParams};
 use mrd_core::metrics::{RideMetrics, SAMPLES_NAME, SUMMARY_NAMES};
+use mrd_core::preview::PreviewRun;
+use mrd_core::quarter_car::CarState;
 use mrd_core::ride_quality::{RideQuality, COMFORT_NAMES, MARGIN_NAMES};
 use mrd_core::road::{IsoRoad, RoadProfile, SampledRoad};
 use mrd_core::road_holding::DEFAULT_WORKING_SPACE_M;
+use mrd_core::rollout::RolloutRun;
 use mrd_core::simulation::{Simulation, StepRecord};
 use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
@@ -145,23 +148,78 @@ impl<'h> Recorder<'h> {
     }
 }
 
-/// Steps `sim` into `rec`. Err(time) on divergence.
-fn drive<D: Damper, C: Controller, R: RoadProfile>(
-    mut sim: Simulation<D, C, R>,
-    warmup_steps: u64,
-    steps: u64,
-    rec: &mut Recorder<'_>,
-) -> Result<(), f64> {
-    for _ in 0..warmup_steps {
-        let r = sim.step();
-        rec.observe_unrecorded(&r);
+/// A closed loop that [`drive`] advances one control period at a time: a [`Simulation`] of a
+/// baseline, or a law that plans on copies of one (`PreviewRun`, `RolloutRun`).
+pub trait ClosedLoop {
+    /// One control period.
+    fn step_period(&mut self) -> StepRecord;
+    /// Whether the plant's state is finite.
+    fn state_is_finite(&self) -> bool;
+    /// Simulated time, s.
+    fn now_s(&self) -> f64;
+    /// The plant's state after the last period.
+    fn car_state(&self) -> &CarState;
+}
+
+impl<D: Damper, C: Controller, R: RoadProfile> ClosedLoop for Simulation<D, C, R> {
+    fn step_period(&mut self) -> StepRecord {
+        self.step()
     }
-    for _ in 0..steps {
-        let r = sim.step();
-        if !sim.is_finite() {
-            return Err(sim.time_s());
+    fn state_is_finite(&self) -> bool {
+        self.is_finite()
+    }
+    fn now_s(&self) -> f64 {
+        self.time_s()
+    }
+    fn car_state(&self) -> &CarState {
+        self.state()
+    }
+}
+
+impl ClosedLoop for PreviewRun<'_> {
+    fn step_period(&mut self) -> StepRecord {
+        self.step()
+    }
+    fn state_is_finite(&self) -> bool {
+        self.is_finite()
+    }
+    fn now_s(&self) -> f64 {
+        self.simulation().time_s()
+    }
+    fn car_state(&self) -> &CarState {
+        self.simulation().state()
+    }
+}
+
+impl<R: RoadProfile> ClosedLoop for RolloutRun<R> {
+    fn step_period(&mut self) -> StepRecord {
+        self.step()
+    }
+    fn state_is_finite(&self) -> bool {
+        self.is_finite()
+    }
+    fn now_s(&self) -> f64 {
+        self.simulation().time_s()
+    }
+    fn car_state(&self) -> &CarState {
+        self.simulation().state()
+    }
+}
+
+/// Steps `run` for `warmup_steps` periods that only the comfort filter sees, then `steps`
+/// periods recorded into `rec`. Err(time) when the state stops being finite.
+pub fn drive(run: &mut impl ClosedLoop, warmup_steps: u64, steps: u64, rec: &mut Recorder<'_>) -> Result<(), f64> {
+    for k in 0..warmup_steps + steps {
+        let r = run.step_period();
+        if !run.state_is_finite() {
+            return Err(run.now_s());
         }
-        rec.push(&r, sim.state().body_vel_mps, sim.state().wheel_vel_mps);
+        if k >= warmup_steps {
+            let s = run.car_state();
+            rec.push(&r, s.body_vel_mps, s.wheel_vel_mps);
+        } else {
+            rec.observe_unrecorded(&r);
+        }
     }
     Ok(())
 }
@@ -193,7 +251,7 @@ fn run_named(
     Ok(match controller {
         "passive" => {
             let d = LinearDamper::new(cfg.passive_damping_nspm).map_err(|e| param_error("car", e))?;
-            drive(Simulation::new(car, integ, d, ConstantCurrent { current_a: 0.0 }, road), w, n, rec)
+            drive(&mut Simulation::new(car, integ, d, ConstantCurrent { current_a: 0.0 }, road), w, n, rec)
         }
         "mrd-min" | "mrd-max" | "constant" => {
             let current_a = match controller {
@@ -201,45 +259,50 @@ fn run_named(
                 "mrd-max" => max_i,
                 _ => cfg.constant_current_a,
             };
-            drive(Simulation::new(car, integ, mrd()?, ConstantCurrent { current_a }, road), w, n, rec)
+            drive(&mut Simulation::new(car, integ, mrd()?, ConstantCurrent { current_a }, road), w, n, rec)
         }
         "skyhook-onoff" => {
-            drive(Simulation::new(car, integ, mrd()?, SkyhookOnOff { max_current_a: max_i }, road), w, n, rec)
+            drive(&mut Simulation::new(car, integ, mrd()?, SkyhookOnOff { max_current_a: max_i }, road), w, n, rec)
         }
-        "skyhook" => drive(Simulation::new(car, integ, mrd()?, hook(HookLaw::Skyhook), road), w, n, rec),
-        "groundhook" => drive(Simulation::new(car, integ, mrd()?, hook(HookLaw::Groundhook), road), w, n, rec),
-        "hybrid" => drive(Simulation::new(car, integ, mrd()?, hook(HookLaw::Hybrid), road), w, n, rec),
+        "skyhook" => drive(&mut Simulation::new(car, integ, mrd()?, hook(HookLaw::Skyhook), road), w, n, rec),
+        "groundhook" => drive(&mut Simulation::new(car, integ, mrd()?, hook(HookLaw::Groundhook), road), w, n, rec),
+        "hybrid" => drive(&mut Simulation::new(car, integ, mrd()?, hook(HookLaw::Hybrid), road), w, n, rec),
         "skyhook-ideal" => {
             let d = ideal()?;
             let c = HookController { law: HookLaw::Skyhook, gains: cfg.gains, map: d };
-            drive(Simulation::new(car, integ, d, c, road), w, n, rec)
+            drive(&mut Simulation::new(car, integ, d, c, road), w, n, rec)
         }
         "skyhook-onoff-ideal" => {
-            drive(Simulation::new(car, integ, ideal()?, SkyhookOnOff { max_current_a: max_i }, road), w, n, rec)
+            drive(&mut Simulation::new(car, integ, ideal()?, SkyhookOnOff { max_current_a: max_i }, road), w, n, rec)
         }
         "groundhook-ideal" | "hybrid-ideal" => {
             let d = ideal()?;
             let law = if controller == "groundhook-ideal" { HookLaw::Groundhook } else { HookLaw::Hybrid };
-            drive(Simulation::new(car, integ, d, HookController { law, gains: cfg.gains, map: d }, road), w, n, rec)
+            drive(
+                &mut Simulation::new(car, integ, d, HookController { law, gains: cfg.gains, map: d }, road),
+                w,
+                n,
+                rec,
+            )
         }
         "skyhook-passive" => {
             let c = SkyhookPassive { skyhook_nspm: c_sky, passive_part_nspm: c_p, map: cfg.damper };
-            drive(Simulation::new(car, integ, mrd()?, c, road), w, n, rec)
+            drive(&mut Simulation::new(car, integ, mrd()?, c, road), w, n, rec)
         }
         "skyhook-passive-ideal" => {
             let d = ideal()?;
             let c = SkyhookPassive { skyhook_nspm: c_sky, passive_part_nspm: c_p, map: d };
-            drive(Simulation::new(car, integ, d, c, road), w, n, rec)
+            drive(&mut Simulation::new(car, integ, d, c, road), w, n, rec)
         }
-        "sh-add" => drive(Simulation::new(car, integ, mrd()?, sh_add, road), w, n, rec),
-        "sh-add-ideal" => drive(Simulation::new(car, integ, ideal()?, sh_add, road), w, n, rec),
+        "sh-add" => drive(&mut Simulation::new(car, integ, mrd()?, sh_add, road), w, n, rec),
+        "sh-add-ideal" => drive(&mut Simulation::new(car, integ, ideal()?, sh_add, road), w, n, rec),
         "lqr-clipped" => {
             let c = ClippedLqr { gain: cfg.lqr_gain, map: cfg.damper };
-            drive(Simulation::new(car, integ, mrd()?, c, road), w, n, rec)
+            drive(&mut Simulation::new(car, integ, mrd()?, c, road), w, n, rec)
         }
         "lqr-clipped-ideal" => {
             let d = ideal()?;
-            drive(Simulation::new(car, integ, d, ClippedLqr { gain: cfg.lqr_gain, map: d }, road), w, n, rec)
+            drive(&mut Simulation::new(car, integ, d, ClippedLqr { gain: cfg.lqr_gain, map: d }, road), w, n, rec)
         }
         other => {
             let names: Vec<&str> = CONTROLLERS.iter().map(|(n, _)| *n).collect();

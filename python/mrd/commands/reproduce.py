@@ -17,10 +17,12 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="the whole pipeline: identification, Skyhook tuning, Agents A and B, evaluation, export, replay",
         description="Runs every stage and writes OUT/report.md (every table and figure) and OUT/results.json\n"
         "(every number, and issue 11's targets with met / missed). It trains six agents into OUT/<name>/:\n"
-        "agent_a and agent_b (the paper's PPO on the nominal and the +-20 % plants), agent_a2 (a second\n"
-        "reward weighting), and agent_a_imitation, agent_b_imitation and agent_a2_imitation (DAgger from\n"
-        "the causal lqr-rollout law, then one PPO update; the last with the teacher weighted for road\n"
-        "holding). Budgets: quick (2 000 episodes = 2e6 steps of 5 ms per PPO agent; the time on 2\n"
+        "agent_a and agent_b (the paper's PPO, `mrd train --recipe ppo`, on the nominal and the +-20 %\n"
+        "plants), agent_a2 (a second reward weighting), and agent_a_imitation, agent_b_imitation and\n"
+        "agent_a2_imitation (`mrd train`'s default recipe: DAgger from the causal lqr-rollout law, then\n"
+        "one PPO update; the last with the teacher weighted for road holding). Issue 11's targets take\n"
+        "the best agent of them; the paper's tables, the export and the replay are Agent B's (PPO).\n"
+        "Budgets: quick (2 000 episodes = 2e6 steps of 5 ms per PPO agent; the time on 2\n"
         "cores is in docs/results.md), paper (5 000 episodes = 5e6 steps per agent), smoke (seconds;\n"
         "for tests). A finished agent with the same settings in OUT is reused; an interrupted one is\n"
         "resumed.",

@@ -37,6 +37,7 @@ sweep file (TOML; every option below can also be set there, command-line options
   [sweep.random]                         # with search = "random"
   "train.learning_rate" = { loguniform = [1e-4, 1e-3] }
   [train]                                # the base config: any section `mrd train` accepts
+  recipe = "ppo"                         # default "imitation" (see `mrd train --help`)
   n_steps = 256
 
 outputs in OUT:
@@ -49,7 +50,7 @@ outputs in OUT:
 
 examples:
   mrd sweep --agent A --seeds 1-5 --set reward.deflection_scale_m=0.04,0.08 \\
-      --timesteps 2000000 --out runs/sweep1
+      --set train.recipe=ppo --timesteps 2000000 --out runs/sweep1   # the paper's PPO
   mrd sweep sweep.toml --out runs/sweep2 --early-stop
   mrd sweep --resume runs/sweep1            # after Ctrl-C: finished trials are kept
   mrd sweep --resume runs/sweep1 --retry-errored   # also rerun failed trials
@@ -77,7 +78,13 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     )
     sw.add_argument("--agent", choices=["A", "B"], default=None, help="agent of every trial (default A)")
     sw.add_argument("--seeds", default=None, help="training seeds, e.g. 1-5 or 1,2,7 (default 1)")
-    sw.add_argument("--timesteps", type=positive_int, default=None, help="env steps per trial (default 200000)")
+    sw.add_argument(
+        "--timesteps",
+        type=positive_int,
+        default=None,
+        help="PPO steps per trial (default: the base [train]'s timesteps, else its recipe's: "
+        "4096 for imitation, 200000 for ppo)",
+    )
     sw.add_argument(
         "--set",
         action="append",

@@ -18,13 +18,14 @@ from typing import Any
 from mrd.commands._args import add_command, positive_int, seed
 from mrd.errors import ConfigError
 from mrd.io import MAX_CONFIG_BYTES, check_output_dir
-from mrd.train import AGENT_RANDOMIZATION, MAX_NUM_ENVS, TrainConfig, TrainingInterrupted, field_docs
+from mrd.train import AGENT_RANDOMIZATION, MAX_NUM_ENVS, RECIPES, TrainConfig, TrainingInterrupted, field_docs
 
 #: The :class:`TrainConfig` fields that are options of ``mrd train`` (``--num-envs`` for
 #: ``num_envs``), with the keyword arguments of their ``add_argument`` (``limit``: a bound the
 #: help states after the default). Adding an entry adds the option.
 FIELD_FLAGS: dict[str, dict[str, Any]] = {
     "agent": {"choices": list(AGENT_RANDOMIZATION)},
+    "recipe": {"choices": list(RECIPES)},
     "timesteps": {"type": positive_int},
     "seed": {"type": seed},
     "num_envs": {"type": positive_int, "limit": f"at most {MAX_NUM_ENVS}"},
@@ -54,7 +55,13 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         sub,
         "train",
         help="train a PPO agent (A: nominal plant, B: +-20 %% randomisation) on the Rust vector env",
-        description="stable-baselines3 PPO with the paper's settings (see `python -m pydoc mrd.train.TrainConfig`).\n"
+        description="stable-baselines3 PPO after an imitation warm start\n"
+        "(see `python -m pydoc mrd.train.TrainConfig`).\n"
+        "--recipe imitation (the default, the best configuration of docs/results.md): DAgger of the\n"
+        "causal lqr-rollout law for 200 000 decisions, then one PPO update (about 5 min on 2 cores).\n"
+        "--recipe ppo: the paper's PPO, 200 000 steps (--timesteps) after a short warm start from the\n"
+        "clipped LQR tuned for the reward. Keys given in --config's [train] or as options win over\n"
+        "the recipe's defaults.\n"
         "Writes DIR/model.zip, checkpoint.zip, config.toml, episodes.csv, training_curve.png and tb/\n"
         '(TensorBoard), and constraint.csv and .png with [train] constraint = "passive" (the Lagrange\n'
         "multipliers that hold deflection and tire load below passive per road class).\n"
