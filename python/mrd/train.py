@@ -132,11 +132,12 @@ class TrainConfig:
     decisions, 20 passes over the labels per round), then runs one PPO update (4 096 steps): PPO
     for longer walks back to its reward's trade-off. "ppo" is the paper's PPO: 200 000 steps after
     a warm start of a tenth as many decisions from the clipped LQR tuned for the run's reward. A
-    recipe sets the defaults of :data:`RECIPE_KEYS`; a key given in ``[train]`` or on the command
-    line wins, and the run's config.toml records every one."""
+    recipe sets the defaults of ``timesteps``, ``warm_start``, ``warm_start_decisions``,
+    ``warm_start_epochs`` and ``warm_start_tune`` (``RECIPE_KEYS``); a key given in ``[train]`` or
+    on the command line wins, and the run's config.toml records every one."""
     timesteps: int = 4096
-    """PPO steps to train for, after the warm start (one step is one control period,
-    ``control_period_s``); the default is the recipe's."""
+    """Steps of PPO after the warm start (one step is one control period, ``control_period_s``);
+    the default is the recipe's: 4 096 (one update) for "imitation", 200 000 for "ppo"."""
     seed: int = 1
     """Seed of the env batch and of torch/NumPy."""
     num_envs: int = 16

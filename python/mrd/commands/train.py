@@ -58,7 +58,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         description="stable-baselines3 PPO after an imitation warm start\n"
         "(see `python -m pydoc mrd.train.TrainConfig`).\n"
         "--recipe imitation (the default, the best configuration of docs/results.md): DAgger of the\n"
-        "causal lqr-rollout law for 200 000 decisions, then one PPO update (about 5 min on 2 cores).\n"
+        "causal lqr-rollout law for 200 000 decisions, then one PPO update (about 4 min on 2 cores).\n"
         "--recipe ppo: the paper's PPO, 200 000 steps (--timesteps) after a short warm start from the\n"
         "clipped LQR tuned for the reward. Keys given in --config's [train] or as options win over\n"
         "the recipe's defaults.\n"
