@@ -280,10 +280,21 @@ def test_the_sweep_files_behind_docs_results_are_valid() -> None:
         assert spec.points() and len(spec.seeds) >= 2
 
 
-def test_a_sweep_without_timesteps_takes_its_recipes() -> None:
-    assert SweepSpec.from_dict({}, {}, "f.toml").timesteps == 4096
-    assert SweepSpec.from_dict({}, {"train": {"recipe": "ppo"}}, "f.toml").timesteps == 200_000
-    assert SweepSpec.from_dict({}, {"train": {"recipe": "ppo", "timesteps": 1000}}, "f.toml").timesteps == 1000
-    assert SweepSpec.from_dict({"timesteps": 2048}, {"train": {"recipe": "ppo"}}, "f.toml").timesteps == 2048
-    with pytest.raises(ConfigError, match=r"f\.toml: \[train\] recipe: expected one of 'imitation', 'ppo'"):
+def test_a_sweep_without_timesteps_takes_each_trials_recipes() -> None:
+    def steps(sweep: dict, base: dict) -> list[int]:
+        spec = SweepSpec.from_dict(sweep, base, "f.toml")
+        return [spec.trial_config(p, spec.seeds[0])[0].timesteps for p in spec.points()]
+
+    assert steps({}, {}) == [4096]
+    assert steps({}, {"train": {"recipe": "ppo"}}) == [200_000]
+    assert steps({}, {"train": {"recipe": "ppo", "timesteps": 1000}}) == [1000]
+    assert steps({"timesteps": 2048}, {"train": {"recipe": "ppo"}}) == [2048]
+    # A grid over the recipe gives each point its recipe's budget; early stopping's horizon is
+    # the longest.
+    grid = {"grid": {"train.recipe": ["imitation", "ppo"]}}
+    assert steps(grid, {}) == [4096, 200_000]
+    assert SweepSpec.from_dict(grid, {}, "f.toml").trial_steps() == 200_000
+    spec = SweepSpec.from_dict(grid, {}, "f.toml")
+    assert [spec.trial_data(p, 1)["train"]["checkpoint_every"] for p in spec.points()] == [409, 20_000]
+    with pytest.raises(ConfigError, match=r"f\.toml: point .*\[train\] recipe: expected one of 'imitation', 'ppo'"):
         SweepSpec.from_dict({}, {"train": {"recipe": "dagger"}}, "f.toml")

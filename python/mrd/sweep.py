@@ -152,9 +152,9 @@ class SweepSpec:
     seeds: list[int] = field(default_factory=lambda: [1])
     """Training seeds; every point is trained once per seed."""
     timesteps: int | None = None
-    """Env steps per trial (PPO's, after any warm start). Default: the base ``[train]``'s
-    ``timesteps``, else its recipe's (``mrd.train.RECIPES``; 4 096, one PPO update, for the
-    default "imitation")."""
+    """Env steps per trial (PPO's, after any warm start). None: each trial's ``[train]``
+    ``timesteps`` (of the base or the point), else its recipe's (``mrd.train.RECIPES``: 4 096,
+    one PPO update, for the default "imitation"; 200 000 for "ppo")."""
     objective: str = "body_acc"
     """What ranks the points (a key of :data:`OBJECTIVES`)."""
     search: str = "grid"
@@ -229,11 +229,9 @@ class SweepSpec:
             raise bad(f"agent: expected 'A' or 'B', got {self.agent!r}")
         self.seeds = parse_seeds(self.seeds, f"{source}: seeds")
         self.eval_seeds = parse_seeds(self.eval_seeds, f"{source}: eval_seeds")
-        if self.timesteps is None:
-            self.timesteps = self._base_timesteps(source)
         for name in ("timesteps", "num_samples"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            if (v is not None or name != "timesteps") and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
                 raise bad(f"{name}: expected a positive integer, got {v!r}")
         for name in ("grace_steps", "report_every", "max_concurrent"):
             v = getattr(self, name)
@@ -340,22 +338,6 @@ class SweepSpec:
                 pts.append(p)
         return [{"point": i, **p} for i, p in enumerate(pts)]
 
-    def _base_timesteps(self, source: str) -> Any:
-        """The base ``[train]``'s ``timesteps``, else its recipe's."""
-        from mrd.train import RECIPES, TrainConfig
-
-        train = self.base.get("train", {})
-        if not isinstance(train, dict):
-            raise ConfigError(f"{source}: [train] must be a table")
-        if "timesteps" in train:
-            return train["timesteps"]
-        recipe = train.get("recipe", TrainConfig.recipe)
-        if not isinstance(recipe, str) or recipe not in RECIPES:
-            raise ConfigError(
-                f"{source}: [train] recipe: expected one of {', '.join(map(repr, RECIPES))}, got {recipe!r}"
-            )
-        return RECIPES[recipe]["timesteps"]
-
     def trial_data(self, point: dict[str, Any], seed: int) -> dict[str, Any]:
         """The TOML data of one trial's run config: ``base`` with the point's values, the
         agent, the seed and the budget."""
@@ -372,10 +354,27 @@ class SweepSpec:
         if not isinstance(train, dict):
             raise ConfigError("[train] must be a table")
         train.update({"agent": self.agent, "seed": seed})
-        if "train.timesteps" not in point:
+        if "train.timesteps" not in point and self.timesteps is not None:
             train["timesteps"] = self.timesteps
-        train["checkpoint_every"] = self.report_steps(int(train["timesteps"]))
+        train["checkpoint_every"] = self.report_steps(self._resolved_timesteps(train))
         return data
+
+    def _resolved_timesteps(self, train: dict[str, Any]) -> int:
+        """The ``timesteps`` a trial's ``[train]`` table ``train`` trains for: its own, else
+        its recipe's (checked as ``mrd train`` checks it)."""
+        from mrd.train import RECIPES, TrainConfig, check_recipe
+
+        if "timesteps" in train:
+            v = train["timesteps"]
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"[train] timesteps: expected a positive integer, got {v!r}")
+            return v
+        recipe = check_recipe(train.get("recipe", TrainConfig.recipe), "[train] recipe")
+        return int(RECIPES[recipe]["timesteps"])
+
+    def trial_steps(self) -> int:
+        """The most steps any trial trains for (the horizon of early stopping)."""
+        return max(self._resolved_timesteps(self.trial_data(p, self.seeds[0])["train"]) for p in self.points())
 
     def trial_config(self, point: dict[str, Any], seed: int) -> tuple[Any, Any]:
         """``(TrainConfig, physics config)`` of one trial, checked like ``mrd train``'s."""
@@ -652,15 +651,15 @@ def _tuner(spec: SweepSpec, out: Path, restore: bool, trainable: Trainable, retr
         )
     scheduler = None
     if spec.early_stopping:
-        assert spec.timesteps is not None, "SweepSpec.validate sets it"
+        max_t = spec.trial_steps()
         scheduler = ASHAScheduler(
             metric="episode_return_mean",
             mode="max",
             time_attr="timesteps",
-            max_t=spec.timesteps,
+            max_t=max_t,
             # ASHA would stop a trial at max_t, cutting off the evaluation that follows it.
             stop_last_trials=False,
-            grace_period=spec.grace_steps or max(1, spec.timesteps // 4),
+            grace_period=spec.grace_steps or max(1, max_t // 4),
             reduction_factor=2,
         )
     return tune.Tuner(
@@ -834,10 +833,11 @@ def summary_markdown(spec: SweepSpec, rows: list[dict[str, Any]], ranked: list[d
     """``summary.md``: the sweep's setting, the ranked points and the failed trials."""
     column, mode = OBJECTIVES[spec.objective]
     keys = sorted({k for p in spec.points() for k in p if k != "point"})
+    steps = spec.timesteps if spec.timesteps is not None else "its recipe's"
     lines = [
         "# Sweep summary",
         "",
-        f"Agent {spec.agent}, {spec.timesteps} steps per trial, seeds {', '.join(map(str, spec.seeds))}; "
+        f"Agent {spec.agent}, {steps} steps per trial, seeds {', '.join(map(str, spec.seeds))}; "
         f"evaluated on classes {spec.eval_roads}, road seeds {', '.join(map(str, spec.eval_seeds))}, "
         f"{spec.eval_duration_s:g} s each. Ratios are to the linear passive damper on the same roads; "
         f"mean ± 95 % CI (Student t) over seeds. Ranked by {column} ({mode}).",

@@ -225,7 +225,7 @@ class TrainConfig:
     def validate(self) -> TrainConfig:
         if not isinstance(self.agent, str) or self.agent not in AGENT_RANDOMIZATION:
             raise ConfigError(f"[train] agent: expected 'A' or 'B', got {self.agent!r}")
-        _check_recipe(self.recipe, "[train] recipe")
+        check_recipe(self.recipe, "[train] recipe")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**32:
             raise ConfigError(f"[train] seed: expected an integer in 0..2^32, got {self.seed!r}")
         if (
@@ -325,7 +325,8 @@ RECIPES: dict[str, dict[str, Any]] = {
 }
 
 
-def _check_recipe(recipe: object, where: str) -> str:
+def check_recipe(recipe: object, where: str) -> str:
+    """``recipe`` if it names one of :data:`RECIPES`, else a ConfigError naming ``where``."""
     if not isinstance(recipe, str) or recipe not in RECIPES:
         raise ConfigError(f"{where}: expected one of {', '.join(map(repr, RECIPES))}, got {recipe!r}")
     return recipe
@@ -392,7 +393,7 @@ def train_config_from_data(data: dict[str, Any] | None, source: str, **overrides
         env_cfg = merge(env_cfg, data, str(path))
     values.update({k: v for k, v in overrides.items() if v is not None})
     # The recipe's defaults fill the keys it sets that neither the file nor an override gives.
-    recipe = _check_recipe(values.get("recipe", TrainConfig.recipe), f"{path}: [train] recipe")
+    recipe = check_recipe(values.get("recipe", TrainConfig.recipe), f"{path}: [train] recipe")
     for key, value in RECIPES[recipe].items():
         values.setdefault(key, value)
     tc = TrainConfig(**values).validate()

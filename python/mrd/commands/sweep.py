@@ -82,7 +82,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "--timesteps",
         type=positive_int,
         default=None,
-        help="PPO steps per trial (default: the base [train]'s timesteps, else its recipe's: "
+        help="PPO steps per trial (default: each trial's [train] timesteps, else its recipe's: "
         "4096 for imitation, 200000 for ppo)",
     )
     sw.add_argument(
