@@ -95,30 +95,47 @@ def entry(kind: str, acc: float, dfl: float, tire: float) -> dict:
     return {"kind": kind, "vs_passive": {k: {"mean": v, "ci95": math.nan} for k, v in values.items()}}
 
 
+#: The target rows on the best agent, by their start.
+DOMINANCE = "D: the best agent (mean of >= 5 training seeds) is dominated by no causal baseline"
+MARGIN = "D: the best agent (mean of >= 5 training seeds) has >= 3 points lower body acc"
+GAP = "D: the best agent (mean of >= 5 training seeds) closes >= 50 %"
+
+
+def seed_mean(n_seeds: int, name: str = "agent_a_imitation") -> dict:
+    """An evaluation's ``seed_means`` with one mean of ``n_seeds`` trainings of ``name``."""
+    return {f"{name}-mean{n_seeds}": {"agent": name, "n_seeds": n_seeds}}
+
+
+def target(rows: list[dict], start: str) -> dict:
+    return next(r for r in rows if r["target"].startswith(start))
+
+
 def test_targets_say_met_and_missed() -> None:
     from mrd.reproduce import control_targets
 
     controllers = {
         "passive": entry("passive", 1, 1, 1),
         "lqr-clipped@comfort": entry("mr", 0.75, 1.05, 1.35),
-        "agent_a": entry("agent", 0.70, 1.0, 1.3),
+        "agent_a_imitation-mean5": entry("agent", 0.70, 1.0, 1.3),
         "agent_b": entry("agent", 0.80, 1.1, 1.4),
         "agent_a2": entry("agent", 0.88, 0.95, 0.97),
     }
     p = {
         "controllers": controllers,
-        "dominated_by": {"agent_a": [], "agent_b": ["lqr-clipped@comfort"], "agent_a2": []},
-        "gap_to_bound": {"agent_a": {"fraction": 0.4}, "agent_b": {"fraction": None}},
+        "dominated_by": {"agent_a_imitation-mean5": [], "agent_b": ["lqr-clipped@comfort"], "agent_a2": []},
+        "gap_to_bound": {"agent_a_imitation-mean5": {"fraction": 0.4}, "agent_b": {"fraction": None}},
     }
-    rows = control_targets({"pareto": {"D": p}, "seeds": [1], "duration_s": 1.0})
-    got = {r["target"]: r["met"] for r in rows}
-    assert got["D: the best agent is dominated by no causal baseline through the MR damper"] is True
-    lqr = next(r for r in rows if "clipped LQR" in r["target"])
-    assert lqr["met"] is True and "5.0 points below" in lqr["measured"]
-    assert next(r for r in rows if "50 %" in r["target"])["met"] is False
+    ev = {"pareto": {"D": p}, "seeds": [1], "duration_s": 1.0, "seed_means": seed_mean(5)}
+    rows = control_targets(ev)
+    assert target(rows, DOMINANCE)["met"] is True
+    lqr = target(rows, MARGIN)
+    assert lqr["met"] is True and "agent_a_imitation-mean5: body acc 5.0 points below" in lqr["measured"]
+    assert "agent_b: worse deflection or tire load than lqr-clipped@comfort" in lqr["measured"]
+    gap = target(rows, GAP)
+    assert gap["met"] is False and "agent_a_imitation-mean5: 40 %" in gap["measured"]
     assert next(r for r in rows if "second weighting" in r["target"])["met"] is True  # -12 / -5 / -3 %
     controllers["agent_a2"] = entry("agent", 0.95, 0.9, 0.9)  # better on all three, but only -5 %
-    rows = control_targets({"pareto": {"D": p}, "seeds": [1], "duration_s": 1.0})
+    rows = control_targets(ev)
     second = next(r for r in rows if "second weighting" in r["target"])
     assert second["met"] is False and "better than passive on all three: D: none" in second["measured"]
     # The row names the most comfortable causal MR law below passive on all three metrics;
@@ -127,12 +144,12 @@ def test_targets_say_met_and_missed() -> None:
     controllers["sh-add@all-better"] = entry("mr", 0.94, 0.80, 0.95)
     controllers["lqr-clipped@reward"] = entry("mr", 0.86, 0.90, 1.09)
     controllers["lqr-clipped-ideal@all-better"] = entry("ideal", 0.85, 0.85, 0.99)
-    rows = control_targets({"pareto": {"D": p}, "seeds": [1], "duration_s": 1.0})
+    rows = control_targets(ev)
     second = next(r for r in rows if "second weighting" in r["target"])
     assert "D: lqr-clipped@all-better -8.0 %" in second["measured"]
 
 
-def test_the_imitation_agent_is_a_best_agent_candidate() -> None:
+def test_only_a_mean_over_five_seeds_decides_the_best_agent_targets() -> None:
     from mrd.reproduce import control_targets
 
     controllers = {
@@ -140,23 +157,40 @@ def test_the_imitation_agent_is_a_best_agent_candidate() -> None:
         "lqr-clipped@comfort": entry("mr", 0.75, 1.05, 1.35),
         "lqr-rollout@comfort": entry("mr", 0.72, 0.99, 1.33),
         "agent_a": entry("agent", 0.74, 1.04, 1.34),
-        "agent_a_imitation": entry("agent", 0.715, 1.02, 1.34),
+        "agent_a_imitation": entry("agent", 0.70, 1.02, 1.34),
+        "agent_a_imitation-mean5": entry("agent", 0.715, 1.02, 1.34),
         "agent_b": entry("agent", 0.80, 1.1, 1.4),
     }
     dominated = {
         "agent_a": ["lqr-rollout@comfort"],
         "agent_a_imitation": [],
+        "agent_a_imitation-mean5": [],
         "agent_b": ["lqr-clipped@comfort", "lqr-rollout@comfort"],
     }
-    p = {"controllers": controllers, "dominated_by": dominated, "gap_to_bound": {}}
-    rows = control_targets({"pareto": {"D": p}, "seeds": [1], "duration_s": 1.0})
-    first = next(r for r in rows if "dominated by no causal baseline" in r["target"])
-    assert first["met"] is True and "agent_a_imitation by none" in first["measured"]
-    lqr = next(r for r in rows if "clipped LQR" in r["target"])
-    assert lqr["met"] is True and "3.5 points below lqr-clipped@comfort" in lqr["measured"]
-    dominated["agent_a_imitation"] = ["lqr-rollout@comfort"]
-    rows = control_targets({"pareto": {"D": p}, "seeds": [1], "duration_s": 1.0})
-    assert next(r for r in rows if "dominated by no causal baseline" in r["target"])["met"] is False
+    gaps = {"agent_a_imitation": {"fraction": 0.7}, "agent_a_imitation-mean5": {"fraction": 0.45}}
+    p = {"controllers": controllers, "dominated_by": dominated, "gap_to_bound": gaps}
+    ev = {"pareto": {"D": p}, "seeds": [1], "duration_s": 1.0, "seed_means": seed_mean(5)}
+    rows = control_targets(ev)
+    first = target(rows, DOMINANCE)
+    assert first["met"] is True and "agent_a_imitation-mean5 by none" in first["measured"]
+    # The single seeds are reported, but do not decide: the single agent_a_imitation closes 70 %.
+    assert "agent_a by lqr-rollout@comfort" in first["measured"]
+    lqr = target(rows, MARGIN)
+    assert (
+        lqr["met"] is True
+        and "agent_a_imitation-mean5: body acc 3.5 points below lqr-clipped@comfort" in lqr["measured"]
+    )
+    assert target(rows, GAP)["met"] is False and "agent_a_imitation: 70 %" in target(rows, GAP)["measured"]
+    controllers["agent_a_imitation-mean5"] = entry("agent", 0.73, 1.02, 1.34)  # 2 points: missed
+    assert target(control_targets(ev), MARGIN)["met"] is False
+    dominated["agent_a_imitation-mean5"] = ["lqr-rollout@comfort"]
+    assert target(control_targets(ev), DOMINANCE)["met"] is False
+    # A mean over fewer than five seeds, or none, decides nothing: the rows are n/a.
+    dominated["agent_a_imitation-mean5"] = []
+    for few in ({"seed_means": seed_mean(4)}, {}):
+        p4 = {**p, "dominated_by": {**dominated, "agent_a_imitation-mean4": []}}
+        rows = control_targets({"pareto": {"D": p4}, "seeds": [1], "duration_s": 1.0, **few})
+        assert {target(rows, t)["met"] for t in (DOMINANCE, MARGIN, GAP)} == {None}
 
 
 def robust_entry(mean: float, worst: float) -> dict:
@@ -211,3 +245,41 @@ def test_each_second_weighting_agent_has_its_own_row() -> None:
     controllers["agent_a2_imitation"] = entry("agent", 0.88, 0.85, 1.0)
     rows = {r["target"]: r for r in control_targets({"pareto": {"B": p}}) if "(agent_a2_imitation)" in r["target"]}
     assert next(iter(rows.values()))["met"] is False
+
+
+def test_a_seed_mean_averages_its_members_run_by_run_and_refuses_unknown_names() -> None:
+    from mrd.config import default_config
+    from mrd.errors import ConfigError
+    from mrd.evaluate import SKYHOOK_LAWS, Evaluation, add_seed_mean
+
+    def run(acc: float, dfl: float, tire: float) -> dict[str, float]:
+        return dict(zip(METRICS, (acc, dfl, tire), strict=True))
+
+    per_seed = {
+        "C": {
+            "passive": [run(1.0, 0.01, 400.0), run(2.0, 0.02, 800.0)],
+            "agent_a": [run(0.5, 0.01, 500.0), run(1.5, 0.03, 700.0)],
+        }
+    }
+    per_seed["C"].update({law: per_seed["C"]["passive"] for law in SKYHOOK_LAWS.values()})
+    ev = Evaluation("C", [1, 2], 1.0, default_config(), {}, per_seed, {"agent_a": "runs/a/model.zip"})
+    ev.kinds = {"passive": "passive", "agent_a": "agent", **{law: "mr" for law in SKYHOOK_LAWS.values()}}
+    with pytest.raises(ConfigError, match="'agent_x' is not an evaluated agent"):
+        add_seed_mean(ev, "agent_x", {})
+    with pytest.raises(ConfigError, match="replica name 'passive' is taken"):
+        add_seed_mean(ev, "agent_a", {"passive": "runs/a/model.zip"})
+    # A mean of one member is that member, run by run; its JSON gives the member's ratios.
+    name = add_seed_mean(ev, "agent_a", {})
+    assert name == "agent_a-mean1" and ev.per_seed["C"][name] == per_seed["C"]["agent_a"] and ev.kinds[name] == "agent"
+    out = ev.table()
+    group = out["seed_means"][name]
+    assert group["n_seeds"] == 1 and group["members"] == {"agent_a": "runs/a/model.zip"}
+    ratios = group["roads"]["C"]["per_member"]["agent_a"]
+    assert ratios == pytest.approx(dict(zip(METRICS, (0.625, 1.25, 1.0625), strict=True)))
+    assert group["roads"]["C"]["worst"] == ratios and math.isnan(
+        group["roads"]["C"]["over_members"][METRICS[0]]["ci95"]
+    )
+    assert (
+        out["pareto"]["C"]["controllers"][name]["vs_passive"]
+        == out["pareto"]["C"]["controllers"]["agent_a"]["vs_passive"]
+    )

@@ -9,7 +9,7 @@ import subprocess
 import tomllib
 
 from conftest import ROOT, make_venv
-from mrd.reproduce import AGENTS, BASELINES, BUDGETS, ROBUST_PAIRS, SECOND_WEIGHTING_IMITATION
+from mrd.reproduce import AGENTS, BASELINES, BUDGETS, ROBUST_PAIRS, SECOND_WEIGHTING_IMITATION, SEEDED_AGENTS
 from mrd.train import AGENT_RANDOMIZATION
 
 
@@ -87,6 +87,22 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
         assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
         assert name in report
     ev = on_disk["evaluation"]
+    # agent_a_imitation trains at the budget's next seeds too (smoke: one more), with the same
+    # settings but the seed; their mean is evaluated as one more agent.
+    n_seeds = BUDGETS["smoke"].agent_seeds
+    assert n_seeds == 2 and SEEDED_AGENTS == ("agent_a_imitation",)
+    assert set(on_disk["training_replicas"]) == {"agent_a_imitation_seed4"}
+
+    def train_table(name: str) -> dict:
+        return dict(tomllib.loads((tmp_path / name / "config.toml").read_text())["train"])
+
+    replica, original = train_table("agent_a_imitation_seed4"), train_table("agent_a_imitation")
+    assert replica.pop("seed") == 4 and original.pop("seed") == 3 and replica == original
+    assert on_disk["training_replicas"]["agent_a_imitation_seed4"]["damper_is_identified"] is True
+    mean_name = "agent_a_imitation-mean2"
+    assert set(ev["seed_means"]) == {mean_name}
+    assert set(ev["seed_means"][mean_name]["members"]) == {"agent_a_imitation", "agent_a_imitation_seed4"}
+    assert "agent_a_imitation_seed4" in (tmp_path / "report.md").read_text()
     for road in "BCD":
         per = ev["roads"][road]
         assert {
@@ -106,7 +122,15 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
         } <= set(pareto["controllers"])
         # The rollout law is a causal baseline: the first target weighs it.
         assert pareto["controllers"]["lqr-rollout@comfort"]["kind"] == "mr"
-        assert set(pareto["bound"]) == {"comfort"} and set(pareto["dominated_by"]) == set(AGENTS)
+        assert set(pareto["bound"]) == {"comfort"} and set(pareto["dominated_by"]) == {*AGENTS, mean_name}
+        # The mean over seeds is an agent of the comparison: its ratios are the mean of its members'.
+        assert pareto["controllers"][mean_name]["kind"] == "agent"
+        members = ev["seed_means"][mean_name]["roads"][road]["per_member"]
+        for k, v in pareto["controllers"][mean_name]["vs_passive"].items():
+            assert abs(v["mean"] - sum(m[k] for m in members.values()) / len(members)) < 1e-12
+        assert members["agent_a_imitation"] == {
+            k: v["mean"] for k, v in pareto["controllers"]["agent_a_imitation"]["vs_passive"].items()
+        }
         assert per["skyhook"]["law"] in ("skyhook-onoff", "skyhook-continuous", "skyhook-ideal")
         assert "rms_body_acc_mps2" in per["agent_b"] and "change_vs_passive_pct" in per["agent_b"]
     rob = ev["robustness"]
@@ -121,6 +145,9 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
         assert f"2 plants: {name_b} mean body acc <= {name_a}'s" in targets
         assert f"2 plants: {name_b} worst case better than {name_a}'s" in targets
     assert any("dominated by no causal baseline" in t for t in targets) and any("bound" in t for t in targets)
+    # Two seeds are fewer than the targets' five: the rows on the best agent are n/a, not met.
+    best_rows = [t for t in on_disk["control_targets"] if "the best agent (mean of >= 5" in t["target"]]
+    assert len(best_rows) == 3 + 2 * 2 and all(t["met"] is None for t in best_rows)
     assert "Issue 11's targets" in report and "pareto.png" in report
     for name in ("fig7_training_agent_a.png", "fig8_responses_C.png", "fig11_agents_C.png", "robustness_boxplots.png"):
         assert name in report and (tmp_path / name).read_bytes()[:4] == b"\x89PNG"

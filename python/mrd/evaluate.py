@@ -394,6 +394,9 @@ class Evaluation:
     bound_cpu_s: dict[str, float] = field(default_factory=dict)
     #: ``{road: {controller: Spectra}}`` of the first seed (``evaluate(frequency=True)``).
     spectra: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: The means over training seeds (:func:`add_seed_mean`): ``{name: {"agent", "members":
+    #: {member: model path}, "runs": {member: {road: per-seed metrics}}}}``.
+    seed_means: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def table(self) -> dict[str, Any]:
         """The JSON object: ``{"roads": {road: {controller: {...}}}, ...}``; ``skyhook`` is the
@@ -431,11 +434,74 @@ class Evaluation:
             }
             out["baseline_gains"] = self.baseline_gains
             out["bound_cpu_s"] = self.bound_cpu_s
+        if self.seed_means:
+            out["seed_means"] = {name: self._seed_mean_json(name) for name in self.seed_means}
         if self.spectra:
             from mrd.frequency import frequency_json
 
             out["frequency"] = {road: frequency_json(per) for road, per in self.spectra.items()}
         return out
+
+    def _seed_mean_json(self, name: str) -> dict[str, Any]:
+        """One mean over training seeds: its members, and per road each member's mean ratios to
+        passive, their mean with its 95 % CI over the members (the spread between training
+        seeds, which the road seeds' CI of the mean controller does not show) and the worst."""
+        from mrd.pareto import METRICS, mean_ci95, means, ratio_stats
+
+        group = self.seed_means[name]
+        roads: dict[str, Any] = {}
+        for road in self.roads:
+            passive = self.per_seed[road]["passive"]
+            per_member = {
+                m: dict(zip(METRICS, means(ratio_stats(runs[road], passive)), strict=True))
+                for m, runs in group["runs"].items()
+            }
+            over = {k: mean_ci95([r[k] for r in per_member.values()]) for k in METRICS}
+            roads[road] = {
+                "per_member": per_member,
+                "over_members": {k: {"mean": m, "ci95": h} for k, (m, h) in over.items()},
+                "worst": {k: max(r[k] for r in per_member.values()) for k in METRICS},
+            }
+        return {"agent": group["agent"], "n_seeds": len(group["members"]), "members": group["members"], "roads": roads}
+
+
+def seed_mean_name(agent: str, n_seeds: int) -> str:
+    """The controller name of ``agent``'s mean over ``n_seeds`` training seeds."""
+    return f"{agent}-mean{n_seeds}"
+
+
+def _mean_run(runs: Sequence[dict[str, float]]) -> dict[str, float]:
+    """The mean of several runs' metrics, key by key (the keys every run has)."""
+    keys = [k for k in runs[0] if all(k in r for r in runs)]
+    return {k: float(np.mean([r[k] for r in runs])) for k in keys}
+
+
+def add_seed_mean(ev: Evaluation, agent: str, replicas: dict[str, str | Path], progress: bool = True) -> str:
+    """Add to ``ev`` the mean of the evaluated agent ``agent`` and its ``replicas`` (by name:
+    the same training at other seeds) as one more agent, :func:`seed_mean_name`; returns its
+    name. Each replica drives ``ev``'s roads and seeds; on each road seed the mean's metrics
+    are the means over the agents' runs, so its ratios to passive and their CIs come out as
+    any controller's. The members and their own ratios are in ``table()["seed_means"]``."""
+    if agent not in ev.agents:
+        raise ConfigError(f"seed mean: {agent!r} is not an evaluated agent (evaluated: {', '.join(ev.agents)})")
+    members = {agent: ev.agents[agent]}
+    runs = {agent: {road: ev.per_seed[road][agent] for road in ev.roads}}
+    for name, path in replicas.items():
+        if name in members or name in ev.agents or name in ev.per_seed[ev.roads[0]]:
+            raise ConfigError(f"seed mean of {agent}: replica name {name!r} is taken")
+        check_levels(path, ev.config)
+        predict = agent_predictor(path, ev.config)
+        r = run_policy(predict, list(ev.roads), ev.seeds, ev.duration_s, ev.config, progress, desc=name)
+        members[name] = str(path)
+        runs[name] = r.metrics
+    mean = seed_mean_name(agent, len(members))
+    for road in ev.roads:
+        per = [runs[m][road] for m in members]
+        ev.per_seed[road][mean] = [_mean_run([p[i] for p in per]) for i in range(len(ev.seeds))]
+    if ev.kinds:
+        ev.kinds[mean] = "agent"
+    ev.seed_means[mean] = {"agent": agent, "members": members, "runs": runs}
+    return mean
 
 
 def evaluate(

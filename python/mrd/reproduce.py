@@ -125,10 +125,13 @@ class Budget:
     #: of this project at comfort, docs/results.md, ninth round). It costs about 0.67 CPU s per
     #: second of road, split over the cores.
     rollout_objectives: tuple[str, ...] = ("comfort",)
+    #: Training seeds of each agent of :data:`SEEDED_AGENTS` (its own seed and the next ones):
+    #: the targets' best agent is the mean over them, at least :data:`MIN_TARGET_SEEDS`.
+    agent_seeds: int = 5
 
 
-#: ``quick`` (2 000 episodes per agent) fits 30 minutes on the 2-core target; ``paper`` trains
-#: 5 000 episodes per agent, as the paper.
+#: ``quick`` (2 000 episodes per PPO agent; about 55 min on the 2-core target, docs/results.md);
+#: ``paper`` trains 5 000 episodes per PPO agent, as the paper.
 BUDGETS = {
     "quick": Budget("quick", 2_000_000, 5, 100.0, 50, 30.0, 120.0),
     # 5 000 episodes of 5 s at the agents' 5 ms period.
@@ -143,6 +146,7 @@ BUDGETS = {
         2.0,
         {"num_envs": 4, "n_steps": 128, "batch_size": 128, "n_epochs": 1, "checkpoint_every": 1024},
         ("comfort",),
+        agent_seeds=2,
     ),
 }
 
@@ -201,13 +205,26 @@ AGENTS: dict[str, AgentRun] = {
     "agent_b_imitation": AgentRun("B", IMITATION, ppo_updates=1),
     "agent_b": AgentRun("B", PPO),
 }
-#: The agents the targets' "best agent" is chosen from (the second weighting has its own row).
+#: The agents trained at the budget's ``agent_seeds`` seeds, and evaluated as their mean
+#: (``<name>-mean<n>``, :func:`mrd.evaluate.add_seed_mean`): ``mrd train``'s default recipe on
+#: the nominal plant. The extra seeds train into ``<name>_seed<k>/``.
+SEEDED_AGENTS = ("agent_a_imitation",)
+#: Training seeds a mean needs to decide the targets on the best agent (issue 11: "mean of
+#: >= 5 seeds"); a smaller budget reports them as n/a.
+MIN_TARGET_SEEDS = 5
+#: The single-seed agents the targets on the best agent also report (the second weighting has
+#: its own row); only the means over seeds decide them.
 BEST_AGENT_CANDIDATES = ("agent_a", "agent_a_imitation", "agent_b", "agent_b_imitation")
 #: The agents the second-weighting target is measured on, each in its own row.
 SECOND_WEIGHTING_AGENTS = ("agent_a2", "agent_a2_imitation")
 #: The (Agent A, Agent B) pairs of one training recipe that the robustness targets compare: the
 #: paper's PPO, and the imitation.
 ROBUST_PAIRS = (("agent_a", "agent_b"), ("agent_a_imitation", "agent_b_imitation"))
+
+
+def replica_dir(agent: str, seed: int) -> str:
+    """The directory of ``agent`` trained at another ``seed`` (for the mean over seeds)."""
+    return f"{agent}_seed{seed}"
 
 
 def _settings(run_config: str) -> list[str]:
@@ -315,6 +332,7 @@ def reproduce(
     ``policy-runner`` binary ``runner``, else the one on ``PATH``, else the same Rust code in
     process (:mod:`mrd.runner`)."""
     from mrd.evaluate import (
+        add_seed_mean,
         evaluate,
         evaluation_config,
         pareto_baselines,
@@ -356,6 +374,15 @@ def reproduce(
     training = {name: _train_agent(out / name, run, b, seed, progress, cfg["damper"]) for name, run in AGENTS.items()}
     for name in AGENTS:
         shutil.copyfile(out / name / "training_curve.png", out / f"fig7_training_{name}.png")
+    # The same training at the next seeds, for the targets' mean over seeds.
+    replicas = {
+        name: {
+            d: _train_agent(out / d, AGENTS[name], b, seed + k, progress, cfg["damper"])
+            for k in range(1, b.agent_seeds)
+            for d in [replica_dir(name, seed + k)]
+        }
+        for name in SEEDED_AGENTS
+    }
     models = [out / name / "model.zip" for name in AGENTS]
     log = out / "agent_b_eval_log.csv"
     # Agents and baselines are compared at the agents' control period (Agent A's physics; the
@@ -381,6 +408,8 @@ def reproduce(
         names=list(AGENTS),
         frequency=b.eval_duration_s >= FREQUENCY_MIN_DURATION_S,
     )
+    for name, reps in replicas.items():
+        add_seed_mean(ev, name, {d: out / d / "model.zip" for d in reps}, progress)
     robustness(
         ev,
         models,
@@ -436,6 +465,7 @@ def reproduce(
             "roads": table,
         },
         "training": training,
+        "training_replicas": {d: t for reps in replicas.values() for d, t in reps.items()},
         "evaluation": evaluation,
         "control_targets": control_targets(evaluation),
         "deployment": deployment,
@@ -532,14 +562,24 @@ def control_targets(ev: dict[str, Any]) -> list[dict[str, Any]]:
         out.append({"target": target, "measured": measured, "met": met})
 
     pareto = ev.get("pareto", {})
-    main_agents = [a for a in BEST_AGENT_CANDIDATES if any(a in p["controllers"] for p in pareto.values())]
+    # The means over >= MIN_TARGET_SEEDS training seeds decide the targets on the best agent;
+    # the single-seed agents are reported beside them. Without such a mean the rows are n/a.
+    seed_means = ev.get("seed_means", {})
+    deciding = [m for m, g in seed_means.items() if g["n_seeds"] >= MIN_TARGET_SEEDS]
+    singles = [a for a in BEST_AGENT_CANDIDATES if any(a in p["controllers"] for p in pareto.values())]
+    shown = [*seed_means, *singles]
+    best_agent = f"the best agent (mean of >= {MIN_TARGET_SEEDS} training seeds)"
+
+    def verdict(met: bool) -> bool | None:
+        return met if deciding else None
+
     for road in ("B", "C", "D"):
         p = pareto.get(road)
         if p is None:
             continue
-        free = [a for a in main_agents if a in p["dominated_by"] and not p["dominated_by"][a]]
-        doms = "; ".join(f"{a} by {', '.join(p['dominated_by'][a]) or 'none'}" for a in main_agents)
-        row(f"{road}: the best agent is dominated by no causal baseline through the MR damper", doms, bool(free))
+        free = [a for a in deciding if a in p["dominated_by"] and not p["dominated_by"][a]]
+        doms = "; ".join(f"{a} by {', '.join(p['dominated_by'][a]) or 'none'}" for a in shown if a in p["dominated_by"])
+        row(f"{road}: {best_agent} is dominated by no causal baseline through the MR damper", doms, verdict(bool(free)))
     for road in ("C", "D"):
         p = pareto.get(road)
         if p is None:
@@ -549,29 +589,32 @@ def control_targets(ev: dict[str, Any]) -> list[dict[str, Any]]:
         if not lqr:
             continue
         best = min(lqr, key=lambda n: pts[n][0])
-        ok = [a for a in main_agents if a in pts and pts[a][1] <= pts[best][1] and pts[a][2] <= pts[best][2]]
-        margin = max((pts[best][0] - pts[a][0] for a in ok), default=None)
-        measured = (
-            f"no agent at deflection <= {pts[best][1]:.3f} and tire load <= {pts[best][2]:.3f} x passive "
-            f"({best}: body acc {pts[best][0]:.3f})"
-            if margin is None
-            else (
-                f"body acc {100 * margin:.1f} points below {best}"
-                if margin >= 0
-                else f"body acc {-100 * margin:.1f} points above {best} (at no worse deflection and tire load)"
-            )
-        )
+        # Each agent's body-acc margin below the best clipped LQR, where it is no worse on the other two.
+        margins = {
+            a: pts[best][0] - pts[a][0] if pts[a][1] <= pts[best][1] and pts[a][2] <= pts[best][2] else None
+            for a in shown
+            if a in pts
+        }
+
+        def said(a: str, m: float | None, best: str = best) -> str:
+            if m is None:
+                return f"{a}: worse deflection or tire load than {best}"
+            return f"{a}: body acc {100 * abs(m):.1f} points {'below' if m >= 0 else 'above'} {best}"
+
+        decided = [m for a, m in margins.items() if a in deciding and m is not None]
         row(
-            f"{road}: >= 3 points lower body acc than the best clipped LQR at no worse deflection and tire load",
-            measured,
-            margin is not None and margin >= 0.03,
+            f"{road}: {best_agent} has >= 3 points lower body acc than the best clipped LQR at no worse "
+            "deflection and tire load",
+            "; ".join(said(a, m) for a, m in margins.items())
+            + f" ({best}: {' / '.join(f'{v:.3f}' for v in pts[best])} x passive)",
+            verdict(bool(decided) and max(decided) >= 0.03),
         )
-        fracs = [p["gap_to_bound"][a]["fraction"] for a in main_agents if a in p["gap_to_bound"]]
-        known = [f for f in fracs if f is not None]
+        fracs = {a: p["gap_to_bound"][a]["fraction"] for a in shown if a in p["gap_to_bound"]}
+        known = [f for a, f in fracs.items() if a in deciding and f is not None]
         row(
-            f"{road}: closes >= 50 % of the body-acc gap between the best causal baseline and the bound",
-            ", ".join("n/a" if f is None else f"{100 * f:.0f} %" for f in fracs) or "n/a",
-            bool(known) and max(known) >= 0.5,
+            f"{road}: {best_agent} closes >= 50 % of the body-acc gap between the best causal baseline and the bound",
+            "; ".join(f"{a}: {'n/a' if f is None else f'{100 * f:.0f} %'}" for a, f in fracs.items()) or "n/a",
+            verdict(bool(known) and max(known) >= 0.5),
         )
     for agent in SECOND_WEIGHTING_AGENTS:
         second = [
@@ -624,6 +667,35 @@ def control_targets(ev: dict[str, Any]) -> list[dict[str, Any]]:
     return out
 
 
+def seed_means_markdown(evaluation: dict[str, Any]) -> list[str]:
+    """The report's lines on each mean over training seeds: what it is, and per road each
+    seed's ratios to passive with their spread."""
+    from mrd.pareto import METRICS
+
+    lines: list[str] = []
+    for name, g in evaluation.get("seed_means", {}).items():
+        lines += [
+            f"`{name}` is the mean of {g['n_seeds']} trainings of `{g['agent']}` at consecutive seeds "
+            f"({', '.join(f'`{m}`' for m in g['members'])}): on each road seed, the mean of their RMS values. "
+            f"It decides the targets on the best agent (they ask for a mean of >= {MIN_TARGET_SEEDS} seeds). "
+            "Each seed on its own, ratios to passive (body acc / deflection / tire load):",
+            "",
+            "| road | " + " | ".join(g["members"]) + " | mean ± 95 % CI over seeds | worst |",
+            "| --- |" + " ---: |" * (len(g["members"]) + 2),
+        ]
+        for road, r in g["roads"].items():
+            cells = [" / ".join(f"{r['per_member'][m][k]:.3f}" for k in METRICS) for m in g["members"]]
+            over = " / ".join(
+                f"{v['mean']:.3f}"
+                + ("" if v["ci95"] is None or not math.isfinite(v["ci95"]) else f" ± {v['ci95']:.3f}")
+                for v in (r["over_members"][k] for k in METRICS)
+            )
+            worst = " / ".join(f"{r['worst'][k]:.3f}" for k in METRICS)
+            lines.append(f"| {road} | " + " | ".join(cells) + f" | {over} | {worst} |")
+        lines.append("")
+    return lines
+
+
 def targets_markdown(rows: list[dict[str, Any]]) -> list[str]:
     """The targets as a markdown table with met / missed."""
     lines = ["| target | measured | met |", "| --- | --- | --- |"]
@@ -670,7 +742,7 @@ def _report(
     ev = results["evaluation"]
     b = results["budget"]
     train_lines = []
-    for a, t in results["training"].items():
+    for a, t in {**results["training"], **results.get("training_replicas", {})}.items():
         speed = "reused" if t["reused"] else f"{t['wall_s']:.0f} s, {t['steps_per_s']:.0f} env-steps/s"
         line = (
             f"- Agent {a}: {t['timesteps']} steps ({speed}); observation `{t.get('observation')}`, "
@@ -761,7 +833,7 @@ def _report(
             "of every later stage: the baselines and their tuning, the training of "
             + ", ".join(
                 f"{name} ({'its' if t.get('damper_is_identified') else '**not** its'} config.toml holds it)"
-                for name, t in results["training"].items()
+                for name, t in {**results["training"], **results.get("training_replicas", {})}.items()
             )
             + ", and through the agents' config the evaluation, the robustness study and the export.",
             "",
@@ -818,6 +890,7 @@ def _report(
             "",
             pareto,
             "",
+            *seed_means_markdown(ev),
             "![Pareto plane](pareto.png)",
             "",
             "Issue 11's targets:",
