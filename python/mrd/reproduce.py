@@ -743,15 +743,17 @@ def _report(
     b = results["budget"]
     train_lines = []
     for a, t in {**results["training"], **results.get("training_replicas", {})}.items():
-        speed = "reused" if t["reused"] else f"{t['wall_s']:.0f} s, {t['steps_per_s']:.0f} env-steps/s"
+        ws = t.get("warm_start_report")
+        # An imitation's wall time is mostly its teacher's labels, so a PPO step rate would mislead.
+        rate = "" if t.get("recipe") == "imitation" else f", {t['steps_per_s']:.0f} env-steps/s"
+        speed = "reused" if t["reused"] else f"{t['wall_s']:.0f} s in all{rate}"
         line = (
             f"- Agent {a}: {t['timesteps']} steps ({speed}); observation `{t.get('observation')}`, "
             f"reward form `{t.get('reward_form')}`, scaling `{t.get('reward_scaling')}`, "
             f"training roads {t.get('road_classes')}"
         )
-        ws = t.get("warm_start_report")
         if ws:
-            gains = ", ".join(f"{k} {v:g}" for k, v in ws.get("teacher_gains", {}).items())
+            gains = ", ".join(f"{k} {v:g}" for k, v in ws.get("teacher_gains", {}).items()) or "the [control] gains"
             line += (
                 f"; warm start from `{ws['teacher']}` ({gains}): {ws['decisions']} decisions, the actor "
                 f"agrees with its teacher on {100 * ws['student_agreement']:.1f} % of the states it visits"
