@@ -741,8 +741,10 @@ def _report(
     tuning = results["skyhook_tuning"]
     ev = results["evaluation"]
     b = results["budget"]
+    # Every trained agent: the six, then the seeded agents' other seeds.
+    trained = {**results["training"], **results.get("training_replicas", {})}
     train_lines = []
-    for a, t in {**results["training"], **results.get("training_replicas", {})}.items():
+    for a, t in trained.items():
         ws = t.get("warm_start_report")
         # An imitation's wall time is mostly its teacher's labels, so a PPO step rate would mislead.
         rate = "" if t.get("recipe") == "imitation" else f", {t['steps_per_s']:.0f} env-steps/s"
@@ -835,7 +837,7 @@ def _report(
             "of every later stage: the baselines and their tuning, the training of "
             + ", ".join(
                 f"{name} ({'its' if t.get('damper_is_identified') else '**not** its'} config.toml holds it)"
-                for name, t in {**results["training"], **results.get("training_replicas", {})}.items()
+                for name, t in trained.items()
             )
             + ", and through the agents' config the evaluation, the robustness study and the export.",
             "",
