@@ -39,3 +39,35 @@ def test_gap_closed_compares_at_no_worse_deflection_and_tire_load() -> None:
     assert (g["causal"], g["bound"]) == ("lqr", "b1")  # sky and b2 pay more deflection than the agent
     assert g["fraction"] == pytest.approx(0.5)
     assert gap_closed((0.70, 0.5, 0.5), causal, bound)["fraction"] is None  # no bound point that good
+
+
+def run(acc: float, dfl: float, tire: float) -> dict[str, float]:
+    """One road seed's RMS metrics."""
+    return {"rms_body_acc_mps2": acc, "rms_suspension_deflection_m": dfl, "rms_dynamic_tire_load_n": tire}
+
+
+def test_causal_front_points_count_in_dominance_and_the_gap() -> None:
+    from mrd.pareto import pareto_road
+
+    per_seed = {
+        "passive": [run(1.0, 1.0, 1.0)],
+        "lqr-clipped@comfort": [run(0.75, 1.05, 1.35)],
+        "lqr-clipped@front3": [run(0.70, 0.95, 1.20)],  # dominates the agent
+        "lqr-clipped-ideal@front1": [run(0.60, 0.90, 1.00)],  # an ideal reference never competes
+        "agent_a": [run(0.72, 1.00, 1.30)],
+    }
+    kinds = {
+        "passive": "passive",
+        "lqr-clipped@comfort": "mr",
+        "lqr-clipped@front3": "front",
+        "lqr-clipped-ideal@front1": "ideal",
+        "agent_a": "agent",
+    }
+    bound = {"comfort": [run(0.60, 0.80, 1.00)]}
+    p = pareto_road(per_seed, kinds, bound)
+    assert p["dominated_by"]["agent_a"] == ["lqr-clipped@front3"]
+    assert p["controllers"]["lqr-clipped@front3"]["kind"] == "front"
+    g = p["gap_to_bound"]["agent_a"]
+    assert g["causal"] == "lqr-clipped@front3"  # the front point, not the tuned law, is the reference
+    assert g["fraction"] == pytest.approx((0.70 - 0.72) / (0.70 - 0.60))
+    assert "lqr-clipped@front3" in p["front"] and "agent_a" not in p["front"]

@@ -9,7 +9,7 @@ import math
 import pytest
 from mrd.evaluate import evaluate, pareto_baselines, pareto_text
 from mrd.io import json_ready
-from mrd.pareto import METRICS, dominates, means
+from mrd.pareto import CAUSAL_KINDS, METRICS, dominates, means
 from mrd.tuning import tune_baselines
 
 pytest.importorskip("stable_baselines3")
@@ -18,16 +18,23 @@ AGENT = "tests/data/agent_regression/model.zip"
 
 
 @pytest.fixture(scope="module")
-def table():
+def tuned():
+    """The evaluation config, a small baseline sweep, and the Pareto baselines from it."""
     from mrd.evaluate import evaluation_config
 
     cfg = evaluation_config([AGENT])
     grids = {
-        "lqr-clipped": {"lqr_deflection_weight": (0.1, 1.0)},
+        "lqr-clipped": {"lqr_deflection_weight": (0.03, 0.1, 0.3, 1.0), "lqr_tire_load_weight": (0.0, 1.0)},
         "skyhook-passive": {"skyhook_nspm": (2000.0, 4000.0), "passive_part_nspm": (300.0,)},
         "skyhook-passive-ideal": {"skyhook_nspm": (4000.0,), "passive_part_nspm": (300.0,)},
     }
     tuning = tune_baselines(config=cfg, duration_s=3.0, grids=grids, progress=False)
+    return cfg, tuning, pareto_baselines(tuning, cfg)
+
+
+@pytest.fixture(scope="module")
+def table(tuned):
+    cfg, _, baselines = tuned
     ev = evaluate(
         [AGENT],
         roads="D",
@@ -35,11 +42,36 @@ def table():
         duration_s=3.0,
         config=cfg,
         progress=False,
-        baselines=pareto_baselines(tuning, cfg),
+        baselines=baselines,
         bound_weightings=("comfort", "balanced"),
         mpc_weightings=("comfort",),
     )
     return ev.table()
+
+
+def test_the_causal_front_joins_the_competitors_once(tuned, table) -> None:
+    from mrd.evaluate import FRONT_TAG
+
+    cfg, tuning, baselines = tuned
+    points = tuning.causal_front()
+    front = {n: b for n, b in baselines.items() if b.kind == "front"}
+    assert front  # the sweep's 8 LQR points are not all tuned ones
+    for k, (law, gains) in enumerate(points, 1):
+        name = f"{law}{FRONT_TAG}{k}"
+        tuned_twin = [
+            n
+            for n, b in baselines.items()
+            if b.kind == "mr" and b.controller == law and all(b.config["control"][g] == v for g, v in gains.items())
+        ]
+        # Each front point runs once: as its own entry, or as the tuned law with its gains.
+        assert (name in front) != bool(tuned_twin), name
+        if name in front:
+            assert front[name].controller == law and front[name].config["control"] == {**cfg["control"], **gains}
+    c = table["pareto"]["D"]["controllers"]
+    assert {n for n, e in c.items() if e["kind"] == "front"} == set(front)
+    assert not set(front) & set(table["roads"]["D"])  # not in the paper's tables
+    text = pareto_text(table)
+    assert f"| {next(iter(front))} |" not in text and f"Not listed: {len(front)} points" in text
 
 
 def test_every_controller_has_both_references_and_a_kind(table) -> None:
@@ -69,7 +101,7 @@ def test_the_causal_mpc_is_a_causal_law_the_bound_beats(table) -> None:
 def test_dominance_follows_the_means(table) -> None:
     p = table["pareto"]["D"]
     pts = {n: means(e["vs_passive"]) for n, e in p["controllers"].items()}
-    causal = [n for n, e in p["controllers"].items() if e["kind"] == "mr"]
+    causal = [n for n, e in p["controllers"].items() if e["kind"] in CAUSAL_KINDS]
     want = [n for n in causal if dominates(pts[n], pts["agent_a"])]
     assert p["dominated_by"]["agent_a"] == want
     assert all(not dominates(pts[m], pts[n]) for n in p["front"] for m in p["front"] if m != n)
@@ -78,7 +110,9 @@ def test_dominance_follows_the_means(table) -> None:
 def test_the_bound_beats_every_causal_law_at_comfort(table) -> None:
     p = table["pareto"]["D"]
     bound = p["bound"]["comfort"]["vs_passive"]["rms_body_acc_mps2"]["mean"]
-    causal = [e["vs_passive"]["rms_body_acc_mps2"]["mean"] for e in p["controllers"].values() if e["kind"] == "mr"]
+    causal = [
+        e["vs_passive"]["rms_body_acc_mps2"]["mean"] for e in p["controllers"].values() if e["kind"] in CAUSAL_KINDS
+    ]
     assert bound < min(causal)
     assert table["bound_cpu_s"]["D/comfort"] > 0
 

@@ -63,8 +63,13 @@ PARETO_TUNED_LAWS = (
 #: and the MR damper at 0 A (the passive reference of many MR papers) and at the largest current.
 PARETO_FIXED_LAWS = ("skyhook-onoff-ideal", "mrd-min", "mrd-max")
 #: What each entry of the comparison is: ``passive`` (the linear c_s), ``mr`` (a causal law
-#: through the MR damper: the competitors), ``ideal`` (the ideal-damper reference), ``agent``.
-KINDS = ("passive", "mr", "ideal", "agent")
+#: through the MR damper: the competitors), ``front`` (a point of the tuning's causal front,
+#: :data:`FRONT_TAG`: competitors too, counted but not listed one by one), ``ideal`` (the
+#: ideal-damper reference), ``agent``.
+KINDS = ("passive", "mr", "front", "ideal", "agent")
+#: Name of the ``k``-th point of the tuning's causal front: ``<law>@front<k>`` (k from 1, lowest
+#: body acc on the tuning roads first; :meth:`mrd.tuning.BaselineTuning.causal_front`).
+FRONT_TAG = "@front"
 #: Bound weightings run by default (a front from comfort to handling).
 BOUND_WEIGHTINGS = ("comfort", "comfort-weighted", "balanced", "handling")
 
@@ -89,14 +94,23 @@ def law_kind(controller: str) -> str:
     return "ideal" if controller.endswith("-ideal") else "mr"
 
 
-def pareto_baselines(tuning: Any, config: Config) -> dict[str, Baseline]:
+def pareto_baselines(tuning: Any, config: Config, causal_front: bool = True) -> dict[str, Baseline]:
     """The tuned laws (``law@objective`` for each objective of ``tuning``, a
-    :class:`mrd.tuning.BaselineTuning`) and the fixed ones, each with its config."""
+    :class:`mrd.tuning.BaselineTuning`) and the fixed ones, each with its config; with
+    ``causal_front``, also every point of the tuning's causal front (``law@front<k>``, kind
+    ``front``), so the comparison's causal side is a curve, not three points per law."""
     out = {law: Baseline(law, config, law_kind(law)) for law in PARETO_FIXED_LAWS}
     for objective in tuning.best:
         for law in PARETO_TUNED_LAWS:
             if law in tuning.best[objective]:
                 out[f"{law}@{objective}"] = Baseline(law, tuning.config_for(law, objective, config), law_kind(law))
+    if causal_front:
+        for k, (law, gains) in enumerate(tuning.causal_front(), 1):
+            cfg = {sec: dict(v) for sec, v in config.items()}
+            cfg["control"].update(gains)
+            # A front point a tuned law already runs is left out (its number is skipped).
+            if not any(b.controller == law and b.config == cfg for b in out.values()):
+                out[f"{law}{FRONT_TAG}{k}"] = Baseline(law, cfg, "front")
     return out
 
 
@@ -932,7 +946,10 @@ def pareto_text(table: dict[str, Any]) -> str:
             "| --- | --- | ---: | ---: | ---: | ---: | --- |",
         ]
         order = sorted(p["controllers"].items(), key=lambda kv: (kv[1]["kind"] != "agent", kv[1]["kind"], kv[0]))
+        n_front = sum(e["kind"] == "front" for e in p["controllers"].values())
         for name, e in order:
+            if e["kind"] == "front":
+                continue
             dom = ", ".join(p["dominated_by"].get(name, [])) if e["kind"] == "agent" else ""
             mr0 = cell(e["vs_mr_0a"][METRICS[0]]) if "vs_mr_0a" in e else "—"
             cells = " | ".join(cell(e["vs_passive"][k]) for k in METRICS)
@@ -944,6 +961,12 @@ def pareto_text(table: dict[str, Any]) -> str:
             cells = " | ".join(cell(e["vs_passive"][k]) for k in METRICS)
             lines.append(f"| preview-optimal[{w}] | bound | {cells} | {mr0} | |")
         lines.append("")
+        if n_front:
+            lines.append(
+                f"- Not listed: {n_front} points of the tuning's causal front (`<law>{FRONT_TAG}<k>`, gains in "
+                "results.json `baseline_gains`). They are causal laws through the MR damper too, and count in "
+                '"dominated by" and in the gap below.'
+            )
         for a, g in p["gap_to_bound"].items():
             if not math.isfinite(g["causal_body_acc"]):
                 lines.append(

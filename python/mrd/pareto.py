@@ -22,6 +22,11 @@ METRICS = tuple(RMS_METRICS)
 SHORT = dict(zip(METRICS, ("body_acc", "deflection", "tire_load"), strict=True))
 #: Named points: name -> (body acc, deflection, tire load) ratios.
 Points = Mapping[str, Sequence[float]]
+#: Controller kinds that are causal laws through the MR damper, the competitors: ``mr`` (the
+#: tuned and fixed laws) and ``front`` (the tuning's causal front,
+#: :meth:`mrd.tuning.BaselineTuning.causal_front`: the same laws at the other gains no grid
+#: point beats on the tuning roads). Both decide dominance and the gap to the bound.
+CAUSAL_KINDS = ("mr", "front")
 
 
 def t_quantile_975(dof: int) -> float:
@@ -131,7 +136,7 @@ def pareto_road(
     controllers: dict[str, dict[str, Any]] = {n: {"kind": kinds.get(n, "mr"), **st} for n, st in stats.items()}
     bound_out = {w: {r: ratio_stats(runs, ref) for r, ref in refs.items()} for w, runs in bound.items()}
     pts = {n: means(st["vs_passive"]) for n, st in stats.items()}
-    causal = {n: p for n, p in pts.items() if kinds.get(n) == "mr"}
+    causal = {n: p for n, p in pts.items() if kinds.get(n) in CAUSAL_KINDS}
     agents = {n: p for n, p in pts.items() if kinds.get(n) == "agent"}
     bound_pts = {w: means(e["vs_passive"]) for w, e in bound_out.items()}
     reach: dict[str, Any] = {}

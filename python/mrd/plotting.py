@@ -342,13 +342,15 @@ def plot_pareto(pareto: dict[str, Any], path: str | Path, title: str = "") -> No
     """Body acceleration against tire load and against deflection (ratios to the linear passive
     damper, mean ± 95 % CI over road seeds), one row per road class: causal laws through the
     MR damper (filled), their ideal-damper references (hollow), agents (stars), passive and the
-    MR damper at 0 A, and the preview-optimal bound's front (the limit of any controller)."""
+    MR damper at 0 A, the tuning's causal front (grey dots: the same laws at other gains), and the
+    preview-optimal bound's front (the limit of any controller)."""
     from mrd.pareto import METRICS
 
     roads = list(pareto)
     fig, axes = plt.subplots(len(roads), 2, figsize=(13, 4.8 * len(roads)), squeeze=False)
     style = {
         "mr": {"marker": "o", "color": "C0", "s": 28},
+        "front": {"marker": ".", "color": "0.55", "s": 22},
         "ideal": {"marker": "o", "facecolors": "none", "edgecolors": "C2", "s": 28},
         "agent": {"marker": "*", "color": "C3", "s": 160},
         "passive": {"marker": "X", "color": "k", "s": 70},
@@ -364,7 +366,12 @@ def plot_pareto(pareto: dict[str, Any], path: str | Path, title: str = "") -> No
                 kw = dict(style.get(kind, style["mr"]))
                 if name == "mrd-min":
                     kw = {"marker": "P", "color": "0.4", "s": 70}
-                legend = {"mr": "causal law, MR damper", "ideal": "ideal-damper reference", "agent": "PPO agent"}
+                legend = {
+                    "mr": "causal law, MR damper",
+                    "front": "causal front (other gains), MR damper",
+                    "ideal": "ideal-damper reference",
+                    "agent": "PPO agent",
+                }
                 lab = "MR damper at 0 A" if name == "mrd-min" else legend.get(kind, name)
                 ax.scatter([x["mean"]], [y["mean"]], label=None if lab in shown else lab, zorder=3, **kw)
                 shown.add(lab)

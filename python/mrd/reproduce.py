@@ -530,12 +530,12 @@ def _targets(ev: dict[str, Any]) -> list[str]:
 
 
 def best_all_better(controllers: dict[str, dict[str, Any]]) -> tuple[str, float] | None:
-    """The causal MR law (kind ``mr``) of one road's Pareto block with the lowest body-acc
-    ratio among those below passive on all three metrics (means over seeds), and that ratio;
-    None when there is none."""
-    from mrd.pareto import best_body_acc_within, means
+    """The causal MR law (a kind of :data:`mrd.pareto.CAUSAL_KINDS`) of one road's Pareto block
+    with the lowest body-acc ratio among those below passive on all three metrics (means over
+    seeds), and that ratio; None when there is none."""
+    from mrd.pareto import CAUSAL_KINDS, best_body_acc_within, means
 
-    pts = {n: means(e["vs_passive"]) for n, e in controllers.items() if e.get("kind") == "mr"}
+    pts = {n: means(e["vs_passive"]) for n, e in controllers.items() if e.get("kind") in CAUSAL_KINDS}
     below = math.nextafter(1.0, 0.0)  # "below passive" is a ratio < 1; the helper takes <= limits
     found = best_body_acc_within(pts, below, below)
     return found if found is not None and found[1] < 1 else None

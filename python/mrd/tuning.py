@@ -12,6 +12,7 @@ is kept.
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -181,6 +182,33 @@ class BaselineTuning:
         cfg = default_config() if config is None else {k: dict(v) for k, v in config.items()}
         cfg["control"].update(self.best.get(objective, {}).get(law, {}))
         return cfg
+
+    def causal_front(self) -> list[tuple[str, dict[str, float]]]:
+        """The grid points of the laws through the MR damper (not their ``-ideal`` references)
+        that no other such point dominates on the tuning roads, in (mean body-acc ratio, worst
+        deflection ratio, worst tire-load ratio): ``(law, gains)``, lowest body acc first.
+        Of points with equal figures the first swept is kept.
+
+        The evaluation runs them as the ``front`` baselines (:data:`mrd.pareto.CAUSAL_KINDS`):
+        chosen on the tuning seeds like the tuned laws, they fill the causal trade-off curve
+        between the three tuned points of each law, so "no causal law at no worse deflection
+        and tire load" is asked of the whole curve."""
+        from mrd.pareto import dominates
+
+        cands = [
+            (law, p, (p.relative_body_acc, p.worst_relative_deflection, p.worst_relative_tire_load))
+            for law, pts in self.points.items()
+            if not law.endswith("-ideal")
+            for p in pts
+            if all(map(math.isfinite, (p.relative_body_acc, p.worst_relative_deflection, p.worst_relative_tire_load)))
+        ]
+        kept: list[tuple[str, GainPoint, tuple[float, float, float]]] = []
+        for law, p, v in cands:
+            if any(dominates(w, v) for _, _, w in cands) or any(w == v for _, _, w in kept):
+                continue
+            kept.append((law, p, v))
+        kept.sort(key=lambda e: e[2])
+        return [(law, dict(p.gains)) for law, p, _ in kept]
 
     def to_json(self) -> dict[str, Any]:
         return {

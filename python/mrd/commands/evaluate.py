@@ -43,6 +43,9 @@ times on those other seeds (law@comfort: lowest body acceleration; law@reward: h
 training reward; law@all-better: lowest body acceleration with deflection and tire load
 below passive on every tuning road, for a law that has such gains), through the MR damper
 (kind "mr", the causal competitors) and on the ideal damper (kind "ideal", references), the
+tuning's causal front (kind "front": every MR-damper grid point that no other one beats on
+all three metrics of the tuning roads, named law@front<k>; competitors too, so dominance and
+the gap are asked of a curve, not of three points per law), the
 MR damper at 0 A (the other "passive"), and the non-causal
 preview-optimal bound for each --bound weighting. For each road it reports every
 controller's three RMS ratios to passive with 95 % CIs over seeds, the causal laws that
