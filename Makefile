@@ -27,8 +27,8 @@ build: $(STAMP) ## Build the native module mrd._core (release) into .venv
 lint: build ## rustfmt, clippy, ruff, mypy and the stub check
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets --locked -- -D warnings
-	$(VENV)/bin/ruff check python tests
-	$(VENV)/bin/ruff format --check python tests
+	$(VENV)/bin/ruff check python tests docs/experiments
+	$(VENV)/bin/ruff format --check python tests docs/experiments
 	$(VENV)/bin/mypy
 	$(PY) -m mypy.stubtest mrd._core
 

@@ -163,3 +163,28 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
     for name in ("mrd_policy.h", "mrd_policy.c"):
         assert (tmp_path / "export_agent_b" / "c" / name).stat().st_size > 0
     assert "Damper used" in report and "integer-only" in report
+
+
+def test_a_reused_agent_has_no_time_and_an_imitation_no_step_rate() -> None:
+    from mrd.reproduce import training_line
+
+    base = {"timesteps": 4096, "observation": "paper", "reward_form": "squared", "reward_scaling": "fixed"}
+    # A reused agent (mrd reproduce run again into the same OUT) has no time of this run.
+    reused = training_line("agent_a", {**base, "recipe": "ppo", "reused": True, "wall_s": None, "steps_per_s": None})
+    assert "(reused)" in reused and "env-steps/s" not in reused
+    fresh = training_line("agent_a", {**base, "recipe": "ppo", "reused": False, "wall_s": 61.4, "steps_per_s": 9876.0})
+    assert "61 s in all, 9876 env-steps/s" in fresh
+    report = {"teacher": "lqr-rollout", "teacher_gains": {}, "decisions": 1000, "student_agreement": 0.8}
+    imitation = training_line(
+        "agent_a_imitation",
+        {
+            **base,
+            "recipe": "imitation",
+            "reused": False,
+            "wall_s": 30.0,
+            "steps_per_s": 5.0,
+            "warm_start_report": report,
+        },
+    )
+    assert "30 s in all)" in imitation and "env-steps/s" not in imitation
+    assert "from `lqr-rollout` (the [control] gains): 1000 decisions" in imitation and "80.0 %" in imitation

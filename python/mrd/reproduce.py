@@ -729,6 +729,29 @@ def frequency_markdown(evaluation: dict[str, Any], figures: list[str]) -> list[s
     return [*lines, ""]
 
 
+def training_line(agent: str, t: dict[str, Any]) -> str:
+    """The report's line on one trained agent (``t``: its entry of results.json ``training``)."""
+    if t["reused"]:  # trained by an earlier run: its time is not this run's
+        speed = "reused"
+    else:
+        # An imitation's wall time is mostly its teacher's labels, so a PPO step rate would mislead.
+        rate = "" if t.get("recipe") == "imitation" else f", {t['steps_per_s']:.0f} env-steps/s"
+        speed = f"{t['wall_s']:.0f} s in all{rate}"
+    line = (
+        f"- Agent {agent}: {t['timesteps']} steps ({speed}); observation `{t.get('observation')}`, "
+        f"reward form `{t.get('reward_form')}`, scaling `{t.get('reward_scaling')}`, "
+        f"training roads {t.get('road_classes')}"
+    )
+    ws = t.get("warm_start_report")
+    if ws:
+        gains = ", ".join(f"{k} {v:g}" for k, v in ws.get("teacher_gains", {}).items()) or "the [control] gains"
+        line += (
+            f"; warm start from `{ws['teacher']}` ({gains}): {ws['decisions']} decisions, the actor "
+            f"agrees with its teacher on {100 * ws['student_agreement']:.1f} % of the states it visits"
+        )
+    return line + "."
+
+
 def _report(
     results: dict[str, Any],
     cfg: Config,
@@ -743,24 +766,7 @@ def _report(
     b = results["budget"]
     # Every trained agent: the six, then the seeded agents' other seeds.
     trained = {**results["training"], **results.get("training_replicas", {})}
-    train_lines = []
-    for a, t in trained.items():
-        ws = t.get("warm_start_report")
-        # An imitation's wall time is mostly its teacher's labels, so a PPO step rate would mislead.
-        rate = "" if t.get("recipe") == "imitation" else f", {t['steps_per_s']:.0f} env-steps/s"
-        speed = "reused" if t["reused"] else f"{t['wall_s']:.0f} s in all{rate}"
-        line = (
-            f"- Agent {a}: {t['timesteps']} steps ({speed}); observation `{t.get('observation')}`, "
-            f"reward form `{t.get('reward_form')}`, scaling `{t.get('reward_scaling')}`, "
-            f"training roads {t.get('road_classes')}"
-        )
-        if ws:
-            gains = ", ".join(f"{k} {v:g}" for k, v in ws.get("teacher_gains", {}).items()) or "the [control] gains"
-            line += (
-                f"; warm start from `{ws['teacher']}` ({gains}): {ws['decisions']} decisions, the actor "
-                f"agrees with its teacher on {100 * ws['student_agreement']:.1f} % of the states it visits"
-            )
-        train_lines.append(line + ".")
+    train_lines = [training_line(a, t) for a, t in trained.items()]
     dep = results["deployment"]
     dep_lines: list[str] = []
     if "export" in dep:
