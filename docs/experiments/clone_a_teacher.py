@@ -28,11 +28,11 @@ import numpy as np
 import torch
 from mrd import _core
 from mrd.evaluate import evaluation_config, run_policy
-from mrd.simulate import simulate
+from mrd.pareto import means, ratio_stats
+from mrd.simulate import preview_bound, rollout_law, simulate
 
 #: The observed signals (a prefix of ``_core.observation_names()``) and the history key of each.
 SIGNALS = ("body_acc_mps2", "body_vel_mps", "wheel_vel_mps", "suspension_deflection_m", "current_a")
-METRICS = ("rms_body_acc_mps2", "rms_suspension_deflection_m", "rms_dynamic_tire_load_n")
 
 
 def teacher_runs(
@@ -44,12 +44,11 @@ def teacher_runs(
     xs, ys = [], []
     for road in classes:
         for seed in seeds:
-            c = {k: dict(v) for k, v in cfg.items()}
-            c["road"]["class"] = road
+            run = {"road_class": road, "duration_s": duration_s, "seed": seed, "config": cfg, "record": True}
             if teacher.startswith("preview:"):
-                h = _core.preview_bound(c, teacher.split(":", 1)[1], duration_s, seed, True)["history"]
+                h = preview_bound(teacher.split(":", 1)[1], **run).history
             elif teacher == "rollout":
-                h = _core.rollout_law(c, duration_s, seed, True)["history"]
+                h = rollout_law(**run).history
             else:
                 raise SystemExit(f"teacher: {teacher!r} is neither preview:<weighting> nor rollout")
             raw = np.stack([np.asarray(h[s]) for s in SIGNALS], axis=1)
@@ -112,9 +111,7 @@ def main() -> None:
     for road in "CD":
         runs = run_policy(predict, [road], seeds, 100.0, cfg).metrics[road]
         passive = [simulate("passive", road_class=road, duration_s=100.0, seed=s, config=cfg).metrics for s in seeds]
-        out["vs_passive"][road] = [
-            round(float(np.mean([r[m] / p[m] for r, p in zip(runs, passive, strict=True)])), 3) for m in METRICS
-        ]
+        out["vs_passive"][road] = [round(r, 3) for r in means(ratio_stats(runs, passive))]
     print(json.dumps(out))
 
 
