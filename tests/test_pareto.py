@@ -71,3 +71,36 @@ def test_causal_front_points_count_in_dominance_and_the_gap() -> None:
     assert g["causal"] == "lqr-clipped@front3"  # the front point, not the tuned law, is the reference
     assert g["fraction"] == pytest.approx((0.70 - 0.72) / (0.70 - 0.60))
     assert "lqr-clipped@front3" in p["front"] and "agent_a" not in p["front"]
+
+
+def test_causal_floor_flags_what_no_non_anticipating_controller_can_reach() -> None:
+    from mrd.pareto import pareto_road
+
+    per_seed = {
+        "passive": [run(1.0, 1.0, 1.0), run(1.0, 1.0, 1.0)],
+        "lqr-clipped@comfort": [run(0.75, 1.05, 1.35), run(0.77, 1.05, 1.35)],
+        "agent_a": [run(0.40, 1.00, 1.00), run(0.42, 1.00, 1.00)],  # far below any floor
+        "mrd-min": [run(1.1, 1.8, 1.6), run(1.1, 1.8, 1.6)],
+    }
+    kinds = {"passive": "passive", "lqr-clipped@comfort": "mr", "agent_a": "agent", "mrd-min": "mr"}
+    bound = {"comfort": [run(0.30, 0.80, 1.00), run(0.30, 0.80, 1.00)]}
+    asked: list[tuple[float, float]] = []
+
+    def floor(deflection: float, tire_load: float) -> float:
+        asked.append((deflection, tire_load))
+        return 0.6 * deflection**-0.5 * tire_load**-0.25  # a made-up floor, lower where looser
+
+    p = pareto_road(per_seed, kinds, bound, floor)
+    cf = p["causal_floor"]
+    assert cf["below"] == ["agent_a"]  # the bound may lie below; a causal controller may not
+    assert cf["bound"]["comfort"]["floor"] == pytest.approx(floor(0.80, 1.00))
+    assert cf["at_no_worse_deflection_and_tire_load"]["vs_passive"] == pytest.approx(0.6)
+    assert cf["at_no_worse_deflection_and_tire_load"]["vs_mr_0a"] == pytest.approx(floor(1.8, 1.6) / 1.1)
+    g = p["gap_to_bound"]["lqr-clipped@comfort"] if "lqr-clipped@comfort" in p["gap_to_bound"] else None
+    assert g is None  # only agents have a gap
+    ga = p["gap_to_bound"]["agent_a"]
+    assert ga["causal_floor"] == pytest.approx(cf["controllers"]["agent_a"])
+    assert "passive" not in cf["controllers"]
+    assert (1.0, 1.0) in asked
+    # Without a floor the section is absent and the gap entries are as before.
+    assert "causal_floor" not in pareto_road(per_seed, kinds, bound)

@@ -14,6 +14,7 @@ __all__ = [
     "InputError",
     "RoadGenerator",
     "__version__",
+    "causal_bound",
     "comfort_reaction",
     "config_docs",
     "controllers",
@@ -104,6 +105,11 @@ def preview_bound(
 ) -> dict[str, Any]:
     """The non-causal preview-optimal bound on the seeded ``[road]``: ``simulate``'s dict plus ``"search"``;
     with ``causal``, the ``mpc-causal`` variant, whose rollouts see only the road's present height."""
+
+def causal_bound(config: dict[str, dict[str, Any]], deflection_ratio: float, tire_load_ratio: float) -> dict[str, Any]:
+    """The least RMS body acc (ratio to the linear passive car) any causal controller of the car can reach on the
+    ``[road]`` at deflection and tire-load ratios no worse than these: ``"body_acc_ratio"``, the dual ``"weights"``,
+    the ``"active_ratios"`` of the active LQR that reaches it, and the passive ``"passive_rms"``."""
 
 def rollout_law(
     config: dict[str, dict[str, Any]], duration_s: float, seed: int, record: bool = False

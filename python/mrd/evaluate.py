@@ -442,9 +442,14 @@ class Evaluation:
             out["robustness"] = self.robustness
         if self.kinds:
             from mrd.pareto import pareto_road
+            from mrd.simulate import causal_floor
+
+            def floor(deflection_ratio: float, tire_load_ratio: float) -> float:
+                return causal_floor(deflection_ratio, tire_load_ratio, config=self.config).body_acc_ratio
 
             out["pareto"] = {
-                road: pareto_road(per, self.kinds, self.bound.get(road, {})) for road, per in self.per_seed.items()
+                road: pareto_road(per, self.kinds, self.bound.get(road, {}), floor)
+                for road, per in self.per_seed.items()
             }
             out["baseline_gains"] = self.baseline_gains
             out["bound_cpu_s"] = self.bound_cpu_s
@@ -976,12 +981,35 @@ def pareto_text(table: dict[str, Any]) -> str:
                 continue
             frac = "n/a" if g["fraction"] is None else f"{100 * g['fraction']:.0f} %"
             bound = "" if g["bound"] is None else f" [{g['bound']}] ({g['bound_body_acc']:.3f})"
+            floor = ""
+            if g.get("causal_floor") is not None:
+                half = g.get("half_gap_body_acc")
+                floor = (
+                    f" Half the gap needs {half:.3f}; no causal controller goes below {g['causal_floor']:.3f} there."
+                    if half is not None
+                    else f" No causal controller goes below {g['causal_floor']:.3f} there."
+                )
             lines.append(
                 f"- {a}: closes {frac} of the body-acc gap between {g['causal']} ({g['causal_body_acc']:.3f}) and "
                 f"the bound{bound} at no worse deflection and tire load"
                 + ("" if g["bound"] is not None else " (no bound point is that good on both)")
                 + "."
+                + floor
             )
+        cf = p.get("causal_floor")
+        if cf:
+            pairs = ", ".join(f"[{w}] {e['body_acc_ratio']:.3f} vs {e['floor']:.3f}" for w, e in cf["bound"].items())
+            lines.append(
+                "- The causal floor (`mrd.simulate.causal_floor`): the least body acc any causal controller, "
+                "even an active one with the whole state, can have at a given deflection and tire load. The "
+                f"preview bound against it at the bound's own deflection and tire load: {pairs}"
+                + (". Where the bound is lower, that is what seeing the road ahead is worth." if pairs else ".")
+            )
+            if cf["below"]:
+                lines.append(
+                    f"- **Below the causal floor by more than their CI: {', '.join(cf['below'])}.** No controller "
+                    "that cannot see the road ahead can be: a fault in the model or the measurement."
+                )
         if road == "D":
             claim = PAPER_CLAIM_D["body_acc_ratio"]
             for ref, label in (("vs_passive", "the linear passive c_s"), ("vs_mr_0a", "the MR damper at 0 A")):
@@ -994,6 +1022,12 @@ def pareto_text(table: dict[str, Any]) -> str:
                     else f"the bound reaches {r['body_acc_ratio']:.3f} ([{r['weighting']}]), so the claim is "
                     + ("reachable" if r["body_acc_ratio"] <= claim else "**beyond even full-preview control**")
                 )
+                cfloor = (cf or {}).get("at_no_worse_deflection_and_tire_load", {}).get(ref)
+                if cfloor is not None:
+                    verdict += (
+                        f"; no causal controller, even an active one, goes below {cfloor:.3f} there, so a causal "
+                        "controller " + ("could reach it" if cfloor <= claim else "**cannot reach it**")
+                    )
                 lines.append(
                     f"- Paper (D road): body acc {claim:.3f} x passive with deflection and tire load better. "
                     f"Against {label}: {verdict}."

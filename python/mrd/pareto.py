@@ -1,5 +1,5 @@
 """Multi-objective comparison of controllers: ratios to a reference with confidence intervals,
-Pareto dominance, and the gap to the preview bound (issue 11).
+Pareto dominance, the gap to the preview bound (issue 11), and the causal floor under it all.
 
 Every controller is a point in (body acceleration, suspension deflection, dynamic tire load),
 each an RMS ratio to a passive reference on the same road seeds, lower is better. ``a``
@@ -9,7 +9,7 @@ dominates ``b`` when ``a`` is no worse on all three means and better on at least
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -27,6 +27,12 @@ Points = Mapping[str, Sequence[float]]
 #: :meth:`mrd.tuning.BaselineTuning.causal_front`: the same laws at the other gains no grid
 #: point beats on the tuning roads). Both decide dominance and the gap to the bound.
 CAUSAL_KINDS = ("mr", "front")
+#: Kinds that cannot see the road ahead, so none may lie below the causal floor: the causal
+#: laws, their ideal-damper references, the agents and passive.
+NON_ANTICIPATING_KINDS = (*CAUSAL_KINDS, "ideal", "agent", "passive")
+#: ``floor(deflection_ratio, tire_load_ratio)``: the least body-acc ratio of any causal
+#: controller at no worse deflection and tire load (:func:`mrd.simulate.causal_floor`).
+Floor = Callable[[float, float], float]
 
 
 def t_quantile_975(dof: int) -> float:
@@ -114,10 +120,41 @@ def gap_closed(agent: Sequence[float], causal: Points, bound: Points) -> dict[st
 PAPER_CLAIM_D = {"body_acc_ratio": 0.502, "deflection_ratio_at_most": 1.0, "tire_load_ratio_at_most": 1.0}
 
 
+def causal_floor_road(
+    stats: Mapping[str, Mapping[str, Any]],
+    kinds: Mapping[str, str],
+    bound_pts: Points,
+    floor: Floor,
+) -> dict[str, Any]:
+    """The causal floor on one road: at each controller's and each bound point's deflection and
+    tire load (``vs_passive`` means of ``stats``), the least body acc any causal controller can
+    have there; the controllers that cannot see the road ahead yet lie below it by more than
+    their 95 % CI (``below``: it should be empty); and the paper's claim region, deflection and
+    tire load no worse than each passive reference."""
+    pts = {n: means(st["vs_passive"]) for n, st in stats.items()}
+    at = {n: floor(p[1], p[2]) for n, p in pts.items() if n != "passive"}
+    below = [
+        n
+        for n, f in at.items()
+        if kinds.get(n, "mr") in NON_ANTICIPATING_KINDS and pts[n][0] + stats[n]["vs_passive"][METRICS[0]]["ci95"] < f
+    ]
+    claim = {"vs_passive": floor(1.0, 1.0)}
+    if "mrd-min" in pts:
+        a0, d0, t0 = pts["mrd-min"]
+        claim["vs_mr_0a"] = floor(d0, t0) / a0
+    return {
+        "controllers": at,
+        "bound": {w: {"body_acc_ratio": p[0], "floor": floor(p[1], p[2])} for w, p in bound_pts.items()},
+        "below": below,
+        "at_no_worse_deflection_and_tire_load": claim,
+    }
+
+
 def pareto_road(
     per_seed: Mapping[str, Sequence[Mapping[str, float]]],
     kinds: Mapping[str, str],
     bound: Mapping[str, Sequence[Mapping[str, float]]],
+    floor: Floor | None = None,
 ) -> dict[str, Any]:
     """One road of the comparison. ``per_seed`` maps each controller (``passive`` included, and
     ``mrd-min``, the MR damper at 0 A, when present) to its per-seed metrics, ``kinds`` says
@@ -128,7 +165,9 @@ def pareto_road(
     references (``vs_passive``: the linear c_s; ``vs_mr_0a``: the MR damper at 0 A), which
     causal MR laws dominate each agent and which it dominates, the non-dominated set of causal
     laws and agents, each agent's share of the body-acc gap to the bound it closes, and how far
-    the bound reaches at no worse deflection and tire load than each passive reference."""
+    the bound reaches at no worse deflection and tire load than each passive reference. With
+    ``floor``, also the causal floor (:func:`causal_floor_road`), and in each agent's gap the
+    floor at its deflection and tire load and the body acc that would close half the gap."""
     refs = {"vs_passive": per_seed["passive"]}
     if "mrd-min" in per_seed:
         refs["vs_mr_0a"] = per_seed["mrd-min"]
@@ -143,12 +182,21 @@ def pareto_road(
     for r in refs:
         inside = [(means(e[r])[0], w) for w, e in bound_out.items() if max(means(e[r])[1:]) <= 1.0]
         reach[r] = {"weighting": min(inside)[1], "body_acc_ratio": min(inside)[0]} if inside else None
-    return {
+    gaps = {a: gap_closed(p, causal, bound_pts) for a, p in agents.items()}
+    out: dict[str, Any] = {
         "controllers": controllers,
         "bound": bound_out,
         "dominated_by": dominated_by(agents, causal),
         "dominates": {a: [c for c, q in causal.items() if dominates(p, q)] for a, p in agents.items()},
         "front": front({**causal, **agents}),
-        "gap_to_bound": {a: gap_closed(p, causal, bound_pts) for a, p in agents.items()},
+        "gap_to_bound": gaps,
         "bound_at_no_worse_deflection_and_tire_load": reach,
     }
+    if floor is not None:
+        out["causal_floor"] = causal_floor_road(stats, kinds, bound_pts, floor)
+        for a, g in gaps.items():
+            g["causal_floor"] = out["causal_floor"]["controllers"][a]
+            g["half_gap_body_acc"] = (
+                None if g["fraction"] is None else 0.5 * (g["causal_body_acc"] + g["bound_body_acc"])
+            )
+    return out

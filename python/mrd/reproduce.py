@@ -611,9 +611,21 @@ def control_targets(ev: dict[str, Any]) -> list[dict[str, Any]]:
         )
         fracs = {a: p["gap_to_bound"][a]["fraction"] for a in shown if a in p["gap_to_bound"]}
         known = [f for a, f in fracs.items() if a in deciding and f is not None]
+
+        def gap_said(a: str, f: float | None, p: dict[str, Any] = p) -> str:
+            if f is None:
+                return f"{a}: n/a"
+            g = p["gap_to_bound"][a]
+            reach = (
+                f" (half needs {g['half_gap_body_acc']:.3f}; causal floor {g['causal_floor']:.3f})"
+                if a in deciding and g.get("causal_floor") is not None and g.get("half_gap_body_acc") is not None
+                else ""
+            )
+            return f"{a}: {100 * f:.0f} %{reach}"
+
         row(
             f"{road}: {best_agent} closes >= 50 % of the body-acc gap between the best causal baseline and the bound",
-            "; ".join(f"{a}: {'n/a' if f is None else f'{100 * f:.0f} %'}" for a, f in fracs.items()) or "n/a",
+            "; ".join(gap_said(a, f) for a, f in fracs.items()) or "n/a",
             verdict(bool(known) and max(known) >= 0.5),
         )
     for agent in SECOND_WEIGHTING_AGENTS:

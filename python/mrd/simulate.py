@@ -213,3 +213,52 @@ def rollout_law(**run: Unpack[RoadRun]) -> SimulationResult:
     except ValueError as e:
         raise ConfigError(str(e)) from e
     return _result("lqr-rollout", str(cfg["road"]["class"]), duration_s, seed, cfg, out)
+
+
+@dataclass(frozen=True)
+class CausalFloor:
+    """What no causal controller can beat (:func:`causal_floor`)."""
+
+    deflection_ratio: float
+    """The deflection RMS ratio to passive the controllers may not exceed."""
+    tire_load_ratio: float
+    """The tire-load RMS ratio to passive they may not exceed."""
+    body_acc_ratio: float
+    """No causal controller with deflection and tire load at most those has a lower RMS body-acc
+    ratio to passive (in expectation, on the stationary linear car)."""
+    weights: tuple[float, float]
+    """The dual weights ``(w_deflection, w_tire_load)`` that give it."""
+    active_ratios: tuple[float, float, float]
+    """Body acc, deflection, tire load ratios of the full-state active LQR that reaches it."""
+    passive_rms: dict[str, float]
+    """The linear passive car's stationary RMS values (the ratios' reference)."""
+
+
+def causal_floor(
+    deflection_ratio: float, tire_load_ratio: float, *, config: Config | None = None, speed_mps: float | None = None
+) -> CausalFloor:
+    """The least RMS body acc (ratio to the linear passive car, ``[car] passive_damping_nspm``)
+    that any causal controller of ``config``'s car (the defaults without it) on its road can
+    have with deflection and tire-load ratios at most ``deflection_ratio`` and
+    ``tire_load_ratio``: semi-active or fully active, linear or not, with the whole state.
+
+    It is the Lagrangian dual of the full-state LQR on the Ornstein-Uhlenbeck road
+    (``mrd_core::causal_bound``, docs/model.md): a floor on expected mean squares of the
+    stationary linear car, reached by an active actuator, which the MR damper (it can only
+    dissipate) stays above. The ratios do not depend on the road class; they depend on the
+    speed a little. Unlike :func:`preview_bound` it does not see the road ahead, so it says
+    what causality alone rules out. Takes about 0.05 s."""
+    for name, v in (("deflection_ratio", deflection_ratio), ("tire_load_ratio", tire_load_ratio)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+            raise ConfigError(f"causal_floor: {name} must be a finite number > 0, got {v!r}")
+    cfg, _, _, _ = _run_config("causal_floor", {"config": config, "speed_mps": speed_mps})
+    out = _core.causal_bound(cfg, float(deflection_ratio), float(tire_load_ratio))
+    a, x, t = (float(v) for v in out["active_ratios"])
+    return CausalFloor(
+        deflection_ratio=float(deflection_ratio),
+        tire_load_ratio=float(tire_load_ratio),
+        body_acc_ratio=float(out["body_acc_ratio"]),
+        weights=(float(out["weights"][0]), float(out["weights"][1])),
+        active_ratios=(a, x, t),
+        passive_rms={k: float(v) for k, v in out["passive_rms"].items()},
+    )

@@ -3,6 +3,7 @@
 #![forbid(unsafe_code)]
 #![doc = include_str!("../README.md")]
 
+pub mod causal_bound;
 pub mod closed_loop;
 pub mod comfort;
 pub mod control;

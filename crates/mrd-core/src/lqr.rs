@@ -259,7 +259,7 @@ pub struct LqrSolution {
 }
 
 /// Gaussian elimination with partial pivoting, in place; None if (numerically) singular.
-fn solve_linear<const M: usize>(mat: &mut [[f64; M]; M], rhs: &mut [f64; M]) -> Option<[f64; M]> {
+pub(crate) fn solve_linear<const M: usize>(mat: &mut [[f64; M]; M], rhs: &mut [f64; M]) -> Option<[f64; M]> {
     let scale = mat.iter().flatten().map(|v| libm::fabs(*v)).fold(0.0, f64::max);
     if scale <= 0.0 || !scale.is_finite() {
         return None;

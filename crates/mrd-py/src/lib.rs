@@ -1,6 +1,7 @@
 //! `mrd._core`: thin PyO3 bindings of `mrd-core`. No physics lives here; every function
 //! converts arguments, calls the core with the GIL released, and converts results back.
 
+mod causal_bound;
 mod closed_loop;
 mod comfort;
 mod config;
@@ -27,6 +28,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::controllers, m)?)?;
     m.add_function(wrap_pyfunction!(preview::preview_bound, m)?)?;
+    m.add_function(wrap_pyfunction!(causal_bound::causal_bound, m)?)?;
     m.add_function(wrap_pyfunction!(rollout::rollout_law, m)?)?;
     m.add_function(wrap_pyfunction!(preview::preview_weightings, m)?)?;
     m.add_function(wrap_pyfunction!(preview::lqr_gain, m)?)?;
