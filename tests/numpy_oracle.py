@@ -1,7 +1,8 @@
 """NumPy oracle of the environment's dynamics — THE ONE ALLOWED SECOND COPY of the physics.
 
 It re-implements, vectorised over envs, exactly what ``mrd_core`` does per control period
-(quarter car, MR damper with its split SDIRK2 step, observation, reward), so that tests can
+(quarter car, MR damper with its split SDIRK2 step, observation, reward over the period's
+substeps), so that tests can
 check the Rust environment against an independent implementation, and ``mrd bench env`` can
 compare speeds. Nothing outside ``tests/`` and the benchmark may import it.
 
@@ -120,11 +121,20 @@ class NumpyQuarterCarBatch:
         r1 = self.roads[self.rows, self.k + 1]
         slope = (r1 - r0) / self.period
         h = self.period / self.substeps
+        # Each output's mean |y| and mean y^2 over the period's substep ends (what the reward charges).
+        sums = np.zeros((2, 3, self.n))
         for j in range(self.substeps):
             t0 = j * h
             self._car_midpoint(0.5 * h, t0, r0, slope)
             self._damper_advance(self.s[1] - self.s[3], h)
             self._car_midpoint(0.5 * h, t0 + 0.5 * h, r0, slope)
+            road = r1 if j + 1 == self.substeps else r0 + slope * (t0 + h)
+            zs, vs, zu, vu = self.s
+            force = self._force(vs - vu, self.z)
+            out = np.stack([(-self.ks * (zs - zu) - force) / self.ms, zs - zu, self.kt * (zu - road)])
+            sums[0] += np.abs(out)
+            sums[1] += out * out
+        self.period_mean_abs, self.period_mean_square = sums[0] / self.substeps, sums[1] / self.substeps
         self.k += 1
 
     def _outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -156,18 +166,18 @@ class NumpyQuarterCarBatch:
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         self._period(self.levels[actions])
         self.previous = self.levels[actions]
-        acc, defl, tire, _ = self._outputs()
         w = self.reward
 
-        def penalty(y: np.ndarray, scale: np.ndarray) -> np.ndarray:
-            return (y / scale) ** 2 if self.squared else np.abs(y) / scale
+        def penalty(i: int, scale: np.ndarray) -> np.ndarray:
+            # The period's mean square (or mean |y|) over its substeps, normalised.
+            return self.period_mean_square[i] / (scale * scale) if self.squared else self.period_mean_abs[i] / scale
 
         terms = np.stack(
             [
                 np.full(self.n, w["constant"]),
-                -w["body_acc_weight"] * penalty(acc, w["body_acc_scale_mps2"] * self.class_scale),
-                -w["deflection_weight"] * penalty(defl, w["deflection_scale_m"] * self.class_scale),
-                -w["tire_load_weight"] * penalty(tire, w["tire_load_scale_n"] * self.class_scale),
+                -w["body_acc_weight"] * penalty(0, w["body_acc_scale_mps2"] * self.class_scale),
+                -w["deflection_weight"] * penalty(1, w["deflection_scale_m"] * self.class_scale),
+                -w["tire_load_weight"] * penalty(2, w["tire_load_scale_n"] * self.class_scale),
             ],
             axis=1,
         )

@@ -201,8 +201,12 @@ def test_observation_kinds_are_prefixes_of_one_vector() -> None:
     np.testing.assert_array_equal(full[0][:, 4], [0.0, 0.0])
     np.testing.assert_array_equal(full[1][:, 4] * scale, [3.0, 1.0])
     np.testing.assert_array_equal(full[2][:, 4] * scale, [0.5, 2.0])
-    # The tire load seen through the two accelerometers equals the reward's tire-load term.
-    venv = QuarterCarVectorEnv(1, observation="paper+current+wheel_acc")
+    # The tire load seen through the two accelerometers equals the reward's tire-load term when
+    # the period has one substep (the reward charges the mean over the period's substeps, whose
+    # last one ends at the sample the observation shows).
+    one = default_config()
+    one["sim"]["substeps"] = 1
+    venv = QuarterCarVectorEnv(1, config=one, observation="paper+current+wheel_acc")
     venv.reset(seed=5)
     cfg = venv.config
     m_s, m_u = cfg["car"]["sprung_mass_kg"], cfg["car"]["unsprung_mass_kg"]

@@ -55,8 +55,11 @@ def test_recorded_history_matches_the_metrics() -> None:
     runs = run_policy(constant_predictor(3), "C", (2,), 2.0, record=[("C", 2)])
     h = runs.histories[("C", 2)]
     assert h["t_s"].size == 2000 and np.all(h["action"] == 3)
+    # The history holds the end-of-period samples, the metrics every substep: at a constant
+    # current the two RMS values agree closely, and are not the same computation.
     rms = float(np.sqrt(np.mean(h["body_acc_mps2"] ** 2)))
-    assert rms == pytest.approx(runs.metrics["C"][0]["rms_body_acc_mps2"], rel=1e-12)
+    metric = runs.metrics["C"][0]["rms_body_acc_mps2"]
+    assert rms == pytest.approx(metric, rel=2e-3) and rms != metric
     assert np.all(h["current_a"] == default_config()["env"]["current_levels_a"][3])
 
 

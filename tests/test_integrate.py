@@ -4,9 +4,17 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from mrd import default_config, simulate
 from mrd.simulate import RMS_METRICS
+
+
+def _sampled(controller: str, duration_s: float, seed: int, cfg: dict) -> dict[str, float]:
+    """RMS of the end-of-period samples: the states at the control instants, what the
+    integrator's accuracy is about (the metrics average over each scheme's own substeps)."""
+    h = simulate(controller, road_class="D", duration_s=duration_s, seed=seed, config=cfg, record=True).history
+    return {m: float(np.sqrt(np.mean(h[m.removeprefix("rms_")] ** 2))) for m in RMS_METRICS}
 
 
 def _config(integrator: str, substeps: int) -> dict:
@@ -19,23 +27,25 @@ def _config(integrator: str, substeps: int) -> dict:
 def test_default_step_within_half_percent_of_reference(controller: str) -> None:
     """D road, MR damper with a current that changes every control period."""
     duration = 20.0
-    ref = simulate(controller, road_class="D", duration_s=duration, seed=3, config=_config("rk4", 1000))
-    fine = simulate(controller, road_class="D", duration_s=duration, seed=3, config=_config("rk4", 2000))
-    default = simulate(controller, road_class="D", duration_s=duration, seed=3, config=default_config())
-    assert default.metrics["mean_current_a"] > 0.2  # the current really varies
+    ref = _sampled(controller, duration, 3, _config("rk4", 1000))
+    fine = _sampled(controller, duration, 3, _config("rk4", 2000))
+    default = _sampled(controller, duration, 3, default_config())
+    current = simulate(controller, road_class="D", duration_s=duration, seed=3).metrics["mean_current_a"]
+    assert current > 0.2  # the current really varies
     for m in RMS_METRICS:
         # The reference itself has converged far below the tolerance...
-        assert fine.metrics[m] == pytest.approx(ref.metrics[m], rel=1e-4), m
+        assert fine[m] == pytest.approx(ref[m], rel=1e-4), m
         # ...and the default step is within 0.5 % of it.
-        assert default.metrics[m] == pytest.approx(ref.metrics[m], rel=5e-3), m
+        assert default[m] == pytest.approx(ref[m], rel=5e-3), m
 
 
 def test_split_scheme_converges_with_substeps() -> None:
-    ref = simulate("skyhook-onoff", road_class="D", duration_s=10.0, seed=4, config=_config("rk4", 1000))
+    acc = "rms_body_acc_mps2"
+    ref = _sampled("skyhook-onoff", 10.0, 4, _config("rk4", 1000))[acc]
     errs = []
     for sub in (1, 4, 16):
-        r = simulate("skyhook-onoff", road_class="D", duration_s=10.0, seed=4, config=_config("split", sub))
-        errs.append(abs(r.metrics["rms_body_acc_mps2"] / ref.metrics["rms_body_acc_mps2"] - 1))
+        r = _sampled("skyhook-onoff", 10.0, 4, _config("split", sub))[acc]
+        errs.append(abs(r / ref - 1))
     assert errs[2] < errs[0]
     assert errs[2] < 5e-4
 

@@ -34,15 +34,17 @@ def test_defaults_are_in_the_schema() -> None:
     assert (c["rollout_horizon_s"], c["rollout_samples"], c["rollout_seed"]) == (0.25, 8, 0)
 
 
-def test_rollout_is_deterministic_and_lowers_the_lqr_cost() -> None:
+def test_rollout_is_deterministic_seeded_and_departs_from_the_lqr() -> None:
     cfg = quick_config()
     a = rollout_law(road_class="C", duration_s=3.0, seed=2, config=cfg)
     b = rollout_law(road_class="C", duration_s=3.0, seed=2, config=cfg)
     assert a.metrics == b.metrics
     assert a.controller == "lqr-rollout" and a.metrics["samples"] == 600
     base = simulate("lqr-clipped", road_class="C", duration_s=3.0, seed=2, config=cfg)
-    # The same road (same seed) and the LQR's own cost: the rollout must lower it.
-    assert lqr_cost(a.metrics, cfg) < 0.98 * lqr_cost(base.metrics, cfg)
+    # The same road (same seed): the rollout departs from its base law. Whether it lowers the
+    # LQR's cost is a measurement, not a property: charged over every substep it does not
+    # (docs/results.md, fifteenth round; at the end-of-period sample it seemed to by 2-5 %).
+    assert lqr_cost(a.metrics, cfg) != lqr_cost(base.metrics, cfg)
     other = dict(cfg, control={**cfg["control"], "rollout_seed": 5})
     assert rollout_law(road_class="C", duration_s=3.0, seed=2, config=other).metrics != a.metrics
 

@@ -13,7 +13,9 @@ from mrd import _core, default_config
 from mrd.io import atomic_open
 
 SEED, INDEX, STEPS = 7, 2, 500
-ENV = {"episode_duration_s": 0.3, "warmup_s": 0.05, "randomization": 0.2, "road_classes": "BCD"}
+ENV = {"episode_duration_s": 0.3, "warmup_s": 0.05, "randomization": 0.2, "road_classes": "BCD", "observation": "paper"}
+#: The reward's arithmetic is pinned, not the defaults (the Rust test sets the same).
+REWARD = {"deflection_scale_m": 0.08, "tire_load_scale_n": 3531.6, "form": "absolute"}
 
 
 def action(k: int) -> int:
@@ -24,13 +26,16 @@ def action(k: int) -> int:
 def main() -> None:
     cfg = default_config()
     cfg["env"].update(ENV)
+    cfg["reward"].update(REWARD)
     env = _core.Env(cfg, SEED, INDEX)
     env.reset(SEED)
     path = Path(__file__).with_name("golden_env.csv")
     with atomic_open(path) as f:
         f.write(
-            f"# seed={SEED} index={INDEX} episode_steps=300 warmup_steps=50 randomization=0.2 "
-            "road_classes=BCD; default config otherwise; actions (5k+3) mod 7; reset after truncation\n"
+            f"# seed={SEED} index={INDEX} episode_steps=300 warmup_steps=50 randomization=0.2 road_classes=BCD "
+            f"deflection_scale_m={REWARD['deflection_scale_m']} tire_load_scale_n={REWARD['tire_load_scale_n']}; "
+            "default config otherwise (reward scales as given, the defaults when the trajectory was recorded); "
+            "actions (5k+3) mod 7; reset after truncation\n"
         )
         f.write("step,action,obs0,obs1,obs2,obs3,reward,term0,term1,term2,term3,truncated,current_a\n")
         for k in range(STEPS):

@@ -162,7 +162,7 @@ impl ClosedLoopRun {
             return Err(ClosedLoopError::Diverged { time_s: self.sim.time_s() });
         }
         if self.steps_taken >= self.warmup_steps {
-            self.metrics.push(&r.outputs, r.damper_force_n, r.effective_current_a);
+            self.metrics.push(&r.period, r.effective_current_a);
             if let Some(q) = &mut self.quality {
                 q.push(&r.outputs);
             }

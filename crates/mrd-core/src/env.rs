@@ -10,7 +10,7 @@ use crate::damper::{MrDamper, MrDamperParams};
 use crate::error::{in_range, positive, ParamError, ParamErrorKind};
 use crate::integrate::IntegratorParams;
 use crate::metrics::RideMetrics;
-use crate::quarter_car::{CarState, Outputs, QuarterCarParams};
+use crate::quarter_car::{CarState, PeriodOutputs, QuarterCarParams};
 use crate::rng::Xoshiro256PlusPlus;
 use crate::road::{IsoRoad, IsoRoadParams, RoadClass};
 use crate::rollout::RolloutLaw;
@@ -282,14 +282,6 @@ impl RewardForm {
     pub fn from_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|f| f.name() == name)
     }
-
-    #[inline]
-    fn penalty(self, y: f64) -> f64 {
-        match self {
-            RewardForm::Absolute => libm::fabs(y),
-            RewardForm::Squared => y * y,
-        }
-    }
 }
 
 impl Default for RewardParams {
@@ -345,23 +337,25 @@ impl RewardParams {
         }
     }
 
-    /// The four terms `[C, −K1 p(a/ā), −K2 p(x/x̄), −K3 p(F/F̄)]` at `outputs`, with the
-    /// penalty `p` of [`RewardParams::form`] (`|y|` for the paper's form).
+    /// The four terms `[C, −K1 p(a/ā), −K2 p(x/x̄), −K3 p(F/F̄)]` over one control period,
+    /// with the penalty `p` of [`RewardParams::form`] (`|y|` for the paper's form) averaged
+    /// over the period's substeps (`period`): its mean absolute value or mean square.
     #[inline]
-    pub fn terms(&self, o: &Outputs) -> [f64; REWARD_TERMS] {
+    pub fn terms(&self, period: &PeriodOutputs) -> [f64; REWARD_TERMS] {
+        let (a, x, t) = (&period.body_acc_mps2, &period.suspension_deflection_m, &period.dynamic_tire_load_n);
+        let (sa, sx, st) = (self.body_acc_scale_mps2, self.deflection_scale_m, self.tire_load_scale_n);
         match self.form {
-            // The paper's form keeps its original expression, so its rewards stay bit-identical.
             RewardForm::Absolute => [
                 self.constant,
-                -self.body_acc_weight * libm::fabs(o.body_acc_mps2) / self.body_acc_scale_mps2,
-                -self.deflection_weight * libm::fabs(o.suspension_deflection_m) / self.deflection_scale_m,
-                -self.tire_load_weight * libm::fabs(o.dynamic_tire_load_n) / self.tire_load_scale_n,
+                -self.body_acc_weight * a.mean_abs / sa,
+                -self.deflection_weight * x.mean_abs / sx,
+                -self.tire_load_weight * t.mean_abs / st,
             ],
-            form => [
+            RewardForm::Squared => [
                 self.constant,
-                -self.body_acc_weight * form.penalty(o.body_acc_mps2 / self.body_acc_scale_mps2),
-                -self.deflection_weight * form.penalty(o.suspension_deflection_m / self.deflection_scale_m),
-                -self.tire_load_weight * form.penalty(o.dynamic_tire_load_n / self.tire_load_scale_n),
+                -self.body_acc_weight * (a.mean_square / (sa * sa)),
+                -self.deflection_weight * (x.mean_square / (sx * sx)),
+                -self.tire_load_weight * (t.mean_square / (st * st)),
             ],
         }
     }
@@ -701,14 +695,14 @@ impl QuarterCarEnv {
         let levels = self.params.levels.levels();
         let current = levels.get(action).copied().unwrap_or(levels[0]);
         let rec = self.sim.step_with_current(self.measurement, current);
-        let terms = self.episode_reward.terms(&rec.outputs);
+        let terms = self.episode_reward.terms(&rec.period);
         let reward = reward_from_terms(&terms);
         self.step_in_episode += 1;
         self.episode_return += reward;
         for (acc, t) in self.term_sums.iter_mut().zip(terms) {
             *acc += t;
         }
-        self.metrics.push(&rec.outputs, rec.damper_force_n, rec.effective_current_a);
+        self.metrics.push(&rec.period, rec.effective_current_a);
         self.measurement = self.sim.measurement();
         self.previous_current_a = current;
         self.observation = observe(&self.measurement, current);

@@ -12,10 +12,14 @@
 //!
 //! The road enters as samples at the control period, linearly interpolated between them; both
 //! schemes see exactly the same road input.
+//!
+//! [`advance_period`] returns the outputs at the end of every substep, summarised
+//! ([`PeriodOutputs`]): the metrics, rewards and planner costs are over those, not over the
+//! end-of-period sample alone.
 
 use crate::damper::Damper;
 use crate::error::{ParamError, ParamErrorKind};
-use crate::quarter_car::{CarState, QuarterCarParams};
+use crate::quarter_car::{CarState, PeriodOutputs, QuarterCarParams};
 
 /// Integration scheme.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -97,7 +101,8 @@ impl IntegratorParams {
 }
 
 /// Advances `state` and `damper` over one control period during which the road moves linearly
-/// from `road_start_m` to `road_end_m`.
+/// from `road_start_m` to `road_end_m`; returns the outputs at the end of each substep,
+/// summarised.
 #[inline]
 pub fn advance_period<D: Damper>(
     params: &IntegratorParams,
@@ -106,26 +111,28 @@ pub fn advance_period<D: Damper>(
     damper: &mut D,
     road_start_m: f64,
     road_end_m: f64,
-) {
+) -> PeriodOutputs {
     let h = params.step_s();
     let n = params.substeps;
     let road_slope = (road_end_m - road_start_m) / params.control_period_s;
     let road_at = |t: f64| road_start_m + road_slope * t;
-    match params.scheme {
-        Scheme::Split => {
-            for k in 0..n {
-                let t0 = k as f64 * h;
+    let mut period = PeriodOutputs::default();
+    for k in 0..n {
+        let t0 = k as f64 * h;
+        match params.scheme {
+            Scheme::Split => {
                 car_midpoint(car, state, damper, h * 0.5, t0, &road_at);
                 damper.advance(state.deflection_rate_mps(), h);
                 car_midpoint(car, state, damper, h * 0.5, t0 + 0.5 * h, &road_at);
             }
+            Scheme::Rk4 => rk4_step(car, state, damper, h, t0, &road_at),
         }
-        Scheme::Rk4 => {
-            for k in 0..n {
-                rk4_step(car, state, damper, h, k as f64 * h, &road_at);
-            }
-        }
+        // The last substep ends exactly on the period's end and its road sample.
+        let road_m = if k + 1 == n { road_end_m } else { road_at(t0 + h) };
+        let force = damper.force_n(state.deflection_rate_mps());
+        period.add(&car.outputs(state, force, road_m), force);
     }
+    period.finish(n)
 }
 
 /// Explicit midpoint step of the car alone, damper internal state frozen.

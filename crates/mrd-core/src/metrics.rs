@@ -1,6 +1,6 @@
-//! Running RMS and peak statistics of the ride outputs.
+//! Running RMS and peak statistics of the ride outputs, over every integrator substep.
 
-use crate::quarter_car::Outputs;
+use crate::quarter_car::{PeriodOutputs, PeriodSignal};
 
 /// RMS and peak of one signal, accumulated sample by sample.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -24,6 +24,18 @@ impl RunningStat {
             self.peak_abs = a;
         }
     }
+    /// Adds one control period of a signal: its mean, mean square and peak over the period's
+    /// substeps (periods are equally long, so the RMS is over every substep).
+    #[inline]
+    pub fn push_period(&mut self, s: &PeriodSignal) {
+        self.count += 1;
+        self.sum += s.mean;
+        self.sum_sq += s.mean_square;
+        if s.peak_abs > self.peak_abs {
+            self.peak_abs = s.peak_abs;
+        }
+    }
+
     /// Number of samples.
     pub fn count(&self) -> u64 {
         self.count
@@ -102,13 +114,14 @@ impl RideMetrics {
         self.body_acc_mps2.count()
     }
 
-    /// Adds one sample of every signal.
+    /// Adds one control period of every signal (`period`, over its substeps) and the
+    /// effective current at its end.
     #[inline]
-    pub fn push(&mut self, outputs: &Outputs, damper_force_n: f64, current_a: f64) {
-        self.body_acc_mps2.push(outputs.body_acc_mps2);
-        self.suspension_deflection_m.push(outputs.suspension_deflection_m);
-        self.dynamic_tire_load_n.push(outputs.dynamic_tire_load_n);
-        self.damper_force_n.push(damper_force_n);
+    pub fn push(&mut self, period: &PeriodOutputs, current_a: f64) {
+        self.body_acc_mps2.push_period(&period.body_acc_mps2);
+        self.suspension_deflection_m.push_period(&period.suspension_deflection_m);
+        self.dynamic_tire_load_n.push_period(&period.dynamic_tire_load_n);
+        self.damper_force_n.push_period(&period.damper_force_n);
         self.current_a.push(current_a);
     }
 }

@@ -38,7 +38,7 @@ use crate::env::{CurrentLevels, MAX_CURRENT_LEVELS};
 use crate::error::{in_range, ParamError, ParamErrorKind};
 use crate::integrate::IntegratorParams;
 use crate::lqr::OBJECTIVE_SCALES;
-use crate::quarter_car::{Outputs, QuarterCarParams};
+use crate::quarter_car::{PeriodOutputs, QuarterCarParams};
 use crate::road::{RoadProfile, SampledRoad};
 use crate::simulation::{Simulation, StepRecord};
 
@@ -213,9 +213,10 @@ struct Planner {
 
 impl Planner {
     #[inline]
-    fn stage_cost(&self, o: &Outputs) -> f64 {
-        let (a, x, t) = (o.body_acc_mps2, o.suspension_deflection_m, o.dynamic_tire_load_n);
-        self.w[0] * a * a + self.w[1] * x * x + self.w[2] * t * t
+    fn stage_cost(&self, p: &PeriodOutputs) -> f64 {
+        self.w[0] * p.body_acc_mps2.mean_square
+            + self.w[1] * p.suspension_deflection_m.mean_square
+            + self.w[2] * p.dynamic_tire_load_n.mean_square
     }
 
     /// Cost of the plan from segment `from` on, starting from `sim` with `cost` already
@@ -241,7 +242,7 @@ impl Planner {
             let current = levels[plan[b] as usize];
             for _ in 0..self.blocks.lengths[b] {
                 let r = sim.step_with_current(Measurement::default(), current);
-                cost += self.stage_cost(&r.outputs);
+                cost += self.stage_cost(&r.period);
                 *work += 1;
                 // NaN (a diverged trial) and anything past the best so far are rejected as
                 // soon as they appear: stage costs are never negative, so a trial past the
@@ -487,7 +488,7 @@ mod tests {
         let mut m = RideMetrics::default();
         for _ in 0..steps {
             let rec = r.step();
-            m.push(&rec.outputs, rec.damper_force_n, rec.effective_current_a);
+            m.push(&rec.period, rec.effective_current_a);
         }
         assert!(r.is_finite());
         (m, r.rollout_periods())

@@ -158,6 +158,79 @@ pub struct Outputs {
     pub dynamic_tire_load_n: f64,
 }
 
+/// One signal over a control period, from its values at the end of each integrator substep.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PeriodSignal {
+    /// Mean, in the signal's unit.
+    pub mean: f64,
+    /// Mean square, in the signal's unit squared.
+    pub mean_square: f64,
+    /// Mean absolute value, in the signal's unit.
+    pub mean_abs: f64,
+    /// Largest absolute value, in the signal's unit.
+    pub peak_abs: f64,
+}
+
+impl PeriodSignal {
+    /// Adds one substep's value (sums; [`Self::finish`] divides).
+    #[inline]
+    pub fn add(&mut self, x: f64) {
+        let a = libm::fabs(x);
+        self.mean += x;
+        self.mean_square += x * x;
+        self.mean_abs += a;
+        if a > self.peak_abs {
+            self.peak_abs = a;
+        }
+    }
+
+    /// The sums of `n` values turned into means.
+    #[inline]
+    pub fn finish(self, n: u32) -> Self {
+        let k = 1.0 / f64::from(n.max(1));
+        Self { mean: self.mean * k, mean_square: self.mean_square * k, mean_abs: self.mean_abs * k, ..self }
+    }
+}
+
+/// The ride outputs and the damper force over one control period, from the state at the end
+/// of each integrator substep: what a continuous-time RMS sees. The end-of-period sample alone
+/// misses what happens between samples, and a current switched every period can make that
+/// large: learned policies drove their sampled body acceleration far below its true RMS
+/// (docs/results.md, fifteenth round). Every metric, reward and planner cost uses this.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PeriodOutputs {
+    /// Body acceleration z̈_s, m/s².
+    pub body_acc_mps2: PeriodSignal,
+    /// Suspension deflection z_s − z_u, m.
+    pub suspension_deflection_m: PeriodSignal,
+    /// Dynamic tire load k_t (z_u − z_r), N.
+    pub dynamic_tire_load_n: PeriodSignal,
+    /// Damper force, N.
+    pub damper_force_n: PeriodSignal,
+}
+
+impl PeriodOutputs {
+    /// Adds the outputs and force of one substep's end.
+    #[inline]
+    pub fn add(&mut self, o: &Outputs, damper_force_n: f64) {
+        self.body_acc_mps2.add(o.body_acc_mps2);
+        self.suspension_deflection_m.add(o.suspension_deflection_m);
+        self.dynamic_tire_load_n.add(o.dynamic_tire_load_n);
+        self.damper_force_n.add(damper_force_n);
+    }
+
+    /// The sums of `n` substeps turned into means.
+    #[inline]
+    pub fn finish(self, n: u32) -> Self {
+        Self {
+            body_acc_mps2: self.body_acc_mps2.finish(n),
+            suspension_deflection_m: self.suspension_deflection_m.finish(n),
+            dynamic_tire_load_n: self.dynamic_tire_load_n.finish(n),
+            damper_force_n: self.damper_force_n.finish(n),
+        }
+    }
+}
+
 /// Passive damping c_s of MODEL.md §1 (the linear passive baseline), N·s/m.
 pub const DEFAULT_PASSIVE_DAMPING_NSPM: f64 = 1_500.0;
 

@@ -157,12 +157,14 @@ impl RolloutLaw {
         &self.params
     }
 
-    /// Cost of one period's outputs.
+    /// Cost of one period: the weighted mean squares over its substeps.
     #[inline]
     pub fn stage_cost(&self, r: &StepRecord) -> f64 {
-        let o = &r.outputs;
-        let (a, x, t, f) = (o.body_acc_mps2, o.suspension_deflection_m, o.dynamic_tire_load_n, r.damper_force_n);
-        self.w[0] * a * a + self.w[1] * x * x + self.w[2] * t * t + self.w[3] * f * f
+        let p = &r.period;
+        self.w[0] * p.body_acc_mps2.mean_square
+            + self.w[1] * p.suspension_deflection_m.mean_square
+            + self.w[2] * p.dynamic_tire_load_n.mean_square
+            + self.w[3] * p.damper_force_n.mean_square
     }
 
     /// The current for the plant of `sim` now, on a road with the statistics of `road`.
@@ -352,8 +354,10 @@ mod tests {
 
     #[test]
     fn lowers_the_base_laws_cost() {
-        // On 4 s of a class C road the law's charged cost (the base law's own weights) is below
-        // the base law's, and it departs from the base law at some decisions.
+        // On 4 s of a class C road the law's charged cost (the base law's own weights) is at
+        // most the base law's, up to the sampling error of 4 road futures, and it departs from
+        // the base law at some decisions. (Charged at the end-of-period sample it was 3 % below:
+        // most of that gain was in what the sample did not see, docs/results.md, fifteenth round.)
         let (car, integ, dp, road, _, w) = setup();
         let base = ClippedLqr::new(&car, &w, dp).unwrap();
         let mut lqr = Simulation::new(car, integ, MrDamper::new(dp).unwrap(), base, IsoRoad::seeded(road, 11));
@@ -364,14 +368,14 @@ mod tests {
         for _ in 0..800 {
             let r = lqr.step();
             cost_lqr += run.law().stage_cost(&r);
-            m_lqr.push(&r.outputs, r.damper_force_n, r.effective_current_a);
+            m_lqr.push(&r.period, r.effective_current_a);
             let r = run.step();
             cost_rollout += run.law().stage_cost(&r);
-            m_rollout.push(&r.outputs, r.damper_force_n, r.effective_current_a);
+            m_rollout.push(&r.period, r.effective_current_a);
         }
         assert!(run.is_finite());
         assert!(run.changed_decisions() > 0 && run.changed_decisions() < run.decisions());
-        assert!(cost_rollout < 0.97 * cost_lqr, "rollout {cost_rollout} vs base {cost_lqr}");
+        assert!(cost_rollout < 1.01 * cost_lqr, "rollout {cost_rollout} vs base {cost_lqr}");
         assert_eq!(run.decisions(), 800);
     }
 

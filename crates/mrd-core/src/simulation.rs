@@ -4,7 +4,7 @@ use crate::control::{Controller, Measurement, PlantState};
 use crate::damper::Damper;
 use crate::integrate::{advance_period, IntegratorParams};
 use crate::metrics::RideMetrics;
-use crate::quarter_car::{CarState, Outputs, QuarterCarParams};
+use crate::quarter_car::{CarState, Outputs, PeriodOutputs, QuarterCarParams};
 use crate::road::RoadProfile;
 
 /// Magnitude of a position (m) or velocity (m/s) beyond which a run counts as diverged.
@@ -23,8 +23,11 @@ pub struct StepRecord {
     pub effective_current_a: f64,
     /// Damper force at the end of the period, N.
     pub damper_force_n: f64,
-    /// Ride outputs at the end of the period.
+    /// Ride outputs at the end of the period (the sample a controller sees next).
     pub outputs: Outputs,
+    /// Ride outputs and damper force over the whole period (every substep's end): what the
+    /// metrics, rewards and planner costs use.
+    pub period: PeriodOutputs,
     /// Road height at the end of the period, m.
     pub road_m: f64,
 }
@@ -92,7 +95,14 @@ impl<D: Damper, C: Controller, R: RoadProfile> Simulation<D, C, R> {
         let current = if current_a.is_nan() { 0.0 } else { current_a.clamp(0.0, self.damper.max_current_a()) };
         self.damper.set_current_a(current);
         let road_next_m = self.road.next_m();
-        advance_period(&self.integrator, &self.car, &mut self.state, &mut self.damper, self.road_now_m, road_next_m);
+        let period = advance_period(
+            &self.integrator,
+            &self.car,
+            &mut self.state,
+            &mut self.damper,
+            self.road_now_m,
+            road_next_m,
+        );
         self.road_now_m = road_next_m;
         self.time_s += self.integrator.control_period_s;
         let damper_force_n = self.damper.force_n(self.state.deflection_rate_mps());
@@ -103,6 +113,7 @@ impl<D: Damper, C: Controller, R: RoadProfile> Simulation<D, C, R> {
             effective_current_a: self.damper.effective_current_a(),
             damper_force_n,
             outputs: self.car.outputs(&self.state, damper_force_n, road_next_m),
+            period,
             road_m: road_next_m,
         }
     }
@@ -115,7 +126,7 @@ impl<D: Damper, C: Controller, R: RoadProfile> Simulation<D, C, R> {
         }
         for _ in 0..steps {
             let r = self.step();
-            metrics.push(&r.outputs, r.damper_force_n, r.effective_current_a);
+            metrics.push(&r.period, r.effective_current_a);
             if !self.is_finite() {
                 return false;
             }

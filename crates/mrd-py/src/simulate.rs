@@ -127,11 +127,11 @@ impl<'h> Recorder<'h> {
 
     /// Records one step (`body_vel_mps`, `wheel_vel_mps`: the state at its end).
     pub fn push(&mut self, r: &StepRecord, body_vel_mps: f64, wheel_vel_mps: f64) {
-        self.metrics.push(&r.outputs, r.damper_force_n, r.effective_current_a);
+        self.metrics.push(&r.period, r.effective_current_a);
         if let Ok(q) = &mut self.quality {
             q.push(&r.outputs);
         }
-        self.reward_sum += reward_from_terms(&self.reward.terms(&r.outputs));
+        self.reward_sum += reward_from_terms(&self.reward.terms(&r.period));
         if let Some(h) = self.history.as_deref_mut() {
             h.push(r, body_vel_mps, wheel_vel_mps);
         }
