@@ -117,6 +117,20 @@ def test_the_bound_beats_every_causal_law_at_comfort(table) -> None:
     assert table["bound_cpu_s"]["D/comfort"] > 0
 
 
+def test_no_controller_that_cannot_see_the_road_ahead_lies_below_the_causal_floor(table) -> None:
+    from mrd.pareto import PAPER_CLAIM_D
+
+    p = table["pareto"]["D"]
+    cf = p["causal_floor"]
+    assert cf["below"] == []
+    for name, e in p["controllers"].items():
+        if e["kind"] in (*CAUSAL_KINDS, "ideal", "agent"):
+            assert e["vs_passive"]["rms_body_acc_mps2"]["mean"] >= cf["controllers"][name], name
+    # The paper's claim lies below the floor: no causal controller of this car reaches it.
+    assert cf["at_no_worse_deflection_and_tire_load"]["vs_passive"] > PAPER_CLAIM_D["body_acc_ratio"]
+    assert "causal floor" in pareto_text(table) and "**cannot reach it**" in pareto_text(table)
+
+
 def test_text_and_json(table) -> None:
     text = pareto_text(table)
     assert "preview-optimal[balanced]" in text and "Paper (D road)" in text

@@ -133,11 +133,12 @@ def causal_floor_road(
     tire load no worse than each passive reference."""
     pts = {n: means(st["vs_passive"]) for n, st in stats.items()}
     at = {n: floor(p[1], p[2]) for n, p in pts.items() if n != "passive"}
-    below = [
-        n
-        for n, f in at.items()
-        if kinds.get(n, "mr") in NON_ANTICIPATING_KINDS and pts[n][0] + stats[n]["vs_passive"][METRICS[0]]["ci95"] < f
-    ]
+
+    def ci(n: str) -> float:  # (one road seed has no interval: the mean itself decides)
+        h = stats[n]["vs_passive"][METRICS[0]]["ci95"]
+        return h if math.isfinite(h) else 0.0
+
+    below = [n for n, f in at.items() if kinds.get(n, "mr") in NON_ANTICIPATING_KINDS and pts[n][0] + ci(n) < f]
     claim = {"vs_passive": floor(1.0, 1.0)}
     if "mrd-min" in pts:
         a0, d0, t0 = pts["mrd-min"]
