@@ -353,7 +353,7 @@ mod tests {
     }
 
     #[test]
-    fn lowers_the_base_laws_cost() {
+    fn charges_no_more_than_the_base_law_up_to_sampling_error() {
         // On 4 s of a class C road the law's charged cost (the base law's own weights) is at
         // most the base law's, up to the sampling error of 4 road futures, and it departs from
         // the base law at some decisions. (Charged at the end-of-period sample it was 3 % below:
