@@ -121,19 +121,25 @@ class NumpyQuarterCarBatch:
         r1 = self.roads[self.rows, self.k + 1]
         slope = (r1 - r0) / self.period
         h = self.period / self.substeps
-        # Each output's mean |y| and mean y^2 over the period's substep ends (what the reward charges).
+        # Each output's mean |y| and mean y^2 over the period, by the trapezoid rule over its start
+        # (at the new current) and its substep ends (what the reward charges).
         sums = np.zeros((2, 3, self.n))
+
+        def charge(road: np.ndarray, weight: float) -> None:
+            zs, vs, zu, vu = self.s
+            force = self._force(vs - vu, self.z)
+            out = np.stack([(-self.ks * (zs - zu) - force) / self.ms, zs - zu, self.kt * (zu - road)])
+            sums[0] += weight * np.abs(out)
+            sums[1] += weight * out * out
+
+        charge(r0, 0.5)
         for j in range(self.substeps):
             t0 = j * h
             self._car_midpoint(0.5 * h, t0, r0, slope)
             self._damper_advance(self.s[1] - self.s[3], h)
             self._car_midpoint(0.5 * h, t0 + 0.5 * h, r0, slope)
-            road = r1 if j + 1 == self.substeps else r0 + slope * (t0 + h)
-            zs, vs, zu, vu = self.s
-            force = self._force(vs - vu, self.z)
-            out = np.stack([(-self.ks * (zs - zu) - force) / self.ms, zs - zu, self.kt * (zu - road)])
-            sums[0] += np.abs(out)
-            sums[1] += out * out
+            last = j + 1 == self.substeps
+            charge(r1 if last else r0 + slope * (t0 + h), 0.5 if last else 1.0)
         self.period_mean_abs, self.period_mean_square = sums[0] / self.substeps, sums[1] / self.substeps
         self.k += 1
 

@@ -201,25 +201,31 @@ def test_observation_kinds_are_prefixes_of_one_vector() -> None:
     np.testing.assert_array_equal(full[0][:, 4], [0.0, 0.0])
     np.testing.assert_array_equal(full[1][:, 4] * scale, [3.0, 1.0])
     np.testing.assert_array_equal(full[2][:, 4] * scale, [0.5, 2.0])
-    # The tire load seen through the two accelerometers equals the reward's tire-load term when
-    # the period has one substep (the reward charges the mean over the period's substeps, whose
-    # last one ends at the sample the observation shows).
+    # The tire load seen through the two accelerometers gives the reward's tire-load term when
+    # the period has one substep: the reward charges the trapezoid rule over the period, whose
+    # ends are the samples of the last observation and of this one (the tire load does not jump
+    # when the current does).
     one = default_config()
     one["sim"]["substeps"] = 1
     venv = QuarterCarVectorEnv(1, config=one, observation="paper+current+wheel_acc")
-    venv.reset(seed=5)
+    o, _ = venv.reset(seed=5)
     cfg = venv.config
     m_s, m_u = cfg["car"]["sprung_mass_kg"], cfg["car"]["unsprung_mass_kg"]
     f_bar, k3 = cfg["reward"]["tire_load_scale_n"], cfg["reward"]["tire_load_weight"]
     tire_term = REWARD_TERMS.index("dynamic_tire_load")
+
+    def penalty(o: np.ndarray) -> float:
+        y = -(m_s * float(o[0, 0]) * OBSERVATION_SCALE[0] + m_u * float(o[0, 5]) * OBSERVATION_SCALE[5]) / f_bar
+        return abs(y) if cfg["reward"]["form"] == "absolute" else y * y
+
+    before = penalty(o)
     for a in (0, 3, 6, 2):
         o, _, _, _, info = venv.step(np.array([a]))
-        tire_n = -(m_s * float(o[0, 0]) * OBSERVATION_SCALE[0] + m_u * float(o[0, 5]) * OBSERVATION_SCALE[5])
         term = float(info["reward_terms"][0, tire_term])
         assert term != 0.0
-        y = tire_n / f_bar
-        penalty = abs(y) if cfg["reward"]["form"] == "absolute" else y * y
-        assert -k3 * penalty == pytest.approx(term, rel=1e-4)
+        after = penalty(o)
+        assert -k3 * 0.5 * (before + after) == pytest.approx(term, rel=1e-4)
+        before = after
 
 
 def test_road_class_scaling_weighs_every_class_alike() -> None:

@@ -135,7 +135,10 @@ def test_export_writes_every_file_and_the_onnx_check_passes(exported) -> None:
     # Both f32 passes are within the forward error bound of the exact logits.
     assert check["max_diff_over_f32_bound"] <= 1.0
     assert check["disagreements_outside_ties"] == 0
-    assert result["onnx"]["sb3_predict_agreement"] == 1.0
+    # SB3's own predict decides as the wrapper does, except at a tie of the top two logits
+    # (it computes them in another order of operations; onnx_io's contract).
+    assert result["onnx"]["sb3_disagreements_outside_ties"] == 0
+    assert result["onnx"]["sb3_predict_agreement"] >= 0.999
     assert result["weights"]["f32"]["vs_onnxruntime"]["passed"]
     model = onnx.load(str(out / "actor.onnx"))
     onnx.checker.check_model(model, full_check=True)

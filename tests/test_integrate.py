@@ -50,6 +50,27 @@ def test_split_scheme_converges_with_substeps() -> None:
     assert errs[2] < 5e-4
 
 
+@pytest.mark.parametrize("controller", ["skyhook-onoff", "skyhook", "hybrid"])
+def test_metrics_over_the_period_converge_at_second_order(controller: str) -> None:
+    """The metrics themselves (over the whole period: the trapezoid rule over its start, at the
+    new current, and its substep ends) against the RK4 reference, on a D road with a current that
+    changes every period. The default step is within 0.3 %, and the body-acc error falls at
+    least 3-fold per halving of the substep: second order, like the integrator. (The rectangle
+    rule over the substep ends alone was first order, 2-fold, and 0.6 % off at the default.)"""
+    metrics = ("rms_body_acc_mps2", "rms_suspension_deflection_m", "rms_dynamic_tire_load_n")
+
+    def run(cfg: dict) -> dict[str, float]:
+        return simulate(controller, road_class="D", duration_s=10.0, seed=4, config=cfg).metrics
+
+    ref = run(_config("rk4", 1000))
+    default = run(default_config())
+    for m in metrics:
+        assert default[m] == pytest.approx(ref[m], rel=3e-3), m
+    acc = "rms_body_acc_mps2"
+    errs = [abs(run(_config("split", sub))[acc] / ref[acc] - 1) for sub in (2, 4, 8)]
+    assert errs[0] > 3 * errs[1] > 9 * errs[2], errs
+
+
 def test_explicit_rk4_at_the_default_step_is_not_usable() -> None:
     """Why the split scheme exists: explicit RK4 at 0.5 ms diverges with the stiff damper."""
     with pytest.raises(RuntimeError, match="non-finite"):

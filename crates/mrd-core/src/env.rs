@@ -339,7 +339,8 @@ impl RewardParams {
 
     /// The four terms `[C, −K1 p(a/ā), −K2 p(x/x̄), −K3 p(F/F̄)]` over one control period,
     /// with the penalty `p` of [`RewardParams::form`] (`|y|` for the paper's form) averaged
-    /// over the period's substeps (`period`): its mean absolute value or mean square.
+    /// over the period (`period`, the trapezoid rule over its substeps): its mean absolute value
+    /// or mean square.
     #[inline]
     pub fn terms(&self, period: &PeriodOutputs) -> [f64; REWARD_TERMS] {
         let (a, x, t) = (&period.body_acc_mps2, &period.suspension_deflection_m, &period.dynamic_tire_load_n);

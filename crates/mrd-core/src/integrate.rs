@@ -13,7 +13,8 @@
 //! The road enters as samples at the control period, linearly interpolated between them; both
 //! schemes see exactly the same road input.
 //!
-//! [`advance_period`] returns the outputs at the end of every substep, summarised
+//! [`advance_period`] returns the outputs over the period by the trapezoid rule, from the
+//! period's start (after its current is applied) and the end of every substep
 //! ([`PeriodOutputs`]): the metrics, rewards and planner costs are over those, not over the
 //! end-of-period sample alone.
 
@@ -101,8 +102,9 @@ impl IntegratorParams {
 }
 
 /// Advances `state` and `damper` over one control period during which the road moves linearly
-/// from `road_start_m` to `road_end_m`; returns the outputs at the end of each substep,
-/// summarised.
+/// from `road_start_m` to `road_end_m`; returns the outputs over the period by the trapezoid
+/// rule (the start, with the damper's present current, weighs ½, each substep's end 1, the
+/// period's end ½).
 #[inline]
 pub fn advance_period<D: Damper>(
     params: &IntegratorParams,
@@ -117,6 +119,8 @@ pub fn advance_period<D: Damper>(
     let road_slope = (road_end_m - road_start_m) / params.control_period_s;
     let road_at = |t: f64| road_start_m + road_slope * t;
     let mut period = PeriodOutputs::default();
+    let start_force = damper.force_n(state.deflection_rate_mps());
+    period.add(&car.outputs(state, start_force, road_start_m), start_force, 0.5);
     for k in 0..n {
         let t0 = k as f64 * h;
         match params.scheme {
@@ -130,7 +134,8 @@ pub fn advance_period<D: Damper>(
         // The last substep ends exactly on the period's end and its road sample.
         let road_m = if k + 1 == n { road_end_m } else { road_at(t0 + h) };
         let force = damper.force_n(state.deflection_rate_mps());
-        period.add(&car.outputs(state, force, road_m), force);
+        let weight = if k + 1 == n { 0.5 } else { 1.0 };
+        period.add(&car.outputs(state, force, road_m), force, weight);
     }
     period.finish(n)
 }

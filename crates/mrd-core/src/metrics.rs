@@ -1,4 +1,5 @@
-//! Running RMS and peak statistics of the ride outputs, over every integrator substep.
+//! Running RMS and peak statistics of the ride outputs, over the whole of every control period
+//! (the trapezoid rule over its integrator substeps).
 
 use crate::quarter_car::{PeriodOutputs, PeriodSignal};
 
@@ -24,8 +25,8 @@ impl RunningStat {
             self.peak_abs = a;
         }
     }
-    /// Adds one control period of a signal: its mean, mean square and peak over the period's
-    /// substeps (periods are equally long, so the RMS is over every substep).
+    /// Adds one control period of a signal: its mean, mean square and peak over the period
+    /// (periods are equally long, so the RMS is over the whole run).
     #[inline]
     pub fn push_period(&mut self, s: &PeriodSignal) {
         self.count += 1;

@@ -158,7 +158,8 @@ pub struct Outputs {
     pub dynamic_tire_load_n: f64,
 }
 
-/// One signal over a control period, from its values at the end of each integrator substep.
+/// One signal over a control period, by the trapezoid rule over its value at the period's start
+/// (after the new current is applied) and at the end of each integrator substep.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PeriodSignal {
     /// Mean, in the signal's unit.
@@ -172,19 +173,19 @@ pub struct PeriodSignal {
 }
 
 impl PeriodSignal {
-    /// Adds one substep's value (sums; [`Self::finish`] divides).
+    /// Adds one value with its quadrature weight (sums; [`Self::finish`] divides).
     #[inline]
-    pub fn add(&mut self, x: f64) {
+    pub fn add(&mut self, x: f64, weight: f64) {
         let a = libm::fabs(x);
-        self.mean += x;
-        self.mean_square += x * x;
-        self.mean_abs += a;
+        self.mean += weight * x;
+        self.mean_square += weight * x * x;
+        self.mean_abs += weight * a;
         if a > self.peak_abs {
             self.peak_abs = a;
         }
     }
 
-    /// The sums of `n` values turned into means.
+    /// The weighted sums over `n` substeps turned into means.
     #[inline]
     pub fn finish(self, n: u32) -> Self {
         let k = 1.0 / f64::from(n.max(1));
@@ -192,11 +193,14 @@ impl PeriodSignal {
     }
 }
 
-/// The ride outputs and the damper force over one control period, from the state at the end
-/// of each integrator substep: what a continuous-time RMS sees. The end-of-period sample alone
-/// misses what happens between samples, and a current switched every period can make that
-/// large: learned policies drove their sampled body acceleration far below its true RMS
-/// (docs/results.md, fifteenth round). Every metric, reward and planner cost uses this.
+/// The ride outputs and the damper force over one control period, by the trapezoid rule over
+/// the period's start and the end of each integrator substep: what a continuous-time RMS sees.
+/// The end-of-period sample alone misses what happens between samples, and a current switched
+/// every period can make that large: learned policies drove their sampled body acceleration far
+/// below its true RMS (docs/results.md, fifteenth round). The start is taken after the period's
+/// current is applied, so a force step at the period's start is inside the period; the
+/// rectangle rule over the substep ends alone was first-order in the substep there. Every
+/// metric, reward and planner cost uses this.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PeriodOutputs {
     /// Body acceleration z̈_s, m/s².
@@ -210,16 +214,16 @@ pub struct PeriodOutputs {
 }
 
 impl PeriodOutputs {
-    /// Adds the outputs and force of one substep's end.
+    /// Adds the outputs and force at one instant of the period, with its quadrature weight.
     #[inline]
-    pub fn add(&mut self, o: &Outputs, damper_force_n: f64) {
-        self.body_acc_mps2.add(o.body_acc_mps2);
-        self.suspension_deflection_m.add(o.suspension_deflection_m);
-        self.dynamic_tire_load_n.add(o.dynamic_tire_load_n);
-        self.damper_force_n.add(damper_force_n);
+    pub fn add(&mut self, o: &Outputs, damper_force_n: f64, weight: f64) {
+        self.body_acc_mps2.add(o.body_acc_mps2, weight);
+        self.suspension_deflection_m.add(o.suspension_deflection_m, weight);
+        self.dynamic_tire_load_n.add(o.dynamic_tire_load_n, weight);
+        self.damper_force_n.add(damper_force_n, weight);
     }
 
-    /// The sums of `n` substeps turned into means.
+    /// The weighted sums over `n` substeps turned into means.
     #[inline]
     pub fn finish(self, n: u32) -> Self {
         Self {
