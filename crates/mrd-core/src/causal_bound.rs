@@ -40,7 +40,7 @@
 //! control rate.
 
 use crate::error::{positive, ParamError, ParamErrorKind};
-use crate::lqr::solve_linear;
+use crate::lqr;
 use crate::quarter_car::QuarterCarParams;
 use crate::road::IsoRoadParams;
 
@@ -307,22 +307,7 @@ fn quad(m: &Mat, v: &Col) -> f64 {
 
 /// Solves `Aᵀ P + P A + Q = 0` (symmetrised), or None if singular or not finite.
 fn lyapunov(a: &Mat, q: &Mat) -> Option<Mat> {
-    const M: usize = N * N;
-    let mut mat = [[0.0; M]; M];
-    let mut rhs = [0.0; M];
-    for i in 0..N {
-        for j in 0..N {
-            let row = i * N + j;
-            for m in 0..N {
-                mat[row][m * N + j] += a[m][i];
-                mat[row][i * N + m] += a[m][j];
-            }
-            rhs[row] = -q[i][j];
-        }
-    }
-    let x = solve_linear(&mut mat, &mut rhs)?;
-    let p: Mat = core::array::from_fn(|i| core::array::from_fn(|j| 0.5 * (x[i * N + j] + x[j * N + i])));
-    p.iter().flatten().all(|v| v.is_finite()).then_some(p)
+    lqr::lyapunov::<N, { N * N }>(a, q)
 }
 
 /// True when every eigenvalue of `a` has a negative real part: the Lyapunov test, `Aᵀ P + P A

@@ -205,29 +205,12 @@ impl LqrProblem {
     /// Cost matrix of the closed loop `u = −K x`: solves `A_kᵀ P + P A_k + Q_k = 0` with
     /// `A_k = A − B K`, `Q_k = Q − N K − Kᵀ Nᵀ + Kᵀ R K`. None if singular or not finite.
     fn lyapunov_for_gain(&self, k: &[f64; LQR_STATES]) -> Option<[[f64; LQR_STATES]; LQR_STATES]> {
-        const M: usize = LQR_STATES * LQR_STATES;
         let ak: [[f64; LQR_STATES]; LQR_STATES] =
             core::array::from_fn(|i| core::array::from_fn(|j| self.a[i][j] - self.b[i] * k[j]));
         let qk: [[f64; LQR_STATES]; LQR_STATES] = core::array::from_fn(|i| {
             core::array::from_fn(|j| self.q[i][j] - self.n[i] * k[j] - k[i] * self.n[j] + k[i] * self.r * k[j])
         });
-        // Row (i, j) of Σ_m A[m][i] P[m][j] + Σ_m P[i][m] A[m][j] = −Q[i][j].
-        let mut mat = [[0.0; M]; M];
-        let mut rhs = [0.0; M];
-        for i in 0..LQR_STATES {
-            for j in 0..LQR_STATES {
-                let row = i * LQR_STATES + j;
-                for m in 0..LQR_STATES {
-                    mat[row][m * LQR_STATES + j] += ak[m][i];
-                    mat[row][i * LQR_STATES + m] += ak[m][j];
-                }
-                rhs[row] = -qk[i][j];
-            }
-        }
-        let x = solve_linear(&mut mat, &mut rhs)?;
-        let p: [[f64; LQR_STATES]; LQR_STATES] =
-            core::array::from_fn(|i| core::array::from_fn(|j| 0.5 * (x[i * LQR_STATES + j] + x[j * LQR_STATES + i])));
-        p.iter().flatten().all(|v| v.is_finite()).then_some(p)
+        lyapunov::<LQR_STATES, { LQR_STATES * LQR_STATES }>(&ak, &qk)
     }
 }
 
@@ -256,6 +239,28 @@ pub struct LqrSolution {
     pub p: [[f64; LQR_STATES]; LQR_STATES],
     /// Gain K, so that `u = −K x` (N/m, N·s/m, N/m, N·s/m).
     pub k: [f64; LQR_STATES],
+}
+
+/// Solves the Lyapunov equation `Aᵀ P + P A + Q = 0` for `P` (symmetrised), as one linear
+/// system of `M = N²` unknowns; None if singular or not finite.
+pub(crate) fn lyapunov<const N: usize, const M: usize>(a: &[[f64; N]; N], q: &[[f64; N]; N]) -> Option<[[f64; N]; N]> {
+    const { assert!(M == N * N, "lyapunov: M must be N * N") };
+    // Row (i, j) of Σ_m A[m][i] P[m][j] + Σ_m P[i][m] A[m][j] = −Q[i][j].
+    let mut mat = [[0.0; M]; M];
+    let mut rhs = [0.0; M];
+    for i in 0..N {
+        for j in 0..N {
+            let row = i * N + j;
+            for m in 0..N {
+                mat[row][m * N + j] += a[m][i];
+                mat[row][i * N + m] += a[m][j];
+            }
+            rhs[row] = -q[i][j];
+        }
+    }
+    let x = solve_linear(&mut mat, &mut rhs)?;
+    let p: [[f64; N]; N] = core::array::from_fn(|i| core::array::from_fn(|j| 0.5 * (x[i * N + j] + x[j * N + i])));
+    p.iter().flatten().all(|v| v.is_finite()).then_some(p)
 }
 
 /// Gaussian elimination with partial pivoting, in place; None if (numerically) singular.
