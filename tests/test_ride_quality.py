@@ -11,7 +11,7 @@ import pytest
 from linear_oracle import stationary_rms
 from mrd import _core, default_config, simulate
 from mrd.config import ConfigError
-from mrd.frequency import MIN_DURATION_S, check_duration, seeded_road_m, spectra, welch
+from mrd.frequency import MIN_DURATION_S, PERIOD_MEAN_KEYS, check_duration, seeded_road_m, spectra, welch
 from mrd.ride_quality import COMFORT_METRICS, LIMITS, MARGIN_METRICS, comfort_band, ride_quality_text
 
 STATIC_LOAD_N = (320.0 + 40.0) * 9.81
@@ -72,6 +72,39 @@ def test_welch_matches_scipy() -> None:
     assert np.allclose(pxx, pxx2, rtol=1e-9, atol=1e-14)
 
 
+def test_the_analysis_samples_the_period_mean_not_the_aliasing_period_end() -> None:
+    """A signal with a transient after every control instant (as a current switched every 5 ms
+    puts into the body acceleration) has low-frequency content set by the transient's mean over
+    the period, which the period-end sample misses: its band power is that of the continuous
+    signal only when the analysis samples the period means."""
+    period, sub, duration = 5e-3, 20, 64.0
+    n = round(duration / period)
+    rng = np.random.default_rng(3)
+    t = np.arange(n * sub) * (period / sub)
+    freqs, phases = rng.uniform(0.5, 25, 40), rng.uniform(0, 6.3, 40)
+    smooth = sum(0.1 * np.sin(2 * np.pi * f * t + p) for f, p in zip(freqs, phases, strict=True))
+    steps = np.repeat(rng.choice([-2.0, 2.0], n), sub) * np.tile(np.exp(-np.arange(sub) / (sub / 3)), n)
+    y = smooth + steps
+    road = np.concatenate([[0.0], np.cumsum(rng.normal(size=n)) * 1e-3])
+    history = {"road_m": road}
+    means = y.reshape(n, sub).mean(axis=1)
+    ends = y.reshape(n, sub)[:, -1]
+
+    def band_power(key_values: np.ndarray) -> float:
+        h = dict(history)
+        for key in PERIOD_MEAN_KEYS.values():
+            h[key] = np.concatenate([[0.0], key_values])
+        s = spectra(h, period)
+        return float(np.sum(s.psd["body_acc_mps2"]) * (s.frequency_hz[1] - s.frequency_hz[0]))
+
+    fs_fine = sub / period
+    f, _, pyy, _ = welch(y, y, fs_fine, round(16.0 * fs_fine))
+    band = (f >= 0.3) & (f <= 30.0)
+    truth = float(np.sum(pyy[band]) * (f[1] - f[0]))
+    assert band_power(means) == pytest.approx(truth, rel=0.02)
+    assert abs(band_power(ends) / truth - 1) > 0.2
+
+
 def test_the_agents_road_is_the_recorded_road() -> None:
     cfg = default_config()
     r = simulate("passive", road_class="D", duration_s=3.0, seed=7, config=cfg, record=True)
@@ -95,12 +128,21 @@ def test_short_runs_say_why_and_never_give_nan() -> None:
         spectra(simulate("passive", duration_s=10.0, seed=1, record=True).history, 1e-3)
 
 
-def test_a_control_period_too_long_for_the_weighting_is_a_note() -> None:
+def test_an_integration_step_too_long_for_the_weighting_is_a_note() -> None:
+    # The weighting filter samples every integration substep (crates/mrd-core/src/ride_quality.rs
+    # checks that against a run at the substep period), so a 20 ms control period with 0.5 ms
+    # substeps has its comfort metrics.
     cfg = default_config()
     cfg["sim"].update(control_period_s=0.02, substeps=40)
+    long_period = simulate("passive", road_class="C", duration_s=20.0, seed=1, config=cfg)
+    assert not long_period.notes
+    assert all(math.isfinite(long_period.metrics[k]) for k in (*COMFORT_METRICS, *MARGIN_METRICS))
+    assert long_period.metrics["rms_weighted_body_acc_mps2"] > 0
+    # A 20 ms integration step is too long for it: a note, and no comfort or margin metric.
+    cfg["sim"].update(substeps=1)
     r = simulate("passive", road_class="C", duration_s=20.0, seed=1, config=cfg)
     assert not (set(COMFORT_METRICS) | set(MARGIN_METRICS)) & set(r.metrics)
-    assert "control_period_s" in r.notes[0] and "W_k" in r.notes[0]
+    assert "control_period_s / substeps" in r.notes[0] and "W_k" in r.notes[0]
 
 
 def test_closed_loop_reports_the_same_comfort_and_margins_as_simulate() -> None:

@@ -268,7 +268,8 @@ class ClosedLoop:
     def measurements(self) -> npt.NDArray[np.float64]:
         """``(K, 6)`` raw observables now, in the order of :func:`observation_names`."""
     def last_step(self) -> npt.NDArray[np.float64]:
-        """``(K, 5)``: body acc., deflection, dynamic tire load, damper force, commanded current."""
+        """``(K, 8)``: body acc., deflection, dynamic tire load, damper force, commanded current at the
+        period's end, then the means of body acc., deflection and dynamic tire load over the period."""
     def step(self, actions: npt.NDArray[np.int64]) -> None:
         """One control period of every run."""
     def metrics(self) -> list[dict[str, float]]:

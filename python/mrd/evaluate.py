@@ -134,7 +134,16 @@ PERTURBED = (
 #: Columns of the closed-loop log (docs/weights-format.md).
 LOG_COLUMNS = ("run", "time_s", *OBSERVATION_NAMES, "action", "current_a", "force_n")
 #: Signals of ``ClosedLoop.last_step()``, in its column order.
-STEP_SIGNALS = ("body_acc_mps2", "suspension_deflection_m", "dynamic_tire_load_n", "damper_force_n", "current_a")
+STEP_SIGNALS = (
+    "body_acc_mps2",
+    "suspension_deflection_m",
+    "dynamic_tire_load_n",
+    "damper_force_n",
+    "current_a",
+    "body_acc_period_mean_mps2",
+    "suspension_deflection_period_mean_m",
+    "dynamic_tire_load_period_mean_n",
+)
 
 
 @dataclass

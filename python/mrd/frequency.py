@@ -9,6 +9,16 @@ one line), 50 % overlap, the segment mean removed, one-sided densities. The tran
 the H1 estimate ``H = P_vy / P_vv`` from road velocity v to output y, with the coherence
 ``|P_vy|² / (P_vv P_yy)`` beside it. Band values are the RMS in each band, ``sqrt(Σ PSD Δf)``
 over the lines inside its edges ``f_c 2^(±1/6)``.
+
+**What is sampled.** Each output enters as its mean over every control period (the
+``*_period_mean_*`` channels of a history), and the road as its mean velocity over the same
+period (the height difference over the period: the road is linear within one). Both are the
+same moving average of the continuous signals, so the transmissibility and the coherence are
+those of the continuous signals. The PSDs are divided by the average's squared response
+``sinc²(f T)`` (at most 0.32 dB at 30 Hz for the agents' 5 ms). The end-of-period samples are
+not used: a current switched every period puts content at the control rate and its
+harmonics into the outputs, which those samples fold into the analysed band, while the mean
+over the period has its zeros there.
 """
 
 from __future__ import annotations
@@ -44,6 +54,12 @@ OUTPUTS: dict[str, tuple[str, str, float]] = {
     "body_acc_mps2": ("body acc.", "m/s²", 1.0),
     "suspension_deflection_m": ("deflection", "m", 1.0),
     "dynamic_tire_load_n": ("dyn. tire load", "N", 1.0),
+}
+#: The history channel of each output's mean over the control period, which the analysis samples.
+PERIOD_MEAN_KEYS: dict[str, str] = {
+    "body_acc_mps2": "body_acc_period_mean_mps2",
+    "suspension_deflection_m": "suspension_deflection_period_mean_m",
+    "dynamic_tire_load_n": "dynamic_tire_load_period_mean_n",
 }
 
 
@@ -113,10 +129,15 @@ def check_duration(recorded_s: float, what: str = "duration_s") -> None:
 
 def spectra(history: Mapping[str, Array], period_s: float) -> Spectra:
     """The analysis of a recorded run: ``history`` holds ``road_m`` (the road height at the end
-    of each recorded control period) and the :data:`OUTPUTS` at the same instants."""
+    of each recorded control period) and each output's mean over the same periods
+    (:data:`PERIOD_MEAN_KEYS`)."""
+    missing = [k for k in ("road_m", *PERIOD_MEAN_KEYS.values()) if k not in history]
+    if missing:
+        raise ConfigError(f"frequency analysis: the recorded run has no {', '.join(missing)}")
     road = np.asarray(history["road_m"], dtype=np.float64)
     check_duration((road.size - 1) * period_s, "recorded run")
-    # Road velocity over each period, against the outputs at its end.
+    # Mean road velocity over each period from the second on, against each output's mean over
+    # the same period.
     v = np.diff(road) / period_s
     fs = 1.0 / period_s
     segment = round(SEGMENT_S * fs)
@@ -127,11 +148,14 @@ def spectra(history: Mapping[str, Array], period_s: float) -> Spectra:
     pvv_kept: Array = np.zeros(0)
     f_kept: Array = np.zeros(0)
     for key in OUTPUTS:
-        y = np.asarray(history[key], dtype=np.float64)[1:]
+        y = np.asarray(history[PERIOD_MEAN_KEYS[key]], dtype=np.float64)[1:]
         f, pvv, pyy, pvy = welch(v, y, fs, segment)
         keep = (f >= lo) & (f <= hi)
-        f_kept, pvv_kept = f[keep], pvv[keep]
-        psd[key] = pyy[keep]
+        # The moving average over one period, |sinc(f T)|², divided out of the densities (the
+        # transmissibility and coherence are ratios in which it cancels).
+        droop = np.sinc(f[keep] * period_s) ** 2
+        f_kept, pvv_kept = f[keep], pvv[keep] / droop
+        psd[key] = pyy[keep] / droop
         h[key] = np.abs(pvy[keep]) / pvv[keep]
         coh[key] = np.abs(pvy[keep]) ** 2 / (pvv[keep] * pyy[keep])
     return Spectra(f_kept, psd, h, coh, pvv_kept)

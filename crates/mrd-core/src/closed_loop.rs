@@ -112,12 +112,12 @@ impl ClosedLoopRun {
     }
 
     /// Also accumulate the ISO 2631-1 comfort metrics and the road-holding margins
-    /// ([`RideQuality`], working space `working_space_m`) from now on; the filter runs through
-    /// the rest of the warm-up. Fails (and changes nothing) when the control period is too long
-    /// for the W_k weighting. Call it before the first step.
+    /// ([`RideQuality`], working space `working_space_m`) from now on, sampled at the
+    /// integration substeps ([`RideQuality::for_integrator`]); the filter runs through the rest of the warm-up. Fails (and changes
+    /// nothing) when the integration step is too long for the W_k weighting. Call it before
+    /// the first step.
     pub fn enable_ride_quality(&mut self, working_space_m: f64) -> Result<(), ParamError> {
-        let period = self.sim.integrator().control_period_s;
-        self.quality = Some(RideQuality::new(self.sim.car(), period, working_space_m)?);
+        self.quality = Some(RideQuality::for_integrator(self.sim.car(), self.sim.integrator(), working_space_m)?);
         Ok(())
     }
 
@@ -157,17 +157,20 @@ impl ClosedLoopRun {
     /// Recorded into the metrics once the warm-up is over. A diverged step is neither
     /// recorded nor counted.
     pub fn step_with_current(&mut self, current_a: f64) -> Result<StepRecord, ClosedLoopError> {
-        let r = self.sim.step_with_current(self.measurement, current_a);
+        let recorded = self.steps_taken >= self.warmup_steps;
+        // The comfort filter and the margins see every substep (a diverging period's finite
+        // substeps too: the run ends with an error there).
+        let quality = &mut self.quality;
+        let r = self.sim.step_with_current_observed(self.measurement, current_a, |o| {
+            if let Some(q) = quality {
+                q.observe_substep(o, recorded);
+            }
+        });
         if !self.sim.is_finite() {
             return Err(ClosedLoopError::Diverged { time_s: self.sim.time_s() });
         }
-        if self.steps_taken >= self.warmup_steps {
+        if recorded {
             self.metrics.push(&r.period, r.effective_current_a);
-            if let Some(q) = &mut self.quality {
-                q.push(&r.outputs);
-            }
-        } else if let Some(q) = &mut self.quality {
-            q.observe_unrecorded(&r.outputs);
         }
         self.steps_taken += 1;
         self.measurement = self.sim.measurement();

@@ -128,9 +128,9 @@ pub struct WkFilter {
 
 impl WkFilter {
     /// The filter at `sample_period_s` (in [`MIN_SAMPLE_PERIOD_S`]..=[`MAX_SAMPLE_PERIOD_S`]; the
-    /// error names `control_period_s`, the period every caller samples at).
+    /// error names `sample_period_s`: the runs sample at their integration step).
     pub fn new(sample_period_s: f64) -> Result<Self, ParamError> {
-        let t = in_range("control_period_s", sample_period_s, MIN_SAMPLE_PERIOD_S, MAX_SAMPLE_PERIOD_S)?;
+        let t = in_range("sample_period_s", sample_period_s, MIN_SAMPLE_PERIOD_S, MAX_SAMPLE_PERIOD_S)?;
         let (w1, w2, w3, w4, w5, w6) = (
             TWO_PI * WK_F1_HZ,
             TWO_PI * WK_F2_HZ,

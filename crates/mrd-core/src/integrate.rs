@@ -20,7 +20,7 @@
 
 use crate::damper::Damper;
 use crate::error::{ParamError, ParamErrorKind};
-use crate::quarter_car::{CarState, PeriodOutputs, QuarterCarParams};
+use crate::quarter_car::{CarState, Outputs, PeriodOutputs, QuarterCarParams};
 
 /// Integration scheme.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -114,6 +114,24 @@ pub fn advance_period<D: Damper>(
     road_start_m: f64,
     road_end_m: f64,
 ) -> PeriodOutputs {
+    advance_period_observed(params, car, state, damper, road_start_m, road_end_m, |_| {})
+}
+
+/// [`advance_period`], also handing `on_substep` the outputs at the end of each substep in
+/// order, the last one at the period's end: the signals sampled every integration step
+/// ([`IntegratorParams::step_s`]), for what needs more than the period's means, such as the
+/// ISO 2631-1 weighting filter ([`crate::ride_quality`]). Sampled only at the period's ends, a
+/// current switched every period aliases into the weighted band.
+#[inline]
+pub fn advance_period_observed<D: Damper>(
+    params: &IntegratorParams,
+    car: &QuarterCarParams,
+    state: &mut CarState,
+    damper: &mut D,
+    road_start_m: f64,
+    road_end_m: f64,
+    mut on_substep: impl FnMut(&Outputs),
+) -> PeriodOutputs {
     let h = params.step_s();
     let n = params.substeps;
     let road_slope = (road_end_m - road_start_m) / params.control_period_s;
@@ -135,7 +153,9 @@ pub fn advance_period<D: Damper>(
         let road_m = if k + 1 == n { road_end_m } else { road_at(t0 + h) };
         let force = damper.force_n(state.deflection_rate_mps());
         let weight = if k + 1 == n { 0.5 } else { 1.0 };
-        period.add(&car.outputs(state, force, road_m), force, weight);
+        let outputs = car.outputs(state, force, road_m);
+        on_substep(&outputs);
+        period.add(&outputs, force, weight);
     }
     period.finish(n)
 }

@@ -38,7 +38,7 @@ use crate::env::{CurrentLevels, MAX_CURRENT_LEVELS};
 use crate::error::{in_range, ParamError, ParamErrorKind};
 use crate::integrate::IntegratorParams;
 use crate::lqr::OBJECTIVE_SCALES;
-use crate::quarter_car::{PeriodOutputs, QuarterCarParams};
+use crate::quarter_car::{Outputs, PeriodOutputs, QuarterCarParams};
 use crate::road::{RoadProfile, SampledRoad};
 use crate::simulation::{Simulation, StepRecord};
 
@@ -357,6 +357,12 @@ impl<'a> PreviewRun<'a> {
 
     /// One control period of the plan (re-optimised first when due).
     pub fn step(&mut self) -> StepRecord {
+        self.step_observed(|_| {})
+    }
+
+    /// [`Self::step`], handing `on_substep` the real simulation's outputs at every
+    /// integration substep's end ([`crate::integrate::advance_period_observed`]).
+    pub fn step_observed(&mut self, on_substep: impl FnMut(&Outputs)) -> StepRecord {
         if !self.planned || self.since_plan >= self.planner.blocks.replan_periods {
             if self.planned {
                 self.shift_plan();
@@ -369,7 +375,7 @@ impl<'a> PreviewRun<'a> {
         let current = self.planner.levels.levels()[self.plan[block] as usize];
         self.since_plan += 1;
         let m = self.sim.measurement();
-        self.sim.step_with_current(m, current)
+        self.sim.step_with_current_observed(m, current, on_substep)
     }
 
     /// Moves the plan `replan_periods` ahead: each segment takes the level the old plan had

@@ -34,7 +34,7 @@ use crate::env::CurrentLevels;
 use crate::error::{in_range, ParamError, ParamErrorKind};
 use crate::integrate::IntegratorParams;
 use crate::lqr::{LqrWeights, OBJECTIVE_SCALES};
-use crate::quarter_car::QuarterCarParams;
+use crate::quarter_car::{Outputs, QuarterCarParams};
 use crate::rng::Xoshiro256PlusPlus;
 use crate::road::{IsoRoad, IsoRoadParams, RoadProfile};
 use crate::simulation::{Simulation, StepRecord};
@@ -281,6 +281,12 @@ impl<R: RoadProfile> RolloutRun<R> {
 
     /// One control period at the best candidate current.
     pub fn step(&mut self) -> StepRecord {
+        self.step_observed(|_| {})
+    }
+
+    /// [`Self::step`], handing `on_substep` the real simulation's outputs at every
+    /// integration substep's end ([`crate::integrate::advance_period_observed`]).
+    pub fn step_observed(&mut self, on_substep: impl FnMut(&Outputs)) -> StepRecord {
         let d = self.law.decide(&self.sim, self.road, self.decisions);
         self.decisions += 1;
         self.rollout_periods += d.rollout_periods;
@@ -288,7 +294,7 @@ impl<R: RoadProfile> RolloutRun<R> {
             self.changed_decisions += 1;
         }
         let measurement = self.sim.measurement();
-        self.sim.step_with_current(measurement, d.current_a)
+        self.sim.step_with_current_observed(measurement, d.current_a, on_substep)
     }
 }
 

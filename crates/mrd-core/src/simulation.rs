@@ -2,7 +2,7 @@
 
 use crate::control::{Controller, Measurement, PlantState};
 use crate::damper::Damper;
-use crate::integrate::{advance_period, IntegratorParams};
+use crate::integrate::{advance_period_observed, IntegratorParams};
 use crate::metrics::RideMetrics;
 use crate::quarter_car::{CarState, Outputs, PeriodOutputs, QuarterCarParams};
 use crate::road::RoadProfile;
@@ -83,25 +83,43 @@ impl<D: Damper, C: Controller, R: RoadProfile> Simulation<D, C, R> {
 
     /// One control period with the controller's current.
     pub fn step(&mut self) -> StepRecord {
+        self.step_observed(|_| {})
+    }
+
+    /// [`Self::step`], handing `on_substep` the outputs at every integration substep's end
+    /// ([`advance_period_observed`]).
+    pub fn step_observed(&mut self, on_substep: impl FnMut(&Outputs)) -> StepRecord {
         let measurement = self.measurement();
         let plant = self.plant_state();
         let current = self.controller.current_full_state_a(&measurement, &plant);
-        self.step_with_current(measurement, current)
+        self.step_with_current_observed(measurement, current, on_substep)
     }
 
     /// One control period at an externally chosen current (an RL action), A. NaN → 0 A;
     /// anything else is clipped to the damper's range.
     pub fn step_with_current(&mut self, measurement: Measurement, current_a: f64) -> StepRecord {
+        self.step_with_current_observed(measurement, current_a, |_| {})
+    }
+
+    /// [`Self::step_with_current`], handing `on_substep` the outputs at every integration
+    /// substep's end ([`advance_period_observed`]).
+    pub fn step_with_current_observed(
+        &mut self,
+        measurement: Measurement,
+        current_a: f64,
+        on_substep: impl FnMut(&Outputs),
+    ) -> StepRecord {
         let current = if current_a.is_nan() { 0.0 } else { current_a.clamp(0.0, self.damper.max_current_a()) };
         self.damper.set_current_a(current);
         let road_next_m = self.road.next_m();
-        let period = advance_period(
+        let period = advance_period_observed(
             &self.integrator,
             &self.car,
             &mut self.state,
             &mut self.damper,
             self.road_now_m,
             road_next_m,
+            on_substep,
         );
         self.road_now_m = road_next_m;
         self.time_s += self.integrator.control_period_s;

@@ -22,7 +22,8 @@ pub struct ClosedLoop {
     levels: CurrentLevels,
     warmup_steps: u64,
     /// Per run, the step just taken: `STEP_SIGNALS` (body acc., deflection, dynamic tire
-    /// load, damper force, commanded current).
+    /// load, damper force, commanded current at the period's end; then the means of body acc.,
+    /// deflection and dynamic tire load over the period).
     last: Vec<[f64; STEP_SIGNALS]>,
     /// Why the runs have no comfort and road-holding metrics (a control period too long for
     /// the W_k weighting), if so.
@@ -30,7 +31,7 @@ pub struct ClosedLoop {
 }
 
 /// Signals per run of `last_step()`.
-const STEP_SIGNALS: usize = 5;
+const STEP_SIGNALS: usize = 8;
 
 #[pymethods]
 impl ClosedLoop {
@@ -101,9 +102,11 @@ impl ClosedLoop {
         Ok(out)
     }
 
-    /// `(K, 5)` float64 of the step just taken, per run: body acceleration (m/s²), suspension
-    /// deflection (m), dynamic tire load (N), damper force (N) at the end of the period, and
-    /// the commanded current (A). Zeros before the first step.
+    /// `(K, 8)` float64 of the step just taken, per run: body acceleration (m/s²), suspension
+    /// deflection (m), dynamic tire load (N), damper force (N) at the end of the period, the
+    /// commanded current (A), then the means of body acceleration, deflection and dynamic tire
+    /// load over the period (what a frequency analysis samples: the mean rejects what the
+    /// period-end sample would alias). Zeros before the first step.
     fn last_step<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let out = PyArray2::<f64>::zeros(py, [self.runs.len(), STEP_SIGNALS], false);
         {
@@ -151,6 +154,9 @@ impl ClosedLoop {
                             r.outputs.dynamic_tire_load_n,
                             r.damper_force_n,
                             r.commanded_current_a,
+                            r.period.body_acc_mps2.mean,
+                            r.period.suspension_deflection_m.mean,
+                            r.period.dynamic_tire_load_n.mean,
                         ]
                     }
                     Err(e) => return Some((k, e)),

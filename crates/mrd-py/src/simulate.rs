@@ -10,7 +10,7 @@ use mrd_core::damper::{Damper, LinearDamper, MrDamper, VariableLinearDamper};
 use mrd_core::env::{reward_from_terms, RewardParams};
 use mrd_core::metrics::{RideMetrics, SAMPLES_NAME, SUMMARY_NAMES};
 use mrd_core::preview::PreviewRun;
-use mrd_core::quarter_car::CarState;
+use mrd_core::quarter_car::{CarState, Outputs};
 use mrd_core::ride_quality::{RideQuality, COMFORT_NAMES, MARGIN_NAMES};
 use mrd_core::road::{IsoRoad, RoadProfile, SampledRoad};
 use mrd_core::road_holding::DEFAULT_WORKING_SPACE_M;
@@ -53,7 +53,10 @@ pub struct History {
     channels: [Vec<f64>; HISTORY_CHANNELS.len()],
 }
 
-const HISTORY_CHANNELS: [&str; 9] = [
+/// The recorded signals: at the end of each period, then the means over it of the three ride
+/// outputs (`*_period_mean_*`; what `mrd.frequency` samples, since the mean over the period
+/// rejects the content a period-end sample aliases).
+const HISTORY_CHANNELS: [&str; 12] = [
     "t_s",
     "road_m",
     "body_acc_mps2",
@@ -63,6 +66,9 @@ const HISTORY_CHANNELS: [&str; 9] = [
     "current_a",
     "body_vel_mps",
     "wheel_vel_mps",
+    "body_acc_period_mean_mps2",
+    "suspension_deflection_period_mean_m",
+    "dynamic_tire_load_period_mean_n",
 ];
 
 impl History {
@@ -77,6 +83,9 @@ impl History {
             r.effective_current_a,
             body_vel_mps,
             wheel_vel_mps,
+            r.period.body_acc_mps2.mean,
+            r.period.suspension_deflection_m.mean,
+            r.period.dynamic_tire_load_n.mean,
         ];
         for (c, v) in self.channels.iter_mut().zip(values) {
             c.push(v);
@@ -84,15 +93,19 @@ impl History {
     }
 }
 
-/// The ISO 2631-1 comfort and road-holding accumulators of a run with `cfg`, or why there are
-/// none (a control period too long for the W_k weighting).
+/// The ISO 2631-1 comfort and road-holding accumulators of a run with `cfg`, sampled at the
+/// integration substeps (`RideQuality::for_integrator`), or why there are none
+/// (an integration step too long for the W_k weighting).
 pub fn ride_quality_for(cfg: &Config) -> Result<RideQuality, String> {
-    RideQuality::new(&cfg.car, cfg.integrator.control_period_s, DEFAULT_WORKING_SPACE_M).map_err(ride_quality_error)
+    RideQuality::for_integrator(&cfg.car, &cfg.integrator, DEFAULT_WORKING_SPACE_M).map_err(ride_quality_error)
 }
 
 /// The note that says why a run has no comfort and road-holding metrics.
 pub fn ride_quality_error(e: mrd_core::ParamError) -> String {
-    format!("the ISO 2631-1 comfort and road-holding metrics are not computed: [sim] {e} for the W_k weighting")
+    format!(
+        "the ISO 2631-1 comfort and road-holding metrics are not computed: the integration step [sim] \
+         control_period_s / substeps is too long for the W_k weighting ({e})"
+    )
 }
 
 /// What a run accumulates: metrics, comfort and margins, the env's reward, and histories when
@@ -117,20 +130,10 @@ impl<'h> Recorder<'h> {
         }
     }
 
-    /// A warm-up step: only the comfort weighting filter sees it.
-    #[inline]
-    pub fn observe_unrecorded(&mut self, r: &StepRecord) {
-        if let Ok(q) = &mut self.quality {
-            q.observe_unrecorded(&r.outputs);
-        }
-    }
-
-    /// Records one step (`body_vel_mps`, `wheel_vel_mps`: the state at its end).
+    /// Records one step (`body_vel_mps`, `wheel_vel_mps`: the state at its end); [`drive`]
+    /// feeds the comfort and margin accumulators every substep.
     pub fn push(&mut self, r: &StepRecord, body_vel_mps: f64, wheel_vel_mps: f64) {
         self.metrics.push(&r.period, r.effective_current_a);
-        if let Ok(q) = &mut self.quality {
-            q.push(&r.outputs);
-        }
         self.reward_sum += reward_from_terms(&self.reward.terms(&r.period));
         if let Some(h) = self.history.as_deref_mut() {
             h.push(r, body_vel_mps, wheel_vel_mps);
@@ -151,8 +154,8 @@ impl<'h> Recorder<'h> {
 /// A closed loop that [`drive`] advances one control period at a time: a [`Simulation`] of a
 /// baseline, or a law that plans on copies of one (`PreviewRun`, `RolloutRun`).
 pub trait ClosedLoop {
-    /// One control period.
-    fn step_period(&mut self) -> StepRecord;
+    /// One control period, handing `on_substep` the outputs at every integration substep's end.
+    fn step_period(&mut self, on_substep: impl FnMut(&Outputs)) -> StepRecord;
     /// Whether the plant's state is finite.
     fn state_is_finite(&self) -> bool;
     /// Simulated time, s.
@@ -162,8 +165,8 @@ pub trait ClosedLoop {
 }
 
 impl<D: Damper, C: Controller, R: RoadProfile> ClosedLoop for Simulation<D, C, R> {
-    fn step_period(&mut self) -> StepRecord {
-        self.step()
+    fn step_period(&mut self, on_substep: impl FnMut(&Outputs)) -> StepRecord {
+        self.step_observed(on_substep)
     }
     fn state_is_finite(&self) -> bool {
         self.is_finite()
@@ -177,8 +180,8 @@ impl<D: Damper, C: Controller, R: RoadProfile> ClosedLoop for Simulation<D, C, R
 }
 
 impl ClosedLoop for PreviewRun<'_> {
-    fn step_period(&mut self) -> StepRecord {
-        self.step()
+    fn step_period(&mut self, on_substep: impl FnMut(&Outputs)) -> StepRecord {
+        self.step_observed(on_substep)
     }
     fn state_is_finite(&self) -> bool {
         self.is_finite()
@@ -192,8 +195,8 @@ impl ClosedLoop for PreviewRun<'_> {
 }
 
 impl<R: RoadProfile> ClosedLoop for RolloutRun<R> {
-    fn step_period(&mut self) -> StepRecord {
-        self.step()
+    fn step_period(&mut self, on_substep: impl FnMut(&Outputs)) -> StepRecord {
+        self.step_observed(on_substep)
     }
     fn state_is_finite(&self) -> bool {
         self.is_finite()
@@ -207,18 +210,23 @@ impl<R: RoadProfile> ClosedLoop for RolloutRun<R> {
 }
 
 /// Steps `run` for `warmup_steps` periods that only the comfort filter sees, then `steps`
-/// periods recorded into `rec`. Err(time) when the state stops being finite.
+/// periods recorded into `rec`; the comfort filter and the margins see every integration
+/// substep. Err(time) when the state stops being finite (the diverged period's metrics are not
+/// recorded; the run is over).
 pub fn drive(run: &mut impl ClosedLoop, warmup_steps: u64, steps: u64, rec: &mut Recorder<'_>) -> Result<(), f64> {
     for k in 0..warmup_steps + steps {
-        let r = run.step_period();
+        let recorded = k >= warmup_steps;
+        let quality = rec.quality.as_mut().ok();
+        let r = match quality {
+            Some(q) => run.step_period(|o| q.observe_substep(o, recorded)),
+            None => run.step_period(|_| {}),
+        };
         if !run.state_is_finite() {
             return Err(run.now_s());
         }
-        if k >= warmup_steps {
+        if recorded {
             let s = run.car_state();
             rec.push(&r, s.body_vel_mps, s.wheel_vel_mps);
-        } else {
-            rec.observe_unrecorded(&r);
         }
     }
     Ok(())
