@@ -113,9 +113,9 @@ impl ClosedLoopRun {
 
     /// Also accumulate the ISO 2631-1 comfort metrics and the road-holding margins
     /// ([`RideQuality`], working space `working_space_m`) from now on, sampled at the
-    /// integration substeps ([`RideQuality::for_integrator`]); the filter runs through the rest of the warm-up. Fails (and changes
-    /// nothing) when the integration step is too long for the W_k weighting. Call it before
-    /// the first step.
+    /// integration substeps ([`RideQuality::for_integrator`]); the filter runs through the
+    /// rest of the warm-up. Fails (and changes nothing) when the integration step is too long
+    /// for the W_k weighting. Call it before the first step.
     pub fn enable_ride_quality(&mut self, working_space_m: f64) -> Result<(), ParamError> {
         self.quality = Some(RideQuality::for_integrator(self.sim.car(), self.sim.integrator(), working_space_m)?);
         Ok(())
@@ -160,12 +160,12 @@ impl ClosedLoopRun {
         let recorded = self.steps_taken >= self.warmup_steps;
         // The comfort filter and the margins see every substep (a diverging period's finite
         // substeps too: the run ends with an error there).
-        let quality = &mut self.quality;
-        let r = self.sim.step_with_current_observed(self.measurement, current_a, |o| {
-            if let Some(q) = quality {
-                q.observe_substep(o, recorded);
+        let r = match &mut self.quality {
+            Some(q) => {
+                self.sim.step_with_current_observed(self.measurement, current_a, |o| q.observe_substep(o, recorded))
             }
-        });
+            None => self.sim.step_with_current(self.measurement, current_a),
+        };
         if !self.sim.is_finite() {
             return Err(ClosedLoopError::Diverged { time_s: self.sim.time_s() });
         }
