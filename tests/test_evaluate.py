@@ -151,3 +151,22 @@ def test_evaluate_refuses_a_causal_mpc_it_could_not_report(cli) -> None:
     assert proc.returncode == 2 and "expected weightings among comfort" in proc.stderr
     with pytest.raises(ConfigError, match="mpc_weightings"):
         evaluate(["tests/data/agent_regression/model.zip"], roads="C", seeds=[1], mpc_weightings=("comfort",))
+
+
+def test_run_policy_refuses_a_model_with_another_action_count() -> None:
+    """A 7-action agent on a 16-level table would index it without an error and command
+    the wrong currents (action 6 is 3 A on its table, 1.2 A on the finer one)."""
+    pytest.importorskip("stable_baselines3")
+    from mrd.evaluate import model_levels
+
+    path = "tests/data/agent_regression/model.zip"
+    trained = model_levels(path)
+    assert trained is not None
+    predict = torch_predictor(path)
+    assert getattr(predict, "n_actions", None) == len(trained)
+    cfg = default_config()
+    cfg["env"]["current_levels_a"] = [round(0.2 * k, 1) for k in range(16)]
+    with pytest.raises(ConfigError, match=r"the model has 7 actions.*current_levels_a has 16 levels"):
+        run_policy(predict, "C", (1,), 0.1, cfg)
+    cfg["env"]["current_levels_a"] = trained
+    assert np.isfinite(run_policy(predict, "C", (1,), 0.1, cfg).metrics["C"][0]["rms_body_acc_mps2"])

@@ -598,3 +598,19 @@ def test_the_onnx_check_bound_catches_a_wrong_export(exported) -> None:
     w[k] = -w[k]
     flipped = [layers[0], dataclasses.replace(layers[1], weight=w), *layers[2:]]
     assert worst(no_bias) > 10 and worst(flipped) > 10
+
+
+def test_the_exported_actor_in_the_loop_checks_its_action_count(exported, run_dir) -> None:
+    """OnnxPolicy takes its action count from the exported level table; run_policy refuses it
+    on a config with another number of levels, and runs it on its own."""
+    from mrd.evaluate import run_policy
+    from mrd.onnx_policy import OnnxPolicy
+
+    cfg = load_train_config(run_dir / "config.toml")[1]
+    policy = OnnxPolicy(exported[0] / "actor.onnx", cfg)
+    assert policy.n_actions == len(LEVELS)
+    assert np.isfinite(run_policy(policy, "C", (1,), 0.05, cfg).metrics["C"][0]["rms_body_acc_mps2"])
+    other = {s: dict(v) for s, v in cfg.items()}
+    other["env"]["current_levels_a"] = [0.0, 1.0, 2.0, 3.0]
+    with pytest.raises(ConfigError, match=r"the model has 5 actions.*has 4 levels"):
+        run_policy(policy, "C", (1,), 0.05, other)

@@ -171,8 +171,18 @@ def run_policy(
     :data:`OBSERVATION_NAMES`, to action indices of shape ``(K,)``) on one closed loop per
     (road, seed) pair for ``duration_s`` after ``[sim] warmup_s``. ``record`` lists the pairs
     whose time histories are kept; ``car_scales`` (one ``[m_s, m_u, k_s, k_t]`` multiplier row
-    per seed) perturbs the plant of each seed's runs."""
+    per seed) perturbs the plant of each seed's runs. A ``predict`` with an ``n_actions``
+    attribute (:class:`TorchPolicy`, :class:`mrd.onnx_policy.OnnxPolicy`) must have as many
+    actions as the config has current levels: a 7-action agent on a 16-level table would
+    otherwise command the wrong currents without an error."""
     cfg = default_config() if config is None else config
+    n_levels = len(cfg["env"]["current_levels_a"])
+    n_actions = getattr(predict, "n_actions", None)
+    if n_actions is not None and n_actions != n_levels:
+        raise ConfigError(
+            f"policy: the model has {n_actions} actions, [env] current_levels_a has {n_levels} levels; "
+            "run it with the config it was trained with (its run's config.toml)"
+        )
     pairs = [(r, s) for r in roads for s in seeds]
     scales = None
     if car_scales is not None:
@@ -283,7 +293,6 @@ def torch_predictor(model_path: str | Path, n_levels: int | None = None) -> Pred
     """The greedy policy of a stable-baselines3 PPO model: the first index of the largest
     logit of its actor (what ``model.predict(obs, deterministic=True)`` picks, and what the
     exported controller computes). ``n_levels``, when given, must be its action count."""
-    import torch
     from stable_baselines3 import PPO
 
     from mrd.io import MAX_MODEL_BYTES, check_size
@@ -306,17 +315,30 @@ def torch_predictor(model_path: str | Path, n_levels: int | None = None) -> Pred
     if n_levels is not None and n_actions != n_levels:
         raise ConfigError(f"{path}: the model has {n_actions} actions, the config {n_levels} current levels")
     policy.set_training_mode(False)
+    return TorchPolicy(policy, n_inputs, int(n_actions) if n_actions is not None else None)
 
-    def predict(obs: npt.NDArray[np.float32]) -> npt.NDArray[np.int64]:
+
+class TorchPolicy:
+    """The greedy policy of a loaded stable-baselines3 actor (see :func:`torch_predictor`).
+    ``n_actions`` is its action count, which :func:`run_policy` checks against the config's
+    current-level table."""
+
+    def __init__(self, policy: Any, n_inputs: int, n_actions: int | None) -> None:
+        self._policy = policy
+        self.n_inputs = n_inputs
+        self.n_actions = n_actions
+
+    def __call__(self, obs: npt.NDArray[np.float32]) -> npt.NDArray[np.int64]:
+        import torch
+
+        policy = self._policy
         with torch.no_grad():
-            x = torch.as_tensor(obs[:, :n_inputs], dtype=torch.float32)
+            x = torch.as_tensor(obs[:, : self.n_inputs], dtype=torch.float32)
             features = policy.extract_features(x, policy.pi_features_extractor)
             assert isinstance(features, torch.Tensor)  # one shared (Flatten) extractor
             logits = policy.action_net(policy.mlp_extractor.forward_actor(features))
             out: npt.NDArray[np.int64] = logits.argmax(dim=1).numpy().astype(np.int64)
             return out
-
-    return predict
 
 
 def agent_predictor(model_path: str | Path, config: Config) -> Predict:

@@ -66,6 +66,9 @@ class OnnxPolicy:
                 f"{path}: exported with current levels {meta[META_LEVELS]}, the evaluation config has {here}; "
                 "pass --config with the same levels"
             )
+        #: Its action count (the exported level table's length; None for an actor without the
+        #: metadata), which :func:`mrd.evaluate.run_policy` checks against its config.
+        self.n_actions: int | None = len(json.loads(meta[META_LEVELS])) if META_LEVELS in meta else None
         period = float(config["sim"]["control_period_s"])
         if META_CONTROL_PERIOD in meta and float(meta[META_CONTROL_PERIOD]) != period:
             raise ConfigError(
