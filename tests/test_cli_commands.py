@@ -97,7 +97,7 @@ def test_bench_rollout_compares_with_its_base_law(capsys) -> None:
     out = json.loads(capsys.readouterr().out)
     assert out["benchmark"] == "rollout" and out["road_class"] == "D" and out["samples"] == 8
     assert out["rollout_cpu_s"] > out["lqr_clipped_cpu_s"] > 0
-    assert 0 < out["periods_per_decision"] <= 8 * 8 * 50  # (7 levels + the LQR's) x futures x periods
+    assert 0 < out["periods_per_decision"] <= 17 * 8 * 50  # (16 levels + the LQR's) x futures x periods
 
 
 def test_top_level_help_says_what_the_tool_does() -> None:

@@ -152,14 +152,23 @@ def test_a_constrained_run_records_its_multipliers_and_resumes_bit_identically(t
         rows = list(csv.DictReader(f))
     assert [int(r["update"]) for r in rows] == list(range(1, 9))  # 2048 / (4 x 64)
     assert (tmp_path / "whole" / CONSTRAINT_PLOT).stat().st_size > 10_000
-    last = rows[-1]
+    # Each multiplier moves with its class's ratio to the target (half of passive): one whose
+    # ratio stayed above it has grown, one whose ratio stayed below it has shrunk (a
+    # 2 048-step agent on 0.3 s episodes has both: B's deflection ratio stays near 0.3-0.45,
+    # every tire-load ratio of B and C above 1).
+    checked = {"grown": 0, "shrunk": 0}
     for road in "BCD":
-        # A target of half of passive is out of reach of a 2 048-step agent: every multiplier
-        # whose ratio is above it has grown.
         for metric in ("deflection", "tire_load"):
-            ratio = float(last[f"{road}_{metric}_ratio"])
-            assert ratio > 0.5
-            assert float(last[f"{road}_{metric}_multiplier"]) > 1.0
+            ratios = [float(r[f"{road}_{metric}_ratio"]) for r in rows]
+            seen = [x for x in ratios if np.isfinite(x)]  # NaN until the class's first episode ends
+            multiplier = float(rows[-1][f"{road}_{metric}_multiplier"])
+            if seen and min(seen) > 0.5:
+                assert multiplier > 1.0, (road, metric, ratios)
+                checked["grown"] += 1
+            elif seen and max(seen) < 0.5:
+                assert multiplier < 1.0, (road, metric, ratios)
+                checked["shrunk"] += 1
+    assert checked["grown"] >= 3 and checked["shrunk"] >= 1, checked
 
     interrupt_env_step(300)
     with pytest.raises(TrainingInterrupted):

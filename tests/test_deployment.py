@@ -15,11 +15,13 @@ pytest.importorskip("stable_baselines3")
 pytest.importorskip("onnxruntime")
 
 from mrd import _core, default_config
-from mrd.evaluate import evaluate, run_policy, torch_predictor
+from mrd.evaluate import evaluate, run_physics, run_policy, torch_predictor
 from mrd.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "tests" / "data" / "agent_regression" / "model.zip"
+#: The stored agent's training physics (its 1 ms period and 7-level table, not the defaults).
+MODEL_CONFIG = run_physics(MODEL)
 RUNNER = ROOT / "target" / "release" / "policy-runner"
 TIE = 1e-6
 
@@ -67,8 +69,8 @@ def _log_states(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_the_stored_agent_still_beats_passive() -> None:
-    got = run_policy(torch_predictor(MODEL), "C", (7,), 20.0).metrics["C"][0]
-    passive = simulate("passive", road_class="C", duration_s=20.0, seed=7).metrics
+    got = run_policy(torch_predictor(MODEL), "C", (7,), 20.0, MODEL_CONFIG).metrics["C"][0]
+    passive = simulate("passive", road_class="C", duration_s=20.0, seed=7, config=MODEL_CONFIG).metrics
     # Measured 0.962 x passive on 2026-12-14; a policy that fell back to passive-like damping fails.
     assert got["rms_body_acc_mps2"] < 0.98 * passive["rms_body_acc_mps2"]
 
@@ -107,7 +109,7 @@ def test_torch_onnxruntime_and_runner_agree_on_100k_logged_states(exported, log,
 
 
 def test_runner_closed_loop_equals_evaluate_and_int8_stays_close(exported) -> None:
-    want = run_policy(torch_predictor(MODEL), "C", (1,), 10.0).metrics["C"][0]
+    want = run_policy(torch_predictor(MODEL), "C", (1,), 10.0, MODEL_CONFIG).metrics["C"][0]
 
     def simulate_c(weights: str) -> dict:
         return _runner(

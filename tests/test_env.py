@@ -138,7 +138,7 @@ def test_randomisation_within_bounds_and_uniform() -> None:
         (np.zeros(5, dtype=np.int64), r"expected shape \(4,\), got \(5,\)"),
         (np.zeros(4, dtype=np.float64), r"expected an int64 or int32 array of shape \(4,\), got dtype float64"),
         (np.zeros((4, 1), dtype=np.int64), r"expected an int64 or int32 array"),
-        (np.array([0, 1, 7, 2]), r"actions\[2\] = 7 is out of range 0..7"),
+        (np.array([0, 1, 16, 2]), r"actions\[2\] = 16 is out of range 0..16"),
         (np.array([0, -1, 0, 2]), r"actions\[1\] = -1 is out of range"),
         ([0, 1, 2, 3], r"expected an int64 or int32 array"),
     ],
@@ -157,7 +157,7 @@ def test_single_env_rejects_bad_actions() -> None:
         with pytest.raises(ValueError, match="action"):
             env.step(bad)
     with pytest.raises(ValueError, match="out of range"):
-        env.step(9)
+        env.step(16)
 
 
 def test_gymnasium_make_passes_env_checker_without_warnings() -> None:
@@ -168,16 +168,16 @@ def test_gymnasium_make_passes_env_checker_without_warnings() -> None:
     assert [str(w.message) for w in caught] == []
     obs, _ = env.reset(seed=1)
     assert obs.dtype == np.float32 and obs.shape == (6,)  # the default paper+current+wheel_acc
-    assert env.action_space.n == 7
+    assert env.action_space.n == 16  # the default table: 0 to 3 A, 0.2 A apart
 
 
 def test_vector_env_spaces_and_metadata() -> None:
     venv = QuarterCarVectorEnv(3)
     assert venv.single_observation_space.shape == (6,)
-    assert venv.single_action_space.n == 7
+    assert venv.single_action_space.n == 16
     assert venv.observation_space.shape == (3, 6)
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
-    assert venv.current_levels_a == [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
+    assert venv.current_levels_a == [round(0.2 * k, 1) for k in range(16)]
     assert len(OBSERVATION_SCALE) == 6
 
 
@@ -190,8 +190,8 @@ def test_observation_kinds_are_prefixes_of_one_vector() -> None:
         venv = QuarterCarVectorEnv(2, observation=kind)
         assert venv.single_observation_space.shape == (n,)
         o0, _ = venv.reset(seed=3)
-        o1, *_ = venv.step(np.array([6, 2]))
-        o2, *_ = venv.step(np.array([1, 4]))
+        o1, *_ = venv.step(np.array([15, 5]))
+        o2, *_ = venv.step(np.array([5, 10]))
         obs[kind] = (o0, o1, o2)
     full = obs["paper+current+wheel_acc"]
     for kind, n in OBSERVATION_KINDS.items():
@@ -200,7 +200,7 @@ def test_observation_kinds_are_prefixes_of_one_vector() -> None:
     scale = OBSERVATION_SCALE[4]
     np.testing.assert_array_equal(full[0][:, 4], [0.0, 0.0])
     np.testing.assert_array_equal(full[1][:, 4] * scale, [3.0, 1.0])
-    np.testing.assert_array_equal(full[2][:, 4] * scale, [0.5, 2.0])
+    np.testing.assert_array_equal(full[2][:, 4] * scale, [1.0, 2.0])
     # The tire load seen through the two accelerometers gives the reward's tire-load term when
     # the period has one substep: the reward charges the trapezoid rule over the period, whose
     # ends are the samples of the last observation and of this one (the tire load does not jump

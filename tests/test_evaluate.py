@@ -119,8 +119,8 @@ def test_evaluate_json_schema_and_log(tmp_path, cli) -> None:
 def test_bad_arguments() -> None:
     with pytest.raises(ConfigError, match="road class"):
         run_policy(constant_predictor(0), "X", (1,), 1.0)
-    with pytest.raises(ValueError, match=r"actions\[0\] = 9 is out of range"):
-        run_policy(constant_predictor(9), "C", (1,), 1.0)
+    with pytest.raises(ValueError, match=r"actions\[0\] = 16 is out of range"):
+        run_policy(constant_predictor(16), "C", (1,), 1.0)
 
 
 def test_evaluate_refuses_a_level_table_the_model_was_not_trained_with(tmp_path, cli) -> None:

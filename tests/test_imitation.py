@@ -26,6 +26,9 @@ n_epochs = 1
 num_envs = 4
 [env]
 observation = "paper+current+wheel_acc"
+# The 7-level table the agreement thresholds below were measured with (0.5 A apart; at the
+# default's 0.2 A neighbouring labels are closer and this budget's fit agrees on 0.83).
+current_levels_a = [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
 """
 
 
@@ -35,7 +38,7 @@ def test_teacher_labels_follow_the_teacher_and_its_gains() -> None:
     batch = _core.EnvBatch(cfg, 8, 1)
     levels = batch.teacher_levels("lqr-clipped")
     assert levels.dtype == np.int64 and levels.shape == (8,)
-    assert np.all((levels >= 0) & (levels < 7))
+    assert np.all((levels >= 0) & (levels < len(cfg["env"]["current_levels_a"])))
     seen = set()
     for _ in range(200):
         seen.update(batch.teacher_levels("lqr-clipped").tolist())
@@ -55,7 +58,8 @@ def test_rollout_teacher_labels_are_reproducible_whatever_the_threads() -> None:
     for _ in range(40):
         labels = [b.teacher_levels("lqr-rollout") for b in batches]
         np.testing.assert_array_equal(labels[0], labels[1])
-        assert labels[0].dtype == np.int64 and np.all((labels[0] >= 0) & (labels[0] < 7))
+        n_levels = len(cfg["env"]["current_levels_a"])
+        assert labels[0].dtype == np.int64 and np.all((labels[0] >= 0) & (labels[0] < n_levels))
         departs += int((labels[0] != batches[0].teacher_levels("lqr-clipped")).sum())
         for b in batches:
             b.step(labels[0])

@@ -62,6 +62,8 @@ def test_core_install_without_torch(tmp_path, wheel) -> None:
         "--no-tune",
         "--bound",
         "none",
+        "--config",  # the stored agent's physics: its 7-level table is not the default's
+        str(MODEL.parent / "config.toml"),
         "--log-out",
         "log.csv",
         "--json",

@@ -57,8 +57,8 @@ def test_search_figures() -> None:
     assert search["horizon_periods"] == 40 and search["samples"] == 3
     assert search["decisions"] == 300  # 0.5 s of warm-up and 1 s, at 5 ms
     assert 0.0 < search["changed_share"] < 1.0
-    # At most (7 levels + the LQR's own current) x 3 futures x 40 periods per decision.
-    assert 0 < search["rollout_periods"] <= 300 * 8 * 3 * 40
+    # At most (16 levels + the LQR's own current) x 3 futures x 40 periods per decision.
+    assert 0 < search["rollout_periods"] <= 300 * 17 * 3 * 40
 
 
 @pytest.mark.parametrize(

@@ -435,6 +435,13 @@ pub struct EnvParams {
     pub reward: RewardParams,
 }
 
+/// Intervals of the default action table: 16 levels from 0 A to the damper's maximum (0.2 A
+/// apart at 3 A). The paper gives no step (MODEL.md §4). Against 7 levels (0.5 A apart), the
+/// imitation agent is better on all three metrics on every road, and the quick budget's
+/// targets on C's dominance and the imitation pair's paired win rate are met with it
+/// (docs/results.md, sixteenth round).
+pub const DEFAULT_LEVEL_INTERVALS: usize = 15;
+
 impl EnvParams {
     /// Defaults of every part, with episodes of 5 s on class C roads and no randomisation.
     pub fn default_for(damper: MrDamperParams) -> Result<Self, ParamError> {
@@ -448,7 +455,7 @@ impl EnvParams {
             episode_steps: 5_000,
             warmup_steps: 500,
             randomization: 0.0,
-            levels: CurrentLevels::evenly_spaced(damper.max_current_a, 6)?,
+            levels: CurrentLevels::evenly_spaced(damper.max_current_a, DEFAULT_LEVEL_INTERVALS)?,
             observation: ObservationKind::default(),
             reward: RewardParams::default(),
         })
@@ -834,9 +841,10 @@ mod tests {
         assert_eq!(levels.nearest(0.25), 0);
         assert_eq!(levels.nearest(2.9), 6);
         assert_eq!(levels.nearest(f64::NAN), 0);
+        // The default table: 16 levels, 0.2 A apart.
         let env = QuarterCarEnv::new(params(), 3, 0).unwrap();
-        assert_eq!(env.teacher_level(&mut ConstantCurrent { current_a: 1.4 }), 3);
-        assert_eq!(env.teacher_level(&mut ConstantCurrent { current_a: 9.0 }), 6);
+        assert_eq!(env.teacher_level(&mut ConstantCurrent { current_a: 1.45 }), 7);
+        assert_eq!(env.teacher_level(&mut ConstantCurrent { current_a: 9.0 }), 15);
     }
 
     #[test]
@@ -909,13 +917,13 @@ mod tests {
                 final_observations: &mut fin,
                 summaries: &mut sums,
             };
-            step_batch(&mut envs, &[1, 6], out).unwrap();
+            step_batch(&mut envs, &[1, 15], out).unwrap();
             assert_eq!(trunc, [k == 49; 2]);
         }
         let s = sums[0].unwrap();
         assert_eq!(s.length, 50);
         assert_eq!(envs[0].summary().length, 0);
-        assert_eq!(cur, [0.5, 3.0]);
+        assert_eq!(cur, [0.2, 3.0]);
         assert_ne!(&obs[..6], &fin[..6]);
     }
 
