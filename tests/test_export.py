@@ -125,10 +125,12 @@ def _agreement(ref, other, tie=1e-6):
     return 1 - differ.mean(), int(ties.sum()), int((differ & ~ties).sum())
 
 
-def test_export_writes_every_file_and_the_onnx_check_passes(exported) -> None:
+def test_export_writes_every_file_and_the_onnx_check_passes(exported, run_dir) -> None:
     out, result = exported
     for name in ("actor.onnx", "weights.bin", "weights-int8.bin", "export_check.json"):
         assert (out / name).stat().st_size > 0, name
+    # The run's config travels with the actor (mrd evaluate --model DIR/actor.onnx reads it).
+    assert (out / "config.toml").read_bytes() == (run_dir / "config.toml").read_bytes()
     assert json.loads((out / "export_check.json").read_text()) == json.loads(json.dumps(result))
     check = result["onnx"]["ort_vs_torch"]
     assert check["states"] >= 10_000 and check["passed"]
@@ -614,3 +616,20 @@ def test_the_exported_actor_in_the_loop_checks_its_action_count(exported, run_di
     other["env"]["current_levels_a"] = [0.0, 1.0, 2.0, 3.0]
     with pytest.raises(ConfigError, match=r"the model has 5 actions.*has 4 levels"):
         run_policy(policy, "C", (1,), 0.05, other)
+
+
+def test_the_run_config_is_copied_only_when_the_export_keeps_its_levels_and_period(tmp_path) -> None:
+    from mrd.export.pipeline import copy_run_config
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "model.zip").write_bytes(b"not read")
+    (run / "config.toml").write_text("[env]\ncurrent_levels_a = [0.0, 3.0]\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    assert not copy_run_config(run / "model.zip", out, [0.0, 1.0, 2.0], None)  # it would contradict --levels-a
+    assert not copy_run_config(run / "model.zip", out, None, 0.01)  # and --control-period
+    assert not (out / "config.toml").exists()
+    assert not copy_run_config(run, run, None, None)  # exporting into the run dir: it is already there
+    assert copy_run_config(run, out, None, None)
+    assert (out / "config.toml").read_text() == (run / "config.toml").read_text()

@@ -49,6 +49,9 @@ def test_core_install_without_torch(tmp_path, wheel) -> None:
     assert ident.returncode == 0, ident.stderr
     assert 0 < json.loads(ident.stdout)["evaluations"] <= 120
 
+    # No --config: the export's copy of the run's config.toml gives the stored agent's 7-level
+    # table (the default has 16).
+    assert (exported / "config.toml").is_file()
     ev = mrd(
         "evaluate",
         "--model",
@@ -62,15 +65,13 @@ def test_core_install_without_torch(tmp_path, wheel) -> None:
         "--no-tune",
         "--bound",
         "none",
-        "--config",  # the stored agent's physics: its 7-level table is not the default's
-        str(MODEL.parent / "config.toml"),
         "--log-out",
         "log.csv",
         "--json",
         "--quiet",
     )
     assert ev.returncode == 0, ev.stderr
-    assert json.loads(ev.stdout)["roads"]["C"]["agent_1"]["rms_body_acc_mps2"] > 0
+    assert json.loads(ev.stdout)["roads"]["C"]["agent_a"]["rms_body_acc_mps2"] > 0
 
     replay = mrd("runner", "--", "--weights", str(exported / "weights.bin"), "--log", "log.csv", "--json")
     assert replay.returncode == 0, replay.stderr

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 from typing import Any
 
 from mrd.commands._args import add_command, checked, parsed
@@ -37,6 +38,9 @@ Convert a trained PPO policy (the model.zip of `mrd train`) into the deployment 
                      difference| <= 1e-5 and identical decisions (ties within 1e-6 counted);
                      each weights file against onnxruntime, and int8 decision agreement and size
                      ratio against f32
+  config.toml        a copy of the run's config.toml (its physics and level table), so that
+                     `mrd evaluate --model DIR/actor.onnx` needs no --config; not written with
+                     --levels-a or --control-period, whose values it would contradict
 
 The weights files command --fallback-level (default 0 = the lowest current: 0 A, the soft state an
 MR damper takes when its driver loses power) for a reading outside the sensor range --obs-limit
@@ -84,15 +88,19 @@ def _level(text: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mrd.export import C_FILES, CHECK_FILE, ONNX_FILE, WEIGHTS_FILES, export_all
+    from mrd.export import C_FILES, CHECK_FILE, CONFIG_FILE, ONNX_FILE, WEIGHTS_FILES, export_all
     from mrd.export.actor import _model_path
-    from mrd.io import check_output_dir
+    from mrd.io import check_output_dir, same_file
 
     model = _model_path(args.model)
     precisions = list(args.precision)
     if args.c is not None and "int8q" not in precisions:
         precisions.append("int8q")
     files = [ONNX_FILE, CHECK_FILE, *(WEIGHTS_FILES[p] for p in precisions)]
+    run_config = model.parent / CONFIG_FILE
+    copied = args.levels_a is None and args.control_period is None and run_config.is_file()
+    if copied and not same_file(run_config, Path(args.out) / CONFIG_FILE):
+        files.append(CONFIG_FILE)  # copied beside actor.onnx (export_all)
     check_output_dir(
         "--out", args.out, files, [("--model", model), ("the run config of --model", model.parent / "config.toml")]
     )

@@ -49,7 +49,7 @@ from __future__ import annotations
 
 from mrd.export.actor import _model_path as _model_path
 from mrd.export.actor import actor_layers, actor_module, run_env_config
-from mrd.export.files import C_FILES, CHECK_FILE, ONNX_FILE, WEIGHTS_FILES
+from mrd.export.files import C_FILES, CHECK_FILE, CONFIG_FILE, ONNX_FILE, WEIGHTS_FILES
 from mrd.export.layers import F32, DenseLayer
 from mrd.export.limits import (
     DEFAULT_FALLBACK_LEVEL,
@@ -106,6 +106,7 @@ __all__ = [
     "CHECK_SEEDS",
     "CHECK_STATES",
     "CHECK_UNIFORM",
+    "CONFIG_FILE",
     "C_FILES",
     "DEFAULT_FALLBACK_LEVEL",
     "DEFAULT_OBS_LIMIT",

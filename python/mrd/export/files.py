@@ -16,6 +16,10 @@ WEIGHTS_FILES = {
 C_FILES = ("mrd_policy.h", "mrd_policy.c")
 ONNX_FILE = "actor.onnx"
 CHECK_FILE = "export_check.json"
+#: The training run's config, copied beside ``actor.onnx`` so that ``mrd evaluate --model
+#: DIR/actor.onnx`` runs the exported actor with the physics and level table it was trained
+#: with (:func:`mrd.evaluate.run_physics` reads ``config.toml`` beside a model).
+CONFIG_FILE = "config.toml"
 
 
 def _writer(data: bytes) -> Callable[[str], None]:

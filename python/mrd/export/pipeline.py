@@ -14,13 +14,13 @@ import numpy as np
 from mrd import _core
 from mrd.errors import ConfigError
 from mrd.export import weights
-from mrd.export.files import C_FILES, CHECK_FILE, ONNX_FILE, WEIGHTS_FILES, _writer
+from mrd.export.files import C_FILES, CHECK_FILE, CONFIG_FILE, ONNX_FILE, WEIGHTS_FILES, _writer
 from mrd.export.layers import F32
 from mrd.export.limits import DEFAULT_FALLBACK_LEVEL, _obs_limit, check_control_period
 from mrd.export.onnx_io import _export_onnx, _Exported, _versions
 from mrd.export.onnx_reader import read_onnx_actor
 from mrd.export.states import compare_decisions
-from mrd.io import atomic_save, atomic_write_text
+from mrd.io import MAX_CONFIG_BYTES, atomic_save, atomic_write_text, read_text, same_file
 
 #: Check-state sources the integer file is calibrated on (closed-loop states, not the uniform draws).
 CALIBRATION_SOURCES = ("closed_loop_policy", "closed_loop_random")
@@ -119,9 +119,27 @@ def export_all(
         if precision != "f32":
             info["size_ratio_vs_f32"] = info["bytes"] / f32_bytes
     atomic_write_text(out / CHECK_FILE, json.dumps(result, indent=2) + "\n")
+    copy_run_config(model_zip, out, levels_a, control_period_s)
     if failures:
         raise RuntimeError(f"export check failed ({', '.join(failures)}); figures in {out / CHECK_FILE}")
     return result
+
+
+def copy_run_config(
+    model_zip: str | Path, out: Path, levels_a: Sequence[float] | None, control_period_s: float | None
+) -> bool:
+    """Copies the training run's ``config.toml`` into ``out`` (:data:`CONFIG_FILE`), so the
+    export carries the physics its actor was trained with. Not when the export overrides the
+    level table or the control period (the config would then contradict the files' metadata),
+    when the run has no config, or when ``out`` is the run's own directory. True if copied."""
+    from mrd.export.actor import _model_path
+
+    src = _model_path(model_zip).parent / CONFIG_FILE
+    dst = out / CONFIG_FILE
+    if levels_a is not None or control_period_s is not None or not src.is_file() or same_file(src, dst):
+        return False
+    atomic_write_text(dst, read_text(src, "the run config", MAX_CONFIG_BYTES))
+    return True
 
 
 def _write_int8q(
