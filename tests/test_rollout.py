@@ -32,6 +32,7 @@ def lqr_cost(metrics: dict[str, float], cfg: dict) -> float:
 def test_defaults_are_in_the_schema() -> None:
     c = default_config()["control"]
     assert (c["rollout_horizon_s"], c["rollout_samples"], c["rollout_seed"]) == (0.25, 8, 0)
+    assert c["rollout_terminal_weight"] == 0.0  # nothing charged beyond the horizon
 
 
 def test_rollout_is_deterministic_seeded_and_departs_from_the_lqr() -> None:
@@ -47,6 +48,11 @@ def test_rollout_is_deterministic_seeded_and_departs_from_the_lqr() -> None:
     assert lqr_cost(a.metrics, cfg) != lqr_cost(base.metrics, cfg)
     other = dict(cfg, control={**cfg["control"], "rollout_seed": 5})
     assert rollout_law(road_class="C", duration_s=3.0, seed=2, config=other).metrics != a.metrics
+    # The LQR cost-to-go charged beyond the horizon changes the decisions, deterministically.
+    charged = dict(cfg, control={**cfg["control"], "rollout_terminal_weight": 1.0})
+    c = rollout_law(road_class="C", duration_s=3.0, seed=2, config=charged)
+    assert c.metrics != a.metrics
+    assert rollout_law(road_class="C", duration_s=3.0, seed=2, config=charged).metrics == c.metrics
 
 
 def test_search_figures() -> None:
@@ -71,6 +77,9 @@ def test_search_figures() -> None:
         ("rollout_horizon_s", 0.001),
         ("rollout_horizon_s", float("nan")),
         ("rollout_horizon_s", 9.0),
+        ("rollout_terminal_weight", -0.5),
+        ("rollout_terminal_weight", float("inf")),
+        ("rollout_terminal_weight", 101.0),
     ],
 )
 def test_bad_settings_name_the_key(key: str, value: float) -> None:

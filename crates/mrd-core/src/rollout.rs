@@ -18,10 +18,22 @@
 //! index and the sample index: the law is deterministic, and never reads the real road's
 //! generator.
 //!
-//! **Cost** of a period: `w_a (z̈_s/ā)² + w_x ((z_s − z_u)/x̄)² + w_t (F_t/F̄)² + w_u (F_d/ū)²`
-//! at its end, with the base law's own [`LqrWeights`] and [`OBJECTIVE_SCALES`]. Nothing is
-//! charged beyond the horizon; every candidate follows the same law after its first period,
-//! so their trajectories merge and the truncation charges them alike.
+//! **Cost** of a period: the mean over its substeps of
+//! `w_a (z̈_s/ā)² + w_x ((z_s − z_u)/x̄)² + w_t (F_t/F̄)² + w_u (F_d/ū)²`, with the base law's
+//! own [`LqrWeights`] and [`OBJECTIVE_SCALES`].
+//!
+//! **Beyond the horizon**, with `terminal_weight` > 0, each rollout is also charged
+//! `terminal_weight · xᵀPx / T` at its end state `x` (the LQR state), with `P` the Riccati
+//! solution of the same weights and `T` the control period: the unconstrained LQR's cost-to-go
+//! from `x` without further road input, in the stage cost's units (a mean cost rate per period,
+//! so an integral over time is divided by `T`). The road's future input adds the same expected
+//! cost to every candidate and is left out; the clipped law does worse than the active one, so
+//! this under-estimates its cost-to-go. With `terminal_weight` 0 (the default) nothing is
+//! charged beyond the horizon: every candidate follows the same law after its first period, so
+//! their trajectories merge and the truncation charges them alike, except for what each left
+//! in the car's slow modes. Measured at 5 ms (docs/results.md, seventeenth round), a weight of
+//! 1 moves the law along its front (about 2 points less deflection, 0.2–0.5 points more body
+//! acc) rather than past it.
 //!
 //! **Cost of computing it**: (levels + 1) × samples × horizon periods per decision, before
 //! pruning (a candidate stops once its sum passes the best one's). It is a reference for
@@ -33,7 +45,7 @@ use crate::damper::{Damper, MrDamper, MrDamperParams};
 use crate::env::CurrentLevels;
 use crate::error::{in_range, ParamError, ParamErrorKind};
 use crate::integrate::IntegratorParams;
-use crate::lqr::{LqrWeights, OBJECTIVE_SCALES};
+use crate::lqr::{LqrProblem, LqrWeights, LQR_STATES, OBJECTIVE_SCALES};
 use crate::quarter_car::{Outputs, QuarterCarParams};
 use crate::rng::Xoshiro256PlusPlus;
 use crate::road::{IsoRoad, IsoRoadParams, RoadProfile};
@@ -51,6 +63,9 @@ pub struct RolloutParams {
     pub samples: u32,
     /// Seed of the road futures' generator streams.
     pub seed: u64,
+    /// Weight of the LQR cost-to-go charged at each rollout's end (0: none; 1: the
+    /// unconstrained LQR's `xᵀPx`, module docs).
+    pub terminal_weight: f64,
 }
 
 impl Default for RolloutParams {
@@ -58,14 +73,16 @@ impl Default for RolloutParams {
     /// (0.125, 0.25, 0.5 s) whose deflection stays below the base law's; 16 futures gain 0.4
     /// points of body acc for twice the work (docs/results.md, ninth round).
     fn default() -> Self {
-        Self { horizon_s: 0.25, samples: 8, seed: 0 }
+        Self { horizon_s: 0.25, samples: 8, seed: 0, terminal_weight: 0.0 }
     }
 }
 
 impl RolloutParams {
-    /// Checks the horizon (0 < h ≤ 5 s) and the number of futures.
+    /// Checks the horizon (0 < h ≤ 5 s), the number of futures and the terminal weight
+    /// (0 ..= 100).
     pub fn validate(self) -> Result<Self, ParamError> {
         in_range("rollout_horizon_s", self.horizon_s, 0.0, 5.0)?;
+        in_range("rollout_terminal_weight", self.terminal_weight, 0.0, 100.0)?;
         if self.horizon_s <= 0.0 {
             return Err(ParamError {
                 field: "rollout_horizon_s",
@@ -96,6 +113,8 @@ pub struct RolloutLaw {
     levels: CurrentLevels,
     /// Weights divided by the squared scales: body acc, deflection, tire load, damper force.
     w: [f64; 4],
+    /// `terminal_weight · P / T`: the charge on a rollout's end state (zero without one).
+    terminal: [[f64; LQR_STATES]; LQR_STATES],
     horizon_periods: u32,
     params: RolloutParams,
 }
@@ -112,9 +131,11 @@ pub struct RolloutDecision {
 }
 
 impl RolloutLaw {
-    /// The law improving `base`, whose cost `weights` it charges, among `levels`, with
-    /// `params` at the control period `control_period_s`.
+    /// The law improving `base` on `car`, whose cost `weights` it charges, among `levels`,
+    /// with `params` at the control period `control_period_s`. `car` gives the Riccati
+    /// solution of the terminal charge (not solved when `params.terminal_weight` is 0).
     pub fn new(
+        car: &QuarterCarParams,
         base: BaseLaw,
         weights: LqrWeights,
         levels: CurrentLevels,
@@ -132,10 +153,17 @@ impl RolloutLaw {
                 bounds: (control_period_s, 5.0),
             });
         }
+        let mut terminal = [[0.0; LQR_STATES]; LQR_STATES];
+        if params.terminal_weight > 0.0 {
+            let p = LqrProblem::new(car, &weights).solve()?.p;
+            let f = params.terminal_weight / control_period_s;
+            terminal = core::array::from_fn(|i| core::array::from_fn(|j| f * p[i][j]));
+        }
         let s = OBJECTIVE_SCALES;
         Ok(Self {
             base,
             levels,
+            terminal,
             w: [
                 weights.body_acc / (s.body_acc_mps2 * s.body_acc_mps2),
                 weights.deflection / (s.deflection_m * s.deflection_m),
@@ -155,6 +183,16 @@ impl RolloutLaw {
     /// The settings.
     pub fn params(&self) -> &RolloutParams {
         &self.params
+    }
+
+    /// The charge beyond the horizon on the LQR state `x` at a rollout's end (module docs).
+    #[inline]
+    pub fn terminal_cost(&self, x: &[f64; LQR_STATES]) -> f64 {
+        let mut total = 0.0;
+        for (row, xi) in self.terminal.iter().zip(x) {
+            total += xi * row.iter().zip(x).map(|(p, xj)| p * xj).sum::<f64>();
+        }
+        total
     }
 
     /// Cost of one period: the weighted mean squares over its substeps.
@@ -196,6 +234,12 @@ impl RolloutLaw {
                     work += 1;
                     // Stage costs are never negative, so a candidate past the best sum stays
                     // past it; NaN (a diverged rollout) is rejected too.
+                    if total.is_nan() || total >= bound {
+                        return f64::INFINITY;
+                    }
+                }
+                if self.params.terminal_weight > 0.0 {
+                    total += self.terminal_cost(&copy.plant_state().lqr_state());
                     if total.is_nan() || total >= bound {
                         return f64::INFINITY;
                     }
@@ -320,7 +364,7 @@ mod tests {
     fn run_on<R: RoadProfile, const N: usize>(real: R, params: RolloutParams) -> (RolloutRun<R>, [StepRecord; N]) {
         let (car, integ, dp, road, levels, w) = setup();
         let base = ClippedLqr::new(&car, &w, dp).unwrap();
-        let law = RolloutLaw::new(base, w, levels, params, PERIOD_S).unwrap();
+        let law = RolloutLaw::new(&car, base, w, levels, params, PERIOD_S).unwrap();
         let mut run = RolloutRun::new(car, integ, MrDamper::new(dp).unwrap(), law, road, real);
         // `from_fn` calls in index order, so record `k` is step `k`.
         let records = core::array::from_fn(|_| run.step());
@@ -328,7 +372,7 @@ mod tests {
     }
 
     fn quick() -> RolloutParams {
-        RolloutParams { horizon_s: 0.05, samples: 2, seed: 7 }
+        RolloutParams { horizon_s: 0.05, samples: 2, seed: 7, terminal_weight: 0.0 }
     }
 
     #[test]
@@ -367,7 +411,7 @@ mod tests {
         let (car, integ, dp, road, _, w) = setup();
         let base = ClippedLqr::new(&car, &w, dp).unwrap();
         let mut lqr = Simulation::new(car, integ, MrDamper::new(dp).unwrap(), base, IsoRoad::seeded(road, 11));
-        let params = RolloutParams { horizon_s: 0.25, samples: 4, seed: 1 };
+        let params = RolloutParams { horizon_s: 0.25, samples: 4, seed: 1, terminal_weight: 0.0 };
         let (mut run, _) = run_on::<_, 0>(IsoRoad::seeded(road, 11), params);
         let (mut cost_lqr, mut cost_rollout) = (0.0, 0.0);
         let (mut m_lqr, mut m_rollout) = (RideMetrics::default(), RideMetrics::default());
@@ -386,6 +430,29 @@ mod tests {
     }
 
     #[test]
+    fn charges_the_lqr_cost_to_go_beyond_the_horizon() {
+        let (car, _, dp, _, levels, w) = setup();
+        let base = ClippedLqr::new(&car, &w, dp).unwrap();
+        let p = LqrProblem::new(&car, &w).solve().unwrap().p;
+        let x = [0.01, -0.2, 0.003, 0.5];
+        let xpx: f64 = (0..4).map(|i| (0..4).map(|j| x[i] * p[i][j] * x[j]).sum::<f64>()).sum();
+        for weight in [0.0, 0.5, 2.0] {
+            let params = RolloutParams { terminal_weight: weight, ..quick() };
+            let law = RolloutLaw::new(&car, base, w, levels, params, PERIOD_S).unwrap();
+            let want = weight * xpx / PERIOD_S;
+            assert!((law.terminal_cost(&x) - want).abs() <= 1e-12 * want.max(1.0), "{weight}");
+        }
+        // The charge changes what the law decides, and stays deterministic.
+        let road = IsoRoad::seeded(setup().3, 5);
+        let (_, a) = run_on::<_, 100>(road.clone(), quick());
+        let with = RolloutParams { terminal_weight: 1.0, ..quick() };
+        let (_, b) = run_on::<_, 100>(road.clone(), with);
+        let (_, c) = run_on::<_, 100>(road, with);
+        assert_ne!(a, b);
+        assert_eq!(b, c);
+    }
+
+    #[test]
     fn refuses_bad_settings() {
         let bad = [
             RolloutParams { samples: 0, ..quick() },
@@ -393,6 +460,8 @@ mod tests {
             RolloutParams { horizon_s: 0.0, ..quick() },
             RolloutParams { horizon_s: f64::NAN, ..quick() },
             RolloutParams { horizon_s: 6.0, ..quick() },
+            RolloutParams { terminal_weight: -1.0, ..quick() },
+            RolloutParams { terminal_weight: f64::NAN, ..quick() },
         ];
         for p in bad {
             assert!(p.validate().is_err(), "{p:?}");
@@ -400,7 +469,7 @@ mod tests {
         let (car, _, dp, _, levels, w) = setup();
         let base = ClippedLqr::new(&car, &w, dp).unwrap();
         let short = RolloutParams { horizon_s: 0.001, ..quick() };
-        let err = RolloutLaw::new(base, w, levels, short, PERIOD_S).unwrap_err();
+        let err = RolloutLaw::new(&car, base, w, levels, short, PERIOD_S).unwrap_err();
         assert_eq!(err.field, "rollout_horizon_s");
     }
 }

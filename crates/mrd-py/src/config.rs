@@ -238,6 +238,7 @@ pub fn parse(config: &Bound<'_, PyDict>) -> PyResult<Config> {
         })?,
         seed: u64::try_from(rollout_seed)
             .map_err(|_| value_error(format!("[control] rollout_seed: must be >= 0, got {rollout_seed}")))?,
+        terminal_weight: number(&c, "control", "rollout_terminal_weight")?,
     }
     .validate()
     .map_err(|e| param_error("control", e))?;
@@ -450,6 +451,11 @@ fn schema(py: Python<'_>) -> PyResult<Schema<'_>> {
     s.put("rollout_horizon_s", r.horizon_s, "look-ahead of each rollout of the causal lqr-rollout law, s")?;
     s.put("rollout_samples", r.samples, "road futures the lqr-rollout law draws per decision (1..256)")?;
     s.put("rollout_seed", r.seed, "seed of the lqr-rollout law's road futures (>= 0)")?;
+    s.put(
+        "rollout_terminal_weight",
+        r.terminal_weight,
+        "weight of the LQR cost-to-go x'Px charged at the end of each lqr-rollout rollout (0: none; 0..100)",
+    )?;
     s.finish()?;
 
     let env = EnvParams::default_for(MrDamperParams::default()).map_err(|e| param_error("env", e))?;

@@ -227,7 +227,7 @@ impl Teachers {
         let levels = parse_env(config)?.levels;
         let period = cfg.integrator.control_period_s;
         Ok(Self {
-            lqr_rollout: RolloutLaw::new(lqr_clipped, cfg.baseline.lqr, levels, cfg.rollout, period)
+            lqr_rollout: RolloutLaw::new(&cfg.car, lqr_clipped, cfg.baseline.lqr, levels, cfg.rollout, period)
                 .map_err(|e| param_error("control", e))?,
             lqr_clipped,
             skyhook_passive: SkyhookPassive {

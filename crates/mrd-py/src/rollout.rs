@@ -38,7 +38,7 @@ pub fn rollout_law<'py>(
         let damper = MrDamper::new(cfg.damper).map_err(|e| param_error("damper", e))?;
         let base = ClippedLqr { gain: cfg.lqr_gain, map: cfg.damper };
         let road = IsoRoad::seeded(cfg.road, seed);
-        let law = RolloutLaw::new(base, cfg.baseline.lqr, levels, cfg.rollout, period)
+        let law = RolloutLaw::new(&cfg.car, base, cfg.baseline.lqr, levels, cfg.rollout, period)
             .map_err(|e| param_error("control", e))?;
         let mut run = RolloutRun::new(cfg.car, cfg.integrator, damper, law, cfg.road, road);
         let mut rec = Recorder::new(&cfg, history.as_mut());
