@@ -35,6 +35,7 @@ from mrd.export import (  # noqa: E402
     read_onnx_actor,
     weights_logits,
 )
+from mrd.export.pipeline import CONFIG_COPY_MARK  # noqa: E402
 from mrd.train import load_train_config, run_toml  # noqa: E402
 
 #: A level table that is not the default one, so the tests see it come from config.toml.
@@ -129,8 +130,10 @@ def test_export_writes_every_file_and_the_onnx_check_passes(exported, run_dir) -
     out, result = exported
     for name in ("actor.onnx", "weights.bin", "weights-int8.bin", "export_check.json"):
         assert (out / name).stat().st_size > 0, name
-    # The run's config travels with the actor (mrd evaluate --model DIR/actor.onnx reads it).
-    assert (out / "config.toml").read_bytes() == (run_dir / "config.toml").read_bytes()
+    # The run's config travels with the actor (mrd evaluate --model DIR/actor.onnx reads it),
+    # under a first line that marks it as the export's copy.
+    mark, copied = (out / "config.toml").read_text().split("\n", 1)
+    assert mark.startswith(CONFIG_COPY_MARK) and copied == (run_dir / "config.toml").read_text()
     assert json.loads((out / "export_check.json").read_text()) == json.loads(json.dumps(result))
     check = result["onnx"]["ort_vs_torch"]
     assert check["states"] >= 10_000 and check["passed"]
@@ -619,7 +622,7 @@ def test_the_exported_actor_in_the_loop_checks_its_action_count(exported, run_di
 
 
 def test_the_run_config_is_copied_only_when_the_export_keeps_its_levels_and_period(tmp_path) -> None:
-    from mrd.export.pipeline import copy_run_config
+    from mrd.export.pipeline import copy_run_config, run_config_plan
 
     run = tmp_path / "run"
     run.mkdir()
@@ -627,9 +630,34 @@ def test_the_run_config_is_copied_only_when_the_export_keeps_its_levels_and_peri
     (run / "config.toml").write_text("[env]\ncurrent_levels_a = [0.0, 3.0]\n")
     out = tmp_path / "out"
     out.mkdir()
-    assert not copy_run_config(run / "model.zip", out, [0.0, 1.0, 2.0], None)  # it would contradict --levels-a
-    assert not copy_run_config(run / "model.zip", out, None, 0.01)  # and --control-period
+    assert run_config_plan(run / "model.zip", out, [0.0, 1.0, 2.0], None) == "keep"  # it would contradict --levels-a
+    assert run_config_plan(run / "model.zip", out, None, 0.01) == "keep"  # and --control-period
+    assert run_config_plan(run, run, None, None) == "keep"  # exporting into the run dir: it is already there
+    plan = run_config_plan(run, out, None, None)
+    assert plan == "copy"
+    copy_run_config(run, out, plan)
+    assert (out / "config.toml").read_text().split("\n", 1)[1] == (run / "config.toml").read_text()
+    assert run_config_plan(run, out, None, None) == "copy"  # an earlier export's copy is replaced
+    # A later export with its own levels removes the copy its files would contradict.
+    plan = run_config_plan(run, out, [0.0, 1.0], None)
+    assert plan == "remove"
+    copy_run_config(run, out, plan)
     assert not (out / "config.toml").exists()
-    assert not copy_run_config(run, run, None, None)  # exporting into the run dir: it is already there
-    assert copy_run_config(run, out, None, None)
-    assert (out / "config.toml").read_text() == (run / "config.toml").read_text()
+    # A config.toml that no export wrote (another run's, the user's own) is never replaced.
+    other = tmp_path / "other_run"
+    other.mkdir()
+    (other / "config.toml").write_text("[train]\nagent = 'A'\n")
+    with pytest.raises(ConfigError, match=r"other_run/config.toml: exists and was not written by mrd export"):
+        run_config_plan(run, other, None, None)
+    assert run_config_plan(run, other, [0.0, 1.0], None) == "keep"
+    assert (other / "config.toml").read_text() == "[train]\nagent = 'A'\n"
+
+
+def test_an_export_refuses_to_replace_a_config_it_did_not_write(run_dir, tmp_path) -> None:
+    out = tmp_path / "someone_elses_run"
+    out.mkdir()
+    (out / "config.toml").write_text("# mine\n")
+    with pytest.raises(ConfigError, match="was not written by mrd export"):
+        export_all(run_dir / "model.zip", out)
+    assert sorted(p.name for p in out.iterdir()) == ["config.toml"]  # refused before any file was written
+    assert (out / "config.toml").read_text() == "# mine\n"

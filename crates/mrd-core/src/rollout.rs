@@ -32,8 +32,8 @@
 //! charged beyond the horizon: every candidate follows the same law after its first period, so
 //! their trajectories merge and the truncation charges them alike, except for what each left
 //! in the car's slow modes. Measured at 5 ms (docs/results.md, seventeenth round), a weight of
-//! 1 moves the law along its front (about 2 points less deflection, 0.2–0.5 points more body
-//! acc) rather than past it.
+//! 1 moves the law along its front rather than past it: about 2 points less deflection, and at
+//! the comfort weights 0.2–0.5 points more body acc.
 //!
 //! **Cost of computing it**: (levels + 1) × samples × horizon periods per decision, before
 //! pruning (a candidate stops once its sum passes the best one's). It is a reference for

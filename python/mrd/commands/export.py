@@ -40,7 +40,9 @@ Convert a trained PPO policy (the model.zip of `mrd train`) into the deployment 
                      ratio against f32
   config.toml        a copy of the run's config.toml (its physics and level table), so that
                      `mrd evaluate --model DIR/actor.onnx` needs no --config; not written with
-                     --levels-a or --control-period, whose values it would contradict
+                     --levels-a or --control-period, whose values it would contradict (an
+                     earlier export's copy is then removed). A config.toml in DIR that no
+                     export wrote is never replaced: the export stops before writing anything
 
 The weights files command --fallback-level (default 0 = the lowest current: 0 A, the soft state an
 MR damper takes when its driver loses power) for a reading outside the sensor range --obs-limit

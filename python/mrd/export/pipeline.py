@@ -65,6 +65,7 @@ def export_all(
     out = Path(out_dir)
     if control_period_s is not None:
         control_period_s = check_control_period(control_period_s, "control_period_s")
+    config_plan = run_config_plan(model_zip, out, levels_a, control_period_s)  # refuses before any work
     exported = _export_onnx(model_zip, out, levels_a, seed, fallback_level, control_period_s)
     result: dict[str, Any] = {"onnx": exported.check, "weights": {}, "versions": _versions()}
     onnx_file = out / ONNX_FILE
@@ -119,27 +120,55 @@ def export_all(
         if precision != "f32":
             info["size_ratio_vs_f32"] = info["bytes"] / f32_bytes
     atomic_write_text(out / CHECK_FILE, json.dumps(result, indent=2) + "\n")
-    copy_run_config(model_zip, out, levels_a, control_period_s)
     if failures:
         raise RuntimeError(f"export check failed ({', '.join(failures)}); figures in {out / CHECK_FILE}")
+    copy_run_config(model_zip, out, config_plan)
     return result
 
 
-def copy_run_config(
+#: First line of the copy of the run's config that an export writes (:func:`run_config_plan`
+#: replaces or removes only a file that starts with it).
+CONFIG_COPY_MARK = "# mrd export: a copy of the config of the run that trained actor.onnx"
+
+
+def run_config_plan(
     model_zip: str | Path, out: Path, levels_a: Sequence[float] | None, control_period_s: float | None
-) -> bool:
-    """Copies the training run's ``config.toml`` into ``out`` (:data:`CONFIG_FILE`), so the
-    export carries the physics its actor was trained with. Not when the export overrides the
-    level table or the control period (the config would then contradict the files' metadata),
-    when the run has no config, or when ``out`` is the run's own directory. True if copied."""
+) -> str:
+    """What an export into ``out`` does with :data:`CONFIG_FILE`: ``"copy"`` the training run's
+    ``config.toml`` (so the export carries the physics its actor was trained with), ``"remove"``
+    an earlier export's copy that the new files would contradict, or ``"keep"`` what is there.
+    No copy when the export overrides the level table or the control period (the config would
+    contradict the files' metadata), when the run has no config, or when ``out`` is the run's
+    own directory. Raises ``ConfigError`` before any file is written when ``out`` holds a
+    ``config.toml`` that no export wrote (a run's or the user's own): it is never replaced."""
     from mrd.export.actor import _model_path
 
     src = _model_path(model_zip).parent / CONFIG_FILE
     dst = out / CONFIG_FILE
-    if levels_a is not None or control_period_s is not None or not src.is_file() or same_file(src, dst):
-        return False
-    atomic_write_text(dst, read_text(src, "the run config", MAX_CONFIG_BYTES))
-    return True
+    if same_file(src, dst):
+        return "keep"
+    ours = dst.is_file() and read_text(dst, "config", MAX_CONFIG_BYTES).startswith(CONFIG_COPY_MARK)
+    if levels_a is not None or control_period_s is not None or not src.is_file():
+        return "remove" if ours else "keep"
+    if dst.exists() and not ours:
+        raise ConfigError(
+            f"{dst}: exists and was not written by mrd export (a run's or your own config); the export "
+            f"would replace it with {src}: choose another output directory or move it"
+        )
+    return "copy"
+
+
+def copy_run_config(model_zip: str | Path, out: Path, plan: str) -> None:
+    """Carries out ``plan`` (:func:`run_config_plan`): the copy is written atomically, with
+    :data:`CONFIG_COPY_MARK` as its first line."""
+    from mrd.export.actor import _model_path
+
+    dst = out / CONFIG_FILE
+    if plan == "copy":
+        src = _model_path(model_zip).parent / CONFIG_FILE
+        atomic_write_text(dst, f"{CONFIG_COPY_MARK}: {src}\n" + read_text(src, "the run config", MAX_CONFIG_BYTES))
+    elif plan == "remove":
+        dst.unlink(missing_ok=True)
 
 
 def _write_int8q(
