@@ -1,0 +1,71 @@
+"""Does ``lqr-rollout`` lower its own cost in closed loop? (docs/results.md, seventeenth round).
+
+For the comfort and the all-better weightings of the clipped LQR it runs ``lqr-clipped`` and
+``lqr-rollout`` (no charge beyond the horizon) on road seeds 201-202 x 30 s of classes B, C and
+D at the agents' 5 ms, and prints the closed loop's LQR cost, the sum of each weight times the
+RMS value squared over its scale squared (damper force included: the mean stage cost of
+``mrd_core::rollout``), for both laws, mean over the seeds, one JSON line per road.
+
+Usage::
+
+    python docs/experiments/rollout_own_cost.py
+
+About 10 CPU-min.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+from mrd import default_config
+from mrd.simulate import rollout_law, simulate
+
+#: The reference scales of the LQR cost (``mrd_core::lqr::OBJECTIVE_SCALES``).
+SCALES = {
+    "rms_body_acc_mps2": ("lqr_body_acc_weight", 1.400),
+    "rms_suspension_deflection_m": ("lqr_deflection_weight", 0.010_87),
+    "rms_dynamic_tire_load_n": ("lqr_tire_load_weight", 783.6),
+    "rms_damper_force_n": ("lqr_force_weight", 381.0),
+}
+WEIGHTINGS: dict[str, dict[str, float]] = {
+    "all-better": {"lqr_tire_load_weight": 1.0, "lqr_force_weight": 0.1},
+    "comfort": {},
+}
+
+
+def lqr_cost(metrics: dict[str, float], control: dict[str, Any]) -> float:
+    return sum(control[w] * (metrics[k] / s) ** 2 for k, (w, s) in SCALES.items())
+
+
+def main() -> None:
+    for name, weights in WEIGHTINGS.items():
+        cfg = default_config()
+        cfg["sim"].update(control_period_s=0.005, substeps=10)
+        cfg["control"].update(weights)
+        for road in "BCD":
+            rows = []
+            for seed in (201, 202):
+                a = simulate("lqr-clipped", road_class=road, duration_s=30.0, seed=seed, config=cfg).metrics
+                b = rollout_law(road_class=road, duration_s=30.0, seed=seed, config=cfg).metrics
+                rows.append(
+                    [
+                        lqr_cost(a, cfg["control"]),
+                        lqr_cost(b, cfg["control"]),
+                        a["rms_damper_force_n"],
+                        b["rms_damper_force_n"],
+                    ]
+                )
+            clipped, rollout, f_clipped, f_rollout = np.mean(rows, axis=0)
+            row = {"weighting": name, "road": road, "lqr_cost_clipped": round(float(clipped), 4)}
+            row |= {"lqr_cost_rollout": round(float(rollout), 4), "ratio": round(float(rollout / clipped), 4)}
+            row |= {
+                "force_rms_clipped_n": round(float(f_clipped), 1),
+                "force_rms_rollout_n": round(float(f_rollout), 1),
+            }
+            print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
