@@ -9,13 +9,16 @@ RMS value squared over its scale squared (damper force included: the mean stage 
 Usage::
 
     python docs/experiments/rollout_own_cost.py
+    python docs/experiments/rollout_own_cost.py '{"rollout_samples": 32}' all-better:C
 
-About 10 CPU-min.
+The optional first argument overrides ``[control]`` keys of both laws (JSON); the second
+restricts the run to one weighting and some road classes. About 10 CPU-min for the whole run.
 """
 
 from __future__ import annotations
 
 import json
+import sys
 from typing import Any
 
 import numpy as np
@@ -39,12 +42,16 @@ def lqr_cost(metrics: dict[str, float], control: dict[str, Any]) -> float:
     return sum(control[w] * (metrics[k] / s) ** 2 for k, (w, s) in SCALES.items())
 
 
-def main() -> None:
+def main(overrides: dict[str, Any], only: str | None) -> None:
+    wanted, roads = only.split(":") if only else (None, "BCD")
     for name, weights in WEIGHTINGS.items():
+        if wanted is not None and name != wanted:
+            continue
         cfg = default_config()
         cfg["sim"].update(control_period_s=0.005, substeps=10)
         cfg["control"].update(weights)
-        for road in "BCD":
+        cfg["control"].update(overrides)
+        for road in roads:
             rows = []
             for seed in (201, 202):
                 a = simulate("lqr-clipped", road_class=road, duration_s=30.0, seed=seed, config=cfg).metrics
@@ -58,7 +65,7 @@ def main() -> None:
                     ]
                 )
             clipped, rollout, f_clipped, f_rollout = np.mean(rows, axis=0)
-            row = {"weighting": name, "road": road, "lqr_cost_clipped": round(float(clipped), 4)}
+            row = {"weighting": name, "road": road, "control": overrides, "lqr_cost_clipped": round(float(clipped), 4)}
             row |= {"lqr_cost_rollout": round(float(rollout), 4), "ratio": round(float(rollout / clipped), 4)}
             row |= {
                 "force_rms_clipped_n": round(float(f_clipped), 1),
@@ -68,4 +75,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(json.loads(sys.argv[1]) if len(sys.argv) > 1 else {}, sys.argv[2] if len(sys.argv) > 2 else None)
