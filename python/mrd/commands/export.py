@@ -92,16 +92,15 @@ def _level(text: str) -> int:
 def run(args: argparse.Namespace) -> int:
     from mrd.export import C_FILES, CHECK_FILE, CONFIG_FILE, ONNX_FILE, WEIGHTS_FILES, export_all
     from mrd.export.actor import _model_path
-    from mrd.io import check_output_dir, same_file
+    from mrd.export.pipeline import run_config_plan
+    from mrd.io import check_output_dir
 
     model = _model_path(args.model)
     precisions = list(args.precision)
     if args.c is not None and "int8q" not in precisions:
         precisions.append("int8q")
     files = [ONNX_FILE, CHECK_FILE, *(WEIGHTS_FILES[p] for p in precisions)]
-    run_config = model.parent / CONFIG_FILE
-    copied = args.levels_a is None and args.control_period is None and run_config.is_file()
-    if copied and not same_file(run_config, Path(args.out) / CONFIG_FILE):
+    if run_config_plan(model, Path(args.out), args.levels_a, args.control_period) == "copy":
         files.append(CONFIG_FILE)  # copied beside actor.onnx (export_all)
     check_output_dir(
         "--out", args.out, files, [("--model", model), ("the run config of --model", model.parent / "config.toml")]
