@@ -33,6 +33,7 @@ def test_defaults_are_in_the_schema() -> None:
     c = default_config()["control"]
     assert (c["rollout_horizon_s"], c["rollout_samples"], c["rollout_seed"]) == (0.25, 8, 0)
     assert c["rollout_terminal_weight"] == 0.0  # nothing charged beyond the horizon
+    assert c["rollout_confirm_samples"] == 16  # a second look on 16 fresh futures
 
 
 def test_rollout_is_deterministic_seeded_and_departs_from_the_lqr() -> None:
@@ -55,6 +56,24 @@ def test_rollout_is_deterministic_seeded_and_departs_from_the_lqr() -> None:
     assert rollout_law(road_class="C", duration_s=3.0, seed=2, config=charged).metrics == c.metrics
 
 
+def test_the_second_look_overturns_some_picks_deterministically() -> None:
+    screen = quick_config()
+    screen["control"]["rollout_confirm_samples"] = 0
+    looked = dict(screen, control={**screen["control"], "rollout_confirm_samples": 6})
+    validate(screen)
+    validate(looked)
+    a = _core.rollout_law(screen, 2.0, 3)
+    b = _core.rollout_law(looked, 2.0, 3)
+    assert a["search"]["overturned_share"] == 0.0 and a["search"]["confirm_samples"] == 0
+    assert b["search"]["confirm_samples"] == 6
+    # Some of the screen's picks lose on the fresh futures, and the base law's current is kept.
+    assert 0.0 < b["search"]["overturned_share"] < a["search"]["changed_share"]
+    assert b["search"]["rollout_periods"] > a["search"]["rollout_periods"]
+    run = {"road_class": "C", "duration_s": 2.0, "seed": 3}
+    assert rollout_law(**run, config=looked).metrics != rollout_law(**run, config=screen).metrics
+    assert rollout_law(**run, config=looked).metrics == rollout_law(**run, config=looked).metrics
+
+
 def test_search_figures() -> None:
     cfg = quick_config()
     validate(cfg)
@@ -63,8 +82,10 @@ def test_search_figures() -> None:
     assert search["horizon_periods"] == 40 and search["samples"] == 3
     assert search["decisions"] == 300  # 0.5 s of warm-up and 1 s, at 5 ms
     assert 0.0 < search["changed_share"] < 1.0
-    # At most (16 levels + the LQR's own current) x 3 futures x 40 periods per decision.
-    assert 0 < search["rollout_periods"] <= 300 * 17 * 3 * 40
+    # At most ((16 levels + the LQR's own current) x 3 futures + 2 x 16 futures of the
+    # second look) x 40 periods per decision.
+    assert search["confirm_samples"] == 16
+    assert 0 < search["rollout_periods"] <= 300 * (17 * 3 + 2 * 16) * 40
 
 
 @pytest.mark.parametrize(
@@ -80,6 +101,9 @@ def test_search_figures() -> None:
         ("rollout_terminal_weight", -0.5),
         ("rollout_terminal_weight", float("inf")),
         ("rollout_terminal_weight", 101.0),
+        ("rollout_confirm_samples", -1),
+        ("rollout_confirm_samples", 257),
+        ("rollout_confirm_samples", 1.5),
     ],
 )
 def test_bad_settings_name_the_key(key: str, value: float) -> None:

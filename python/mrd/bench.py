@@ -541,6 +541,7 @@ def bench_rollout(
         **_road_bench_header("rollout", road_class, seeds, duration_s, cfg),
         "horizon_s": cfg["control"]["rollout_horizon_s"],
         "samples": cfg["control"]["rollout_samples"],
+        "confirm_samples": cfg["control"]["rollout_confirm_samples"],
         "periods_per_decision": search["rollout_periods"] / search["decisions"],
         "rollout_cpu_s": t_law,
         "lqr_clipped_cpu_s": t_base,

@@ -18,6 +18,15 @@
 //! index and the sample index: the law is deterministic, and never reads the real road's
 //! generator.
 //!
+//! **Second look** (`confirm_samples` > 0). Picking the least of (levels + 1) noisy sums
+//! favours the candidate whose futures happened to be kind to it, the winner's curse: at the
+//! handling weights, where the candidates' true differences are small, the screen's pick made
+//! the closed loop 4 % costlier than the base law at 8 futures (docs/results.md, seventeenth
+//! round). When the screen picks a current other than the base law's, both are driven again
+//! on `confirm_samples` fresh futures (generator streams the screen never uses), and the pick
+//! replaces the base law's current only if it is also cheaper there. The second sums are
+//! independent of the pick, so their comparison is unbiased.
+//!
 //! **Cost** of a period: the mean over its substeps of
 //! `w_a (z̈_s/ā)² + w_x ((z_s − z_u)/x̄)² + w_t (F_t/F̄)² + w_u (F_d/ū)²`, with the base law's
 //! own [`LqrWeights`] and [`OBJECTIVE_SCALES`].
@@ -35,8 +44,8 @@
 //! 1 moves the law along its front rather than past it: about 2 points less deflection, and at
 //! the comfort weights 0.2–0.5 points more body acc.
 //!
-//! **Cost of computing it**: (levels + 1) × samples × horizon periods per decision, before
-//! pruning (a candidate stops once its sum passes the best one's). It is a reference for
+//! **Cost of computing it**: ((levels + 1) × samples + 2 × confirm_samples) × horizon periods
+//! per decision at most, before pruning (a candidate stops once its sum passes the best one's). It is a reference for
 //! what a causal law with the whole plant state and an exact model reaches, not a law for a
 //! controller board.
 
@@ -66,20 +75,27 @@ pub struct RolloutParams {
     /// Weight of the LQR cost-to-go charged at each rollout's end (0: none; 1: the
     /// unconstrained LQR's `xᵀPx`, module docs).
     pub terminal_weight: f64,
+    /// Fresh road futures on which the screen's winner is compared again with the base law's
+    /// own current before it replaces it (0: no second look, the screen decides; module docs).
+    pub confirm_samples: u32,
 }
 
 impl Default for RolloutParams {
     /// 0.25 s and 8 futures: at 5 ms on C, the most comfortable of the horizons measured
     /// (0.125, 0.25, 0.5 s) whose deflection stays below the base law's; 16 futures gain 0.4
-    /// points of body acc for twice the work (docs/results.md, ninth round).
+    /// points of body acc for twice the work (docs/results.md, ninth round). A second look on
+    /// 16 fresh futures: at the comfort weights it lowers the law's own closed-loop cost from
+    /// 1.1–1.7 % to 1.6–3.0 % below the base law's, and at the all-better weights it brings it
+    /// from 3.1–4.4 % above to within 0.2 % (32 gain nothing more), for about 8 % more work
+    /// (docs/results.md, eighteenth round).
     fn default() -> Self {
-        Self { horizon_s: 0.25, samples: 8, seed: 0, terminal_weight: 0.0 }
+        Self { horizon_s: 0.25, samples: 8, seed: 0, terminal_weight: 0.0, confirm_samples: 16 }
     }
 }
 
 impl RolloutParams {
-    /// Checks the horizon (0 < h ≤ 5 s), the number of futures and the terminal weight
-    /// (0 ..= 100).
+    /// Checks the horizon (0 < h ≤ 5 s), the numbers of futures (screen 1 ..= 256, second
+    /// look 0 ..= 256) and the terminal weight (0 ..= 100).
     pub fn validate(self) -> Result<Self, ParamError> {
         in_range("rollout_horizon_s", self.horizon_s, 0.0, 5.0)?;
         in_range("rollout_terminal_weight", self.terminal_weight, 0.0, 100.0)?;
@@ -97,6 +113,14 @@ impl RolloutParams {
                 kind: ParamErrorKind::OutOfRange,
                 value: self.samples as f64,
                 bounds: (1.0, MAX_ROLLOUT_SAMPLES as f64),
+            });
+        }
+        if self.confirm_samples > MAX_ROLLOUT_SAMPLES {
+            return Err(ParamError {
+                field: "rollout_confirm_samples",
+                kind: ParamErrorKind::OutOfRange,
+                value: self.confirm_samples as f64,
+                bounds: (0.0, MAX_ROLLOUT_SAMPLES as f64),
             });
         }
         Ok(self)
@@ -128,7 +152,15 @@ pub struct RolloutDecision {
     pub base_current_a: f64,
     /// Control periods simulated in rollouts.
     pub rollout_periods: u64,
+    /// True when the screen's winner was not the base law's current but lost the second look
+    /// on fresh futures, so the base law's current is applied.
+    pub overturned: bool,
 }
+
+/// First generator stream of the second look's road futures: the upper half of the stream
+/// space, which the screen's streams (`1 + decision · samples + i`) reach only after 2⁶³ /
+/// samples decisions (more than 10¹⁰ years at 1 ms).
+const CONFIRM_STREAM_BASE: u64 = 1 << 63;
 
 impl RolloutLaw {
     /// The law improving `base` on `car`, whose cost `weights` it charges, among `levels`,
@@ -221,11 +253,12 @@ impl RolloutLaw {
         // As the simulation would apply it: NaN as 0 A, the rest clipped to the damper's range.
         let own = if own.is_nan() { 0.0 } else { own.clamp(0.0, sim.damper().max_current_a()) };
         let mut work = 0;
-        let mut cost_of = |current: f64, bound: f64| -> f64 {
+        // The sum of `current`'s costs over `count` futures from the streams
+        // `first + i`, or infinity once it passes `bound` (or diverges).
+        let mut cost_of = |current: f64, bound: f64, first: u64, count: u32| -> f64 {
             let mut total = 0.0;
-            for sample in 0..self.params.samples {
-                let stream = 1 + decision.wrapping_mul(u64::from(self.params.samples)).wrapping_add(u64::from(sample));
-                let rng = Xoshiro256PlusPlus::new(self.params.seed, stream);
+            for sample in 0..count {
+                let rng = Xoshiro256PlusPlus::new(self.params.seed, first.wrapping_add(u64::from(sample)));
                 let mut copy = sim.fork(self.base, IsoRoad::continuing_from(road, plant.road_m, rng));
                 total += self.stage_cost(&copy.step_with_current(measurement, current));
                 work += 1;
@@ -247,16 +280,31 @@ impl RolloutLaw {
             }
             total
         };
-        let mut best = (cost_of(own, f64::INFINITY), own);
+        let samples = self.params.samples;
+        let screen = 1 + decision.wrapping_mul(u64::from(samples));
+        let mut best = (cost_of(own, f64::INFINITY, screen, samples), own);
         for &level in self.levels.levels() {
             if level != own {
-                let c = cost_of(level, best.0);
+                let c = cost_of(level, best.0, screen, samples);
                 if c < best.0 {
                     best = (c, level);
                 }
             }
         }
-        RolloutDecision { current_a: best.1, base_current_a: own, rollout_periods: work }
+        // The second look: the least of 17 noisy sums favours the candidate whose futures
+        // happened to be kind to it (the winner's curse). Fresh futures, which the screen's
+        // pick did not see, compare it with the base law's current without that bias.
+        let confirm = self.params.confirm_samples;
+        let mut overturned = false;
+        if confirm > 0 && best.1 != own {
+            let first = CONFIRM_STREAM_BASE | decision.wrapping_mul(u64::from(confirm));
+            let own_cost = cost_of(own, f64::INFINITY, first, confirm);
+            if cost_of(best.1, own_cost, first, confirm) >= own_cost {
+                best.1 = own;
+                overturned = true;
+            }
+        }
+        RolloutDecision { current_a: best.1, base_current_a: own, rollout_periods: work, overturned }
     }
 }
 
@@ -269,6 +317,7 @@ pub struct RolloutRun<R> {
     decisions: u64,
     rollout_periods: u64,
     changed_decisions: u64,
+    overturned_decisions: u64,
 }
 
 impl<R: RoadProfile> RolloutRun<R> {
@@ -290,6 +339,7 @@ impl<R: RoadProfile> RolloutRun<R> {
             decisions: 0,
             rollout_periods: 0,
             changed_decisions: 0,
+            overturned_decisions: 0,
         }
     }
 
@@ -318,6 +368,12 @@ impl<R: RoadProfile> RolloutRun<R> {
         self.changed_decisions
     }
 
+    /// Decisions at which the screen's pick lost the second look, so the base law's current
+    /// was applied (always 0 without `confirm_samples`).
+    pub fn overturned_decisions(&self) -> u64 {
+        self.overturned_decisions
+    }
+
     /// True while the real simulation is finite (see [`Simulation::is_finite`]).
     pub fn is_finite(&self) -> bool {
         self.sim.is_finite()
@@ -337,6 +393,7 @@ impl<R: RoadProfile> RolloutRun<R> {
         if d.current_a != d.base_current_a {
             self.changed_decisions += 1;
         }
+        self.overturned_decisions += u64::from(d.overturned);
         let measurement = self.sim.measurement();
         self.sim.step_with_current_observed(measurement, d.current_a, on_substep)
     }
@@ -372,7 +429,7 @@ mod tests {
     }
 
     fn quick() -> RolloutParams {
-        RolloutParams { horizon_s: 0.05, samples: 2, seed: 7, terminal_weight: 0.0 }
+        RolloutParams { horizon_s: 0.05, samples: 2, seed: 7, terminal_weight: 0.0, confirm_samples: 0 }
     }
 
     #[test]
@@ -411,7 +468,7 @@ mod tests {
         let (car, integ, dp, road, _, w) = setup();
         let base = ClippedLqr::new(&car, &w, dp).unwrap();
         let mut lqr = Simulation::new(car, integ, MrDamper::new(dp).unwrap(), base, IsoRoad::seeded(road, 11));
-        let params = RolloutParams { horizon_s: 0.25, samples: 4, seed: 1, terminal_weight: 0.0 };
+        let params = RolloutParams { horizon_s: 0.25, samples: 4, seed: 1, terminal_weight: 0.0, confirm_samples: 0 };
         let (mut run, _) = run_on::<_, 0>(IsoRoad::seeded(road, 11), params);
         let (mut cost_lqr, mut cost_rollout) = (0.0, 0.0);
         let (mut m_lqr, mut m_rollout) = (RideMetrics::default(), RideMetrics::default());
@@ -453,6 +510,42 @@ mod tests {
     }
 
     #[test]
+    fn the_second_look_keeps_the_screens_pick_or_the_base_laws_current() {
+        // On the states of a run, the decision with a second look is the screen's own pick or,
+        // overturned, the base law's current; and some picks are overturned, not all.
+        let (car, _, dp, road, levels, w) = setup();
+        let base = ClippedLqr::new(&car, &w, dp).unwrap();
+        let screen_only = RolloutLaw::new(&car, base, w, levels, quick(), PERIOD_S).unwrap();
+        let params = RolloutParams { confirm_samples: 4, ..quick() };
+        let confirmed = RolloutLaw::new(&car, base, w, levels, params, PERIOD_S).unwrap();
+        let (mut run, _) = run_on::<_, 0>(IsoRoad::seeded(road, 5), quick());
+        let (mut picks, mut overturned) = (0, 0);
+        for decision in 0..200 {
+            let a = screen_only.decide(run.simulation(), road, decision);
+            let b = confirmed.decide(run.simulation(), road, decision);
+            assert_eq!(b, confirmed.decide(run.simulation(), road, decision), "deterministic");
+            assert!(!a.overturned);
+            assert_eq!(a.base_current_a, b.base_current_a);
+            if b.overturned {
+                assert_eq!(b.current_a, b.base_current_a);
+                assert_ne!(a.current_a, a.base_current_a);
+                overturned += 1;
+            } else {
+                assert_eq!(a.current_a, b.current_a);
+            }
+            // The second look costs work only when the screen departs from the base law.
+            assert_eq!(a.current_a == a.base_current_a, a.rollout_periods == b.rollout_periods);
+            picks += u32::from(a.current_a != a.base_current_a);
+            run.step();
+        }
+        assert!(overturned > 0 && overturned < picks, "{overturned} of {picks} picks overturned");
+        // A run with the second look counts what it overturned.
+        let (run, _) = run_on::<_, 200>(IsoRoad::seeded(road, 5), params);
+        assert!(run.overturned_decisions() > 0);
+        assert!(run.overturned_decisions() + run.changed_decisions() <= run.decisions());
+    }
+
+    #[test]
     fn refuses_bad_settings() {
         let bad = [
             RolloutParams { samples: 0, ..quick() },
@@ -462,6 +555,7 @@ mod tests {
             RolloutParams { horizon_s: 6.0, ..quick() },
             RolloutParams { terminal_weight: -1.0, ..quick() },
             RolloutParams { terminal_weight: f64::NAN, ..quick() },
+            RolloutParams { confirm_samples: MAX_ROLLOUT_SAMPLES + 1, ..quick() },
         ];
         for p in bad {
             assert!(p.validate().is_err(), "{p:?}");

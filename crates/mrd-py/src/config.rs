@@ -231,6 +231,7 @@ pub fn parse(config: &Bound<'_, PyDict>) -> PyResult<Config> {
     }
     let rollout_samples = integer(&c, "control", "rollout_samples")?;
     let rollout_seed = integer(&c, "control", "rollout_seed")?;
+    let rollout_confirm = integer(&c, "control", "rollout_confirm_samples")?;
     let rollout = RolloutParams {
         horizon_s: number(&c, "control", "rollout_horizon_s")?,
         samples: u32::try_from(rollout_samples).map_err(|_| {
@@ -239,6 +240,9 @@ pub fn parse(config: &Bound<'_, PyDict>) -> PyResult<Config> {
         seed: u64::try_from(rollout_seed)
             .map_err(|_| value_error(format!("[control] rollout_seed: must be >= 0, got {rollout_seed}")))?,
         terminal_weight: number(&c, "control", "rollout_terminal_weight")?,
+        confirm_samples: u32::try_from(rollout_confirm).map_err(|_| {
+            value_error(format!("[control] rollout_confirm_samples: must be between 0 and 256, got {rollout_confirm}"))
+        })?,
     }
     .validate()
     .map_err(|e| param_error("control", e))?;
@@ -455,6 +459,11 @@ fn schema(py: Python<'_>) -> PyResult<Schema<'_>> {
         "rollout_terminal_weight",
         r.terminal_weight,
         "weight of the LQR cost-to-go x'Px charged at the end of each lqr-rollout rollout (0: none; 0..100)",
+    )?;
+    s.put(
+        "rollout_confirm_samples",
+        r.confirm_samples,
+        "fresh road futures on which lqr-rollout checks its pick against the base law's current before applying it (0: no check; 0..256)",
     )?;
     s.finish()?;
 

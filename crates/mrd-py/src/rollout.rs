@@ -15,8 +15,9 @@ use pyo3::types::PyDict;
 /// `seed` (the road `simulate` drives on for that seed). Its base law is `lqr-clipped` with
 /// the `[control] lqr_*` weights, whose cost it charges; its candidates are the base law's
 /// current and `[env] current_levels_a`; its settings are `[control] rollout_*`. Returns
-/// `simulate`'s dict plus `"search"`: the horizon, the futures per decision, the work done and
-/// the share of decisions at which it departed from the base law.
+/// `simulate`'s dict plus `"search"`: the horizon, the futures per decision (screen and second
+/// look), the work done, the share of decisions at which it departed from the base law and the
+/// share at which the second look overturned the screen's pick.
 #[pyfunction]
 #[pyo3(signature = (config, duration_s, seed, record = false))]
 pub fn rollout_law<'py>(
@@ -33,7 +34,7 @@ pub fn rollout_law<'py>(
     let steps = steps_for(duration_s, period, "duration_s", 1)?;
     let mut history = record.then(History::default);
     type Quality = Result<mrd_core::ride_quality::RideQuality, String>;
-    type Outcome = (Result<(), f64>, mrd_core::metrics::RideMetrics, Quality, f64, [u64; 4]);
+    type Outcome = (Result<(), f64>, mrd_core::metrics::RideMetrics, Quality, f64, [u64; 5]);
     let (outcome, metrics, quality, mean_reward, work) = py.detach(|| -> PyResult<Outcome> {
         let damper = MrDamper::new(cfg.damper).map_err(|e| param_error("damper", e))?;
         let base = ClippedLqr { gain: cfg.lqr_gain, map: cfg.damper };
@@ -43,7 +44,13 @@ pub fn rollout_law<'py>(
         let mut run = RolloutRun::new(cfg.car, cfg.integrator, damper, law, cfg.road, road);
         let mut rec = Recorder::new(&cfg, history.as_mut());
         let work = |run: &RolloutRun<IsoRoad>| {
-            [u64::from(run.law().horizon_periods()), run.rollout_periods(), run.decisions(), run.changed_decisions()]
+            [
+                u64::from(run.law().horizon_periods()),
+                run.rollout_periods(),
+                run.decisions(),
+                run.changed_decisions(),
+                run.overturned_decisions(),
+            ]
         };
         let outcome = drive(&mut run, warmup_steps, steps, &mut rec);
         let mean_reward = if outcome.is_ok() { rec.mean_reward() } else { 0.0 };
@@ -52,12 +59,14 @@ pub fn rollout_law<'py>(
     outcome.map_err(|t| diverged("rollout_law", t))?;
     let out = result_dict(py, &metrics, &quality, mean_reward, history)?;
     let search = PyDict::new(py);
-    let [horizon_periods, rollout_periods, decisions, changed] = work;
+    let [horizon_periods, rollout_periods, decisions, changed, overturned] = work;
     search.set_item("horizon_periods", horizon_periods)?;
     search.set_item("samples", cfg.rollout.samples)?;
+    search.set_item("confirm_samples", cfg.rollout.confirm_samples)?;
     search.set_item("rollout_periods", rollout_periods)?;
     search.set_item("decisions", decisions)?;
     search.set_item("changed_share", changed as f64 / decisions.max(1) as f64)?;
+    search.set_item("overturned_share", overturned as f64 / decisions.max(1) as f64)?;
     out.set_item("search", search)?;
     Ok(out)
 }
