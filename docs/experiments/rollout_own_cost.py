@@ -24,22 +24,12 @@ from typing import Any
 import numpy as np
 from mrd import default_config
 from mrd.simulate import rollout_law, simulate
+from rollout_settings import lqr_cost  # the sibling script, on the path when run as one
 
-#: The reference scales of the LQR cost (``mrd_core::lqr::OBJECTIVE_SCALES``).
-SCALES = {
-    "rms_body_acc_mps2": ("lqr_body_acc_weight", 1.400),
-    "rms_suspension_deflection_m": ("lqr_deflection_weight", 0.010_87),
-    "rms_dynamic_tire_load_n": ("lqr_tire_load_weight", 783.6),
-    "rms_damper_force_n": ("lqr_force_weight", 381.0),
-}
 WEIGHTINGS: dict[str, dict[str, float]] = {
     "all-better": {"lqr_tire_load_weight": 1.0, "lqr_force_weight": 0.1},
     "comfort": {},
 }
-
-
-def lqr_cost(metrics: dict[str, float], control: dict[str, Any]) -> float:
-    return sum(control[w] * (metrics[k] / s) ** 2 for k, (w, s) in SCALES.items())
 
 
 def main(overrides: dict[str, Any], only: str | None) -> None:

@@ -10,17 +10,18 @@ ratio to ``lqr-clipped``'s, means over the seeds, one JSON line per law.
 
 Usage::
 
-    python docs/experiments/rollout_settings.py rollout_terminal_weight 0,1
-    python docs/experiments/rollout_settings.py rollout_confirm_samples 0,16 comfort
+    python docs/experiments/rollout_settings.py rollout_confirm_samples 0,16 --weighting comfort
+    python docs/experiments/rollout_settings.py rollout_terminal_weight 0,1 --set '{"rollout_confirm_samples": 0}'
 
-The optional third argument keeps one weighting. About 25 CPU-min for two values and every
-weighting (the rollout law is slow by design).
+``--weighting`` keeps one weighting; ``--set`` fixes other ``[control]`` keys of every law
+(JSON). About 25 CPU-min for two values and every weighting (the rollout law is slow by
+design).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
-import sys
 from typing import Any
 
 import numpy as np
@@ -64,7 +65,7 @@ def runs(law: str, cfg: dict[str, Any]) -> dict[tuple[str, int], SimulationResul
     return {(road, seed): one(road, seed) for road in ROADS for seed in SEEDS}
 
 
-def main(key: str, values: list[Any], only: str | None) -> None:
+def main(key: str, values: list[Any], only: str | None, fixed: dict[str, Any]) -> None:
     passive = runs("passive", config({}))
 
     def summary(got: dict[tuple[str, int], SimulationResult], base: dict[tuple[str, int], SimulationResult]) -> dict:
@@ -80,10 +81,10 @@ def main(key: str, values: list[Any], only: str | None) -> None:
     for name, weights in WEIGHTINGS.items():
         if only is not None and name != only:
             continue
-        clipped = runs("lqr-clipped", config(weights))
+        clipped = runs("lqr-clipped", config({**weights, **fixed}))
         print(json.dumps({"law": f"lqr-clipped@{name}", **summary(clipped, clipped)}), flush=True)
         for value in values:
-            got = runs("lqr-rollout", config({**weights, key: value}))
+            got = runs("lqr-rollout", config({**weights, **fixed, key: value}))
             print(json.dumps({"law": f"lqr-rollout@{name}", key: value, **summary(got, clipped)}), flush=True)
 
 
@@ -96,6 +97,10 @@ def parse(text: str) -> Any:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) < 3:
-        sys.exit(__doc__)
-    main(sys.argv[1], [parse(x) for x in sys.argv[2].split(",")], sys.argv[3] if len(sys.argv) > 3 else None)
+    cli = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    cli.add_argument("key", help="the [control] key to vary, e.g. rollout_confirm_samples")
+    cli.add_argument("values", help="comma-separated values of the key")
+    cli.add_argument("--weighting", choices=sorted(WEIGHTINGS), help="run this weighting only")
+    cli.add_argument("--set", default="{}", help="other [control] keys of every law, as JSON")
+    args = cli.parse_args()
+    main(args.key, [parse(x) for x in args.values.split(",")], args.weighting, json.loads(args.set))
