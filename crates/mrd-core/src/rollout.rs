@@ -45,9 +45,9 @@
 //! the comfort weights 0.2–0.5 points more body acc.
 //!
 //! **Cost of computing it**: ((levels + 1) × samples + 2 × confirm_samples) × horizon periods
-//! per decision at most, before pruning (a candidate stops once its sum passes the best one's). It is a reference for
-//! what a causal law with the whole plant state and an exact model reaches, not a law for a
-//! controller board.
+//! per decision at most, before pruning (a candidate stops once its sum passes the best
+//! one's). It is a reference for what a causal law with the whole plant state and an exact
+//! model reaches, not a law for a controller board.
 
 use crate::control::{ClippedLqr, Controller};
 use crate::damper::{Damper, MrDamper, MrDamperParams};
@@ -159,7 +159,7 @@ pub struct RolloutDecision {
 
 /// First generator stream of the second look's road futures: the upper half of the stream
 /// space, which the screen's streams (`1 + decision · samples + i`) reach only after 2⁶³ /
-/// samples decisions (more than 10¹⁰ years at 1 ms).
+/// samples decisions (over a million years of decisions at 1 ms, even at 256 futures).
 const CONFIRM_STREAM_BASE: u64 = 1 << 63;
 
 impl RolloutLaw {
