@@ -22,9 +22,8 @@ import sys
 from typing import Any
 
 import numpy as np
-from mrd import default_config
 from mrd.simulate import rollout_law, simulate
-from rollout_settings import lqr_cost  # the sibling script, on the path when run as one
+from rollout_settings import config, lqr_cost  # the sibling script, on the path when run as one
 
 WEIGHTINGS: dict[str, dict[str, float]] = {
     "all-better": {"lqr_tire_load_weight": 1.0, "lqr_force_weight": 0.1},
@@ -37,10 +36,7 @@ def main(overrides: dict[str, Any], only: str | None) -> None:
     for name, weights in WEIGHTINGS.items():
         if wanted is not None and name != wanted:
             continue
-        cfg = default_config()
-        cfg["sim"].update(control_period_s=0.005, substeps=10)
-        cfg["control"].update(weights)
-        cfg["control"].update(overrides)
+        cfg = config({**weights, **overrides})
         for road in roads:
             rows = []
             for seed in (201, 202):
