@@ -97,3 +97,79 @@ def test_warm_start_rejects_an_unknown_teacher(tmp_path) -> None:
     cfg_file.write_text('[train]\nwarm_start = "pid"\n')
     with pytest.raises(ConfigError, match=r"\[train\] warm_start: expected one of \('', 'lqr-clipped'"):
         load_train_config(cfg_file)
+
+
+ROLLOUT_TOML = """
+[train]
+warm_start = "lqr-rollout"
+warm_start_decisions = 24000
+warm_start_rounds = 2
+warm_start_epochs = 60
+timesteps = 64
+n_steps = 16
+batch_size = 64
+n_epochs = 1
+num_envs = 4
+control_period_s = 0.005
+[control]
+rollout_horizon_s = 0.05
+rollout_samples = 2
+rollout_confirm_samples = 2
+"""
+
+
+def _departures(model_path, env_cfg: dict) -> float:
+    """Share of the states of a clipped-LQR drive where the student's level is not the LQR's."""
+    import torch
+    from mrd.imitation import _actor_logits
+    from stable_baselines3 import PPO
+
+    policy = PPO.load(model_path, device="cpu").policy
+    batch = _core.EnvBatch(env_cfg, 8, 11)
+    differ = 0
+    for _ in range(300):
+        base = batch.teacher_levels("lqr-clipped")
+        with torch.no_grad():
+            student = _actor_logits(policy, torch.as_tensor(batch.observations)).argmax(1).numpy()
+        differ += int((student != base).sum())
+        batch.step(base)
+    return differ / (300 * 8)
+
+
+def test_the_departure_weight_makes_the_student_depart_from_the_base_law_more(tmp_path) -> None:
+    cfg_file = tmp_path / "run.toml"
+    shares = {}
+    for weight in (1.0, 8.0):
+        text = ROLLOUT_TOML.replace("[control]", f"warm_start_departure_weight = {weight}\n[control]")
+        cfg_file.write_text(text)
+        tc, env_cfg = load_train_config(cfg_file, seed=5)
+        assert tc.warm_start_departure_weight == weight
+        model = train(tmp_path / f"w{weight:g}", tc, env_cfg, progress=False)
+        report = json.loads((tmp_path / f"w{weight:g}" / "warm_start.json").read_text())
+        assert report["departure_weight"] == weight
+        # The rollout departs from its base law at some labelled states, not at all of them.
+        assert 0.0 < report["departure_share"] < 0.9
+        shares[weight] = _departures(model, env_cfg)
+    # Weighing the departing labels more makes the student leave the base law's level more often.
+    assert shares[8.0] > shares[1.0], shares
+
+
+def test_the_departure_weight_is_checked_and_changes_nothing_without_a_base_law(tmp_path) -> None:
+    cfg_file = tmp_path / "run.toml"
+    tiny = RUN_TOML.replace("warm_start_decisions = 60000", "warm_start_decisions = 4000")
+    models = []
+    for weight in (1.0, 5.0):
+        cfg_file.write_text(tiny.replace("[env]", f"warm_start_departure_weight = {weight}\n[env]"))
+        tc, env_cfg = load_train_config(cfg_file, seed=2)
+        models.append(train(tmp_path / f"w{weight:g}", tc, env_cfg, progress=False))
+        report = json.loads((tmp_path / f"w{weight:g}" / "warm_start.json").read_text())
+        assert report["departure_share"] is None and report["departure_weight"] == weight
+    # The clipped LQR has no base law to depart from: the weight leaves every label at 1.
+    from stable_baselines3 import PPO
+
+    pa, pb = (PPO.load(m, device="cpu").policy.state_dict() for m in models)
+    assert all(np.array_equal(pa[k].numpy(), pb[k].numpy()) for k in pa)
+    for bad in ("0", "-1.0", "nan", '"x"'):
+        cfg_file.write_text(f"[train]\nwarm_start_departure_weight = {bad}\n")
+        with pytest.raises(ConfigError, match=r"\[train\] warm_start_departure_weight: expected a positive number"):
+            load_train_config(cfg_file)

@@ -87,22 +87,25 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
         assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
         assert name in report
     ev = on_disk["evaluation"]
-    # agent_a_imitation trains at the budget's next seeds too (smoke: one more), with the same
-    # settings but the seed; their mean is evaluated as one more agent.
+    # agent_a_imitation and the PPO agent_a train at the budget's next seeds too (smoke: one
+    # more), with the same settings but the seed; each mean is evaluated as one more agent.
     n_seeds = BUDGETS["smoke"].agent_seeds
-    assert n_seeds == 2 and SEEDED_AGENTS == ("agent_a_imitation",)
-    assert set(on_disk["training_replicas"]) == {"agent_a_imitation_seed4"}
+    assert n_seeds == 2 and SEEDED_AGENTS == ("agent_a_imitation", "agent_a")
+    assert set(on_disk["training_replicas"]) == {"agent_a_imitation_seed4", "agent_a_seed4"}
 
     def train_table(name: str) -> dict:
         return dict(tomllib.loads((tmp_path / name / "config.toml").read_text())["train"])
 
-    replica, original = train_table("agent_a_imitation_seed4"), train_table("agent_a_imitation")
-    assert replica.pop("seed") == 4 and original.pop("seed") == 3 and replica == original
-    assert on_disk["training_replicas"]["agent_a_imitation_seed4"]["damper_is_identified"] is True
+    for name in SEEDED_AGENTS:
+        replica, original = train_table(f"{name}_seed4"), train_table(name)
+        assert replica.pop("seed") == 4 and original.pop("seed") == 3 and replica == original
+        assert on_disk["training_replicas"][f"{name}_seed4"]["damper_is_identified"] is True
+        assert f"{name}_seed4" in (tmp_path / "report.md").read_text()
+    mean_names = {f"{name}-mean2" for name in SEEDED_AGENTS}
+    assert set(ev["seed_means"]) == mean_names
+    assert set(ev["seed_means"]["agent_a-mean2"]["members"]) == {"agent_a", "agent_a_seed4"}
     mean_name = "agent_a_imitation-mean2"
-    assert set(ev["seed_means"]) == {mean_name}
     assert set(ev["seed_means"][mean_name]["members"]) == {"agent_a_imitation", "agent_a_imitation_seed4"}
-    assert "agent_a_imitation_seed4" in (tmp_path / "report.md").read_text()
     for road in "BCD":
         per = ev["roads"][road]
         assert {
@@ -122,7 +125,7 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
         } <= set(pareto["controllers"])
         # The rollout law is a causal baseline: the first target weighs it.
         assert pareto["controllers"]["lqr-rollout@comfort"]["kind"] == "mr"
-        assert set(pareto["bound"]) == {"comfort"} and set(pareto["dominated_by"]) == {*AGENTS, mean_name}
+        assert set(pareto["bound"]) == {"comfort"} and set(pareto["dominated_by"]) == {*AGENTS, *mean_names}
         # The mean over seeds is an agent of the comparison: its ratios are the mean of its members'.
         assert pareto["controllers"][mean_name]["kind"] == "agent"
         members = ev["seed_means"][mean_name]["roads"][road]["per_member"]

@@ -32,7 +32,7 @@ def lqr_cost(metrics: dict[str, float], cfg: dict) -> float:
 def test_defaults_are_in_the_schema() -> None:
     c = default_config()["control"]
     assert (c["rollout_horizon_s"], c["rollout_samples"], c["rollout_seed"]) == (0.25, 8, 0)
-    assert c["rollout_terminal_weight"] == 0.0  # nothing charged beyond the horizon
+    assert c["rollout_terminal_weight"] == 1.0  # the LQR's cost-to-go charged at the horizon
     assert c["rollout_confirm_samples"] == 16  # a second look on 16 fresh futures
 
 
@@ -49,11 +49,13 @@ def test_rollout_is_deterministic_seeded_and_departs_from_the_lqr() -> None:
     assert lqr_cost(a.metrics, cfg) != lqr_cost(base.metrics, cfg)
     other = dict(cfg, control={**cfg["control"], "rollout_seed": 5})
     assert rollout_law(road_class="C", duration_s=3.0, seed=2, config=other).metrics != a.metrics
-    # The LQR cost-to-go charged beyond the horizon changes the decisions, deterministically.
-    charged = dict(cfg, control={**cfg["control"], "rollout_terminal_weight": 1.0})
-    c = rollout_law(road_class="C", duration_s=3.0, seed=2, config=charged)
+    # The LQR cost-to-go charged beyond the horizon (the default weight 1) changes the
+    # decisions, deterministically.
+    assert cfg["control"]["rollout_terminal_weight"] == 1.0
+    uncharged = dict(cfg, control={**cfg["control"], "rollout_terminal_weight": 0.0})
+    c = rollout_law(road_class="C", duration_s=3.0, seed=2, config=uncharged)
     assert c.metrics != a.metrics
-    assert rollout_law(road_class="C", duration_s=3.0, seed=2, config=charged).metrics == c.metrics
+    assert rollout_law(road_class="C", duration_s=3.0, seed=2, config=uncharged).metrics == c.metrics
 
 
 def test_the_second_look_overturns_some_picks_deterministically() -> None:

@@ -8,7 +8,12 @@ PPO from scratch stays far from the tuned clipped-optimal LQR on its own reward
    actor's most likely level) otherwise; every visited state is labelled with the level nearest
    to the teacher's current (:meth:`mrd._core.EnvBatch.teacher_levels`: the teacher sees the
    whole plant state, the student only its observation). After each round the actor is fitted
-   to all labels so far by cross-entropy.
+   to all labels so far by cross-entropy. With ``departure_weight`` w > 1 (``[train]
+   warm_start_departure_weight``), a label where ``lqr-rollout`` departs from its base law's
+   level weighs w times as much as one where it keeps it: the rollout departs only where
+   two sets of road futures agree that it pays, so it keeps its base law's level at many states
+   where departing would pay too, and a student that follows the most frequent label there
+   departs still less often (docs/results.md, nineteenth round).
 2. **Critic fit**: the student then drives the envs, and the value network is fitted to the
    discounted returns of the states that have at least :data:`RETURN_HORIZON` decisions of
    their episode after them (so the truncated tail weighs ``gamma**RETURN_HORIZON`` at most).
@@ -53,6 +58,10 @@ class WarmStartReport:
     decisions: int = 0
     #: Per DAgger round: labels so far, and the fraction the actor reproduces after its fit.
     rounds: list[dict[str, float]] = field(default_factory=list)
+    #: Share of the DAgger labels where the teacher departs from its base law's level (None for a
+    #: teacher without one), and the weight each such label had in the actor's fit.
+    departure_share: float | None = None
+    departure_weight: float = 1.0
     #: Student's agreement with the teacher on the critic's rollout (states it visits itself; every
     #: decision, or every :data:`AGREEMENT_STRIDE`-th one).
     student_agreement: float = 0.0
@@ -66,6 +75,8 @@ class WarmStartReport:
             "teacher_gains": self.teacher_gains,
             "decisions": self.decisions,
             "rounds": self.rounds,
+            "departure_share": self.departure_share,
+            "departure_weight": self.departure_weight,
             "student_agreement": self.student_agreement,
             "critic_targets": self.critic_targets,
             "critic_rmse": self.critic_rmse,
@@ -132,11 +143,15 @@ def warm_start(
     seed: int,
     progress: bool = False,
     tune: Config | None = None,
+    departure_weight: float = 1.0,
 ) -> WarmStartReport:
     """DAgger from ``teacher`` then a critic fit, on ``model`` (an SB3 PPO) in ``env`` (its
     :class:`mrd.sb3.RustVecEnv`), with ``decisions`` decisions in all (half for DAgger, half
     for the critic's rollout). With ``tune`` (the run's config), the teacher's gains are first
-    tuned for that config's reward. Leaves ``env`` reset for PPO."""
+    tuned for that config's reward. ``departure_weight`` weighs the labels where the teacher
+    departs from its base law (a teacher of :data:`TUNED_AS`; the others have no such labels;
+    1 weighs every label alike).
+    Leaves ``env`` reset for PPO."""
     import torch
     from tqdm import tqdm
 
@@ -146,7 +161,10 @@ def warm_start(
         raise ConfigError(f"[train] warm_start: unknown teacher {teacher!r} (use one of {_core.teacher_names()})")
     if rounds < 1 or epochs < 1:
         raise ConfigError("[train] warm_start_rounds and warm_start_epochs must be >= 1")
-    report = WarmStartReport(teacher)
+    # A teacher without a base law (the clipped LQR itself, Skyhook) never departs from one,
+    # so the weight changes nothing there.
+    base_law = TUNED_AS.get(teacher)
+    report = WarmStartReport(teacher, departure_weight=departure_weight)
     if tune is not None:
         from mrd.tuning import tune_baselines
 
@@ -162,6 +180,7 @@ def warm_start(
     policy = model.policy
     obs_rows: list[npt.NDArray[np.float32]] = []
     label_rows: list[npt.NDArray[np.int64]] = []
+    departed_rows: list[npt.NDArray[np.bool_]] = []
     total = rounds * per_round + critic_steps
     bar = tqdm(total=total * n_envs, unit="step", desc=f"warm start from {teacher}", disable=not progress)
     obs = env.reset()
@@ -172,24 +191,31 @@ def warm_start(
             labels = env.batch.teacher_levels(teacher)
             obs_rows.append(obs.copy())
             label_rows.append(labels)
+            if base_law is not None:
+                departed_rows.append(labels != env.batch.teacher_levels(base_law))
             act = labels if k == 0 else np.where(rng.random(n_envs) < beta, labels, _student_levels(policy, obs))
             obs, _, _, _ = env.step(act)
             bar.update(n_envs)
         x = torch.as_tensor(np.concatenate(obs_rows))
         y = torch.as_tensor(np.concatenate(label_rows))
+        departed = np.concatenate(departed_rows) if departed_rows else np.zeros(len(y), dtype=bool)
+        wt = torch.as_tensor(np.where(departed, departure_weight, 1.0), dtype=torch.float32)
         policy.set_training_mode(True)
         actor_params = [
             *policy.mlp_extractor.policy_net.parameters(),
             *policy.action_net.parameters(),
         ]
 
-        def actor_loss(idx: Any, x: Any = x, y: Any = y) -> Any:
-            return torch.nn.functional.cross_entropy(_actor_logits(policy, x[idx]), y[idx])
+        def actor_loss(idx: Any, x: Any = x, y: Any = y, wt: Any = wt) -> Any:
+            each = torch.nn.functional.cross_entropy(_actor_logits(policy, x[idx]), y[idx], reduction="none")
+            return (wt[idx] * each).sum() / wt[idx].sum()
 
         _fit(actor_params, actor_loss, len(y), epochs, rng)
         policy.set_training_mode(False)
         agree = float((_student_levels(policy, x.numpy()) == y.numpy()).mean())
         report.rounds.append({"labels": float(len(y)), "fit_agreement": agree})
+        if base_law is not None:
+            report.departure_share = float(departed.mean())
     # The critic: the student's own rollout, discounted returns within each episode.
     gamma = float(model.gamma)
     obs_seq = np.empty((critic_steps, n_envs, obs.shape[1]), dtype=np.float32)

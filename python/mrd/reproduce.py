@@ -171,11 +171,18 @@ IMITATION: dict[str, dict[str, Any]] = {"train": {"recipe": "imitation"}}
 
 #: The second weighting of the imitation recipe (issue 11, docs/results.md, eleventh round):
 #: the same DAgger from ``lqr-rollout``, with the teacher's clipped LQR weighted for road holding
-#: (``[control]`` w_x 0.1, w_t 0.8, w_u 0.01 against w_a 1; the defaults are the comfort weights).
-#: Trained as ``agent_a2_imitation``.
+#: (``[control]`` w_x 0.1, w_t 0.8, w_u 0.01 against w_a 1; the defaults are the comfort weights),
+#: without the terminal charge: at these weights it gives 0.1-0.2 points more tire load, the
+#: metric this weighting's target is short on (docs/results.md, nineteenth round). Trained as
+#: ``agent_a2_imitation``.
 SECOND_WEIGHTING_IMITATION: dict[str, dict[str, Any]] = {
     **IMITATION,
-    "control": {"lqr_deflection_weight": 0.1, "lqr_tire_load_weight": 0.8, "lqr_force_weight": 0.01},
+    "control": {
+        "lqr_deflection_weight": 0.1,
+        "lqr_tire_load_weight": 0.8,
+        "lqr_force_weight": 0.01,
+        "rollout_terminal_weight": 0.0,
+    },
 }
 
 
@@ -207,8 +214,9 @@ AGENTS: dict[str, AgentRun] = {
 }
 #: The agents trained at the budget's ``agent_seeds`` seeds, and evaluated as their mean
 #: (``<name>-mean<n>``, :func:`mrd.evaluate.add_seed_mean`): ``mrd train``'s default recipe on
-#: the nominal plant. The extra seeds train into ``<name>_seed<k>/``.
-SEEDED_AGENTS = ("agent_a_imitation",)
+#: the nominal plant, and the paper's PPO there (dominated by no causal law on C and D as a
+#: single seed, docs/results.md, eighteenth round). The extra seeds train into ``<name>_seed<k>/``.
+SEEDED_AGENTS = ("agent_a_imitation", "agent_a")
 #: Training seeds a mean needs to decide the targets on the best agent (issue 11: "mean of
 #: >= 5 seeds"); a smaller budget reports them as n/a.
 MIN_TARGET_SEEDS = 5

@@ -196,6 +196,12 @@ class TrainConfig:
     warm_start_epochs: int = 20
     """Passes over the labels after each DAgger round (the critic gets four times as many); the
     default is the recipe's."""
+    warm_start_departure_weight: float = 3.0
+    """Weight, in the actor's fit, of a label where the "lqr-rollout" teacher departs from its
+    base law's level, against 1 for one where it keeps it (chosen; ``mrd.imitation``): 3 moved
+    the student from the clipped LQR's front to below it on all three metrics, 1, 2 and 6 less so
+    (docs/results.md, nineteenth round). 1 weighs every label alike; a teacher without a base
+    law, such as "lqr-clipped", has no such labels."""
     warm_start_tune: bool = False
     """Tune the teacher's gains for the run's reward first (``mrd.tuning``, road seeds 101-102 of
     C and D); false keeps the config's ``[control]`` gains. The default is the recipe's."""
@@ -280,6 +286,7 @@ class TrainConfig:
             "control_period_s",
             "vf_coef",
             "constraint_lr",
+            "warm_start_departure_weight",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int | float) and 0 < v and np.isfinite(v)):
@@ -640,6 +647,7 @@ def _train(
             tc.seed,
             progress,
             tune=env_cfg if tc.warm_start_tune else None,
+            departure_weight=float(tc.warm_start_departure_weight),
         )
         atomic_write_text(out / "warm_start.json", json.dumps(report.as_dict(), indent=2) + "\n")
 

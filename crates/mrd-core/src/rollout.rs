@@ -37,12 +37,13 @@
 //! from `x` without further road input, in the stage cost's units (a mean cost rate per period,
 //! so an integral over time is divided by `T`). The road's future input adds the same expected
 //! cost to every candidate and is left out; the clipped law does worse than the active one, so
-//! this under-estimates its cost-to-go. With `terminal_weight` 0 (the default) nothing is
-//! charged beyond the horizon: every candidate follows the same law after its first period, so
-//! their trajectories merge and the truncation charges them alike, except for what each left
-//! in the car's slow modes. Measured at 5 ms (docs/results.md, seventeenth round), a weight of
-//! 1 moves the law along its front rather than past it: about 2 points less deflection, and at
-//! the comfort weights 0.2–0.5 points more body acc.
+//! this under-estimates its cost-to-go. With `terminal_weight` 0 nothing is charged beyond
+//! the horizon: every candidate follows the same law after its first period, so their
+//! trajectories merge and the truncation charges them alike, except for what each left in the
+//! car's slow modes. Measured at 5 ms without the second look (docs/results.md, seventeenth
+//! round), a weight of 1 moved the law along its front rather than past it; with the look it
+//! gives less of all three metrics than the clipped LQR on B, C and D (eighteenth round), so
+//! 1 is the default.
 //!
 //! **Cost of computing it**: ((levels + 1) × samples + 2 × confirm_samples) × horizon periods
 //! per decision at most, before pruning (a candidate stops once its sum passes the best
@@ -87,9 +88,11 @@ impl Default for RolloutParams {
     /// 16 fresh futures: at the comfort weights it lowers the law's own closed-loop cost from
     /// 1.1–1.7 % to 1.6–3.0 % below the base law's, and at the all-better weights it brings it
     /// from 3.1–4.4 % above to within 0.2 % (32 gain nothing more), for about 8 % more work
-    /// (docs/results.md, eighteenth round).
+    /// (docs/results.md, eighteenth round). With the look, the terminal charge at weight 1
+    /// makes the law better than the clipped LQR on all three metrics on B, C and D, at no
+    /// extra work (docs/results.md, eighteenth and nineteenth rounds).
     fn default() -> Self {
-        Self { horizon_s: 0.25, samples: 8, seed: 0, terminal_weight: 0.0, confirm_samples: 16 }
+        Self { horizon_s: 0.25, samples: 8, seed: 0, terminal_weight: 1.0, confirm_samples: 16 }
     }
 }
 
