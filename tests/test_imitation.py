@@ -120,8 +120,7 @@ rollout_confirm_samples = 2
 
 def _departures(model_path, env_cfg: dict) -> float:
     """Share of the states of a clipped-LQR drive where the student's level is not the LQR's."""
-    import torch
-    from mrd.imitation import _actor_logits
+    from mrd.imitation import _student_levels
     from stable_baselines3 import PPO
 
     policy = PPO.load(model_path, device="cpu").policy
@@ -129,9 +128,7 @@ def _departures(model_path, env_cfg: dict) -> float:
     differ = 0
     for _ in range(300):
         base = batch.teacher_levels("lqr-clipped")
-        with torch.no_grad():
-            student = _actor_logits(policy, torch.as_tensor(batch.observations)).argmax(1).numpy()
-        differ += int((student != base).sum())
+        differ += int((_student_levels(policy, batch.observations) != base).sum())
         batch.step(base)
     return differ / (300 * 8)
 

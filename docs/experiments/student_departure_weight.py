@@ -26,19 +26,15 @@ from typing import Any
 import numpy as np
 from mrd.cli import main
 from mrd.evaluate import evaluation_config, run_policy, torch_predictor
-from mrd.simulate import rollout_law, simulate
-
-ROADS = "BCD"
-SEEDS = (201, 202)
-DURATION_S = 30.0
-KEYS = ("rms_body_acc_mps2", "rms_suspension_deflection_m", "rms_dynamic_tire_load_n")
+from mrd.io import atomic_write_text
+from rollout_settings import DURATION_S, KEYS, ROADS, SEEDS, runs  # the sibling script, on the path when run as one
 
 
 def train(out: Path, weight: float, seed: int) -> Path:
     if not (out / "model.zip").is_file():
         out.parent.mkdir(parents=True, exist_ok=True)
         cfg = out.parent / f"{out.name}.toml"
-        cfg.write_text(f"[train]\nwarm_start_departure_weight = {weight!r}\n")
+        atomic_write_text(cfg, f"[train]\nwarm_start_departure_weight = {weight!r}\n")
         code = main(["train", "--seed", str(seed), "--out", str(out), "--config", str(cfg), "--quiet"])
         if code != 0:
             raise SystemExit(f"mrd train for {out} exited with {code}")
@@ -53,12 +49,7 @@ def ratios(metrics: dict[tuple[str, int], dict[str, float]], passive: dict) -> d
 
 
 def law_runs(law: str, cfg: dict[str, Any]) -> dict[tuple[str, int], dict[str, float]]:
-    out = {}
-    for road in ROADS:
-        for s in SEEDS:
-            kw: dict[str, Any] = {"road_class": road, "duration_s": DURATION_S, "seed": s, "config": cfg}
-            out[(road, s)] = (rollout_law(**kw) if law == "lqr-rollout" else simulate(law, **kw)).metrics
-    return out
+    return {pair: r.metrics for pair, r in runs(law, cfg).items()}
 
 
 def run() -> None:

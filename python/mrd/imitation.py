@@ -126,8 +126,10 @@ def _fit(
 #: Every how many decisions of the critic's rollout the student's agreement with a teacher is
 #: measured (every one by default): ``lqr-rollout`` costs thousands of simulated periods a label.
 AGREEMENT_STRIDE = {"lqr-rollout": 10}
-#: The law whose gains are tuned for a teacher that is not tuned itself (``tune``).
-TUNED_AS = {"lqr-rollout": "lqr-clipped"}
+#: A teacher's base law: its gains are what ``tune`` tunes for a teacher too slow to tune
+#: itself, and its level at a state is what the teacher's departing labels differ from
+#: (``departure_weight``).
+BASE_LAW = {"lqr-rollout": "lqr-clipped"}
 #: Road classes and seeds the teacher is tuned on (``tune``).
 TUNING_ROADS = "CD"
 TUNING_SEEDS = (101, 102)
@@ -149,7 +151,7 @@ def warm_start(
     :class:`mrd.sb3.RustVecEnv`), with ``decisions`` decisions in all (half for DAgger, half
     for the critic's rollout). With ``tune`` (the run's config), the teacher's gains are first
     tuned for that config's reward. ``departure_weight`` weighs the labels where the teacher
-    departs from its base law (a teacher of :data:`TUNED_AS`; the others have no such labels;
+    departs from its base law (a teacher of :data:`BASE_LAW`; the others have no such labels;
     1 weighs every label alike).
     Leaves ``env`` reset for PPO."""
     import torch
@@ -163,13 +165,13 @@ def warm_start(
         raise ConfigError("[train] warm_start_rounds and warm_start_epochs must be >= 1")
     # A teacher without a base law (the clipped LQR itself, Skyhook) never departs from one,
     # so the weight changes nothing there.
-    base_law = TUNED_AS.get(teacher)
+    base_law = BASE_LAW.get(teacher)
     report = WarmStartReport(teacher, departure_weight=departure_weight)
     if tune is not None:
         from mrd.tuning import tune_baselines
 
         # lqr-rollout is tuned through its base law: its own search is far too slow to sweep.
-        law = TUNED_AS.get(teacher, teacher)
+        law = BASE_LAW.get(teacher, teacher)
         tuning = tune_baselines(laws=(law,), roads=TUNING_ROADS, seeds=TUNING_SEEDS, config=tune, progress=progress)
         env.batch.set_teachers(tuning.config_for(law, "reward", tune))
         report.teacher_gains = dict(tuning.best["reward"][law])
@@ -214,8 +216,8 @@ def warm_start(
         policy.set_training_mode(False)
         agree = float((_student_levels(policy, x.numpy()) == y.numpy()).mean())
         report.rounds.append({"labels": float(len(y)), "fit_agreement": agree})
-        if base_law is not None:
-            report.departure_share = float(departed.mean())
+    if base_law is not None:
+        report.departure_share = float(np.concatenate(departed_rows).mean())
     # The critic: the student's own rollout, discounted returns within each episode.
     gamma = float(model.gamma)
     obs_seq = np.empty((critic_steps, n_envs, obs.shape[1]), dtype=np.float32)
