@@ -85,6 +85,8 @@ def test_bench_preview_times_the_weighting_asked_for(capsys) -> None:
     assert cli.main(["bench", "preview", "--duration", "0.2", "--weights", "handling"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["weights"] == "handling" and out["road_class"] == "C"
+    # The runs spread over the cores give the serial runs' metrics.
+    assert out["on_cores_same_metrics"] is True and out["threads"] >= 1
     with pytest.raises(SystemExit):
         cli.main(["bench", "preview", "--weights", "fastest"])
     assert "invalid choice: 'fastest'" in capsys.readouterr().err

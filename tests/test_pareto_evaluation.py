@@ -331,3 +331,43 @@ def test_a_seed_mean_averages_its_members_run_by_run_and_refuses_unknown_names()
         out["pareto"]["C"]["controllers"][name]["vs_passive"]
         == out["pareto"]["C"]["controllers"]["agent_a"]["vs_passive"]
     )
+
+
+def test_runs_on_the_cores_come_back_in_the_jobs_order() -> None:
+    import time
+
+    from mrd.evaluate import map_on_cores
+
+    def slow_first(k: int) -> int:
+        time.sleep(0.02 * (4 - k))  # the first job ends last
+        return k * k
+
+    assert map_on_cores(slow_first, [0, 1, 2, 3], "test", progress=False) == [(k, k * k) for k in range(4)]
+
+
+def test_the_bound_is_the_same_on_one_thread_as_on_several(tuned, monkeypatch) -> None:
+    import mrd.evaluate
+    from mrd.simulate import preview_bound
+
+    cfg, _, _ = tuned
+    tables = {}
+    for threads in (1, 3):
+        monkeypatch.setattr(mrd.evaluate, "worker_threads", lambda n, t=threads: min(n, t))
+        ev = evaluate(
+            [],
+            roads="D",
+            seeds=[1, 2],
+            duration_s=2.0,
+            config=cfg,
+            progress=False,
+            bound_weightings=("comfort", "balanced"),
+        )
+        tables[threads] = ev
+    assert tables[1].bound == tables[3].bound
+    # Each road's seeds in order, bit for bit as the bound run alone.
+    direct = [preview_bound("balanced", road_class="D", duration_s=2.0, seed=s, config=cfg).metrics for s in (1, 2)]
+    assert tables[3].bound["D"]["balanced"] == direct
+    # The CPU time is each run's own thread's, near what it is on one thread (the process's
+    # would count the other threads' runs too).
+    for key, cpu_s in tables[3].bound_cpu_s.items():
+        assert 0 < cpu_s < 1.5 * tables[1].bound_cpu_s[key] + 0.05, key

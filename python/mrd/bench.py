@@ -482,15 +482,22 @@ def bench_preview(
 ) -> dict[str, Any]:
     """CPU seconds (one thread) of the ``preview-optimal`` bound on ``seeds`` x ``duration_s``
     of ``road_class`` at the agents' control period, and of ``simulate`` (on-off Skyhook, the
-    MR damper) on the same roads in the same run, with the bound's metrics against passive."""
+    MR damper) on the same roads in the same run, with the bound's metrics against passive; and
+    the wall time of the same runs one after another and spread over the cores as ``mrd
+    evaluate`` runs them (:func:`mrd.evaluate.map_on_cores`), with whether they agree."""
     from mrd import _core
+    from mrd.evaluate import map_on_cores, worker_threads
     from mrd.simulate import preview_bound
 
     cfg = _road_bench_config(config, control_period_s)
     kw: dict[str, Any] = {"road_class": road_class, "duration_s": duration_s, "config": cfg}
-    t0 = time.process_time()
+    t0, w0 = time.process_time(), time.perf_counter()
     bound = [preview_bound(weights, seed=s, **kw).metrics for s in seeds]
-    t_bound = time.process_time() - t0
+    t_bound, wall_serial = time.process_time() - t0, time.perf_counter() - w0
+    # The same runs as `mrd evaluate` makes them: one thread per core, in the seeds' order.
+    w0 = time.perf_counter()
+    spread = map_on_cores(lambda s: preview_bound(weights, seed=s, **kw).metrics, list(seeds), "bound", False)
+    wall_cores = time.perf_counter() - w0
     t0 = time.process_time()
     for s in seeds:
         simulate("skyhook-onoff", seed=s, **kw)
@@ -508,6 +515,11 @@ def bench_preview(
         "bound_cpu_s": t_bound,
         "simulate_cpu_s": t_sim,
         "bound_over_simulate": t_bound / t_sim if t_sim > 0 else float("inf"),
+        "serial_wall_s": wall_serial,
+        "on_cores_wall_s": wall_cores,
+        "threads": worker_threads(len(seeds)),
+        "on_cores_speedup": wall_serial / wall_cores if wall_cores > 0 else float("inf"),
+        "on_cores_same_metrics": [m for _, m in spread] == bound,
         "bound_relative_to_passive": _relative_to(bound, passive),
         "target_cpu_s": TARGET_PREVIEW_S,
         "meets_target": t_bound <= TARGET_PREVIEW_S,

@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -554,6 +554,25 @@ def add_seed_mean(ev: Evaluation, agent: str, replicas: dict[str, str | Path], p
     return mean
 
 
+J = TypeVar("J")
+R = TypeVar("R")
+
+
+def worker_threads(n_jobs: int) -> int:
+    """Threads for ``n_jobs`` independent Rust runs: one per core (``os.cpu_count``), at most
+    one per job."""
+    return max(1, min(n_jobs, os.cpu_count() or 1))
+
+
+def map_on_cores(run: Callable[[J], R], jobs: Sequence[J], desc: str, progress: bool) -> list[tuple[J, R]]:
+    """``(job, run(job))`` for every job, in the jobs' order, with the runs spread over
+    :func:`worker_threads` threads (each run is physics in Rust, which releases the GIL), so
+    the results are the same whatever the thread count; a progress bar counts them."""
+    with ThreadPoolExecutor(max_workers=worker_threads(len(jobs))) as pool:
+        done = pool.map(run, jobs)
+        return list(tqdm(zip(jobs, done, strict=True), total=len(jobs), desc=desc, unit="run", disable=not progress))
+
+
 def evaluate(
     models: Sequence[str | Path],
     roads: str = "BCD",
@@ -639,10 +658,17 @@ def evaluate(
         from mrd.simulate import preview_bound
 
         bound_jobs = [(r, w, s) for r in roads for w in bound_weightings for s in seeds]
-        for road, w, s in tqdm(bound_jobs, desc="preview bound", unit="run", disable=not progress):
-            t0 = time.process_time()
+
+        def bound_run(job: tuple[str, str, int]) -> tuple[dict[str, float], float]:
+            road, w, s = job
+            # The CPU time of this thread alone (the search runs on it): one core's share,
+            # whatever else runs beside it.
+            t0 = time.thread_time()
             m = preview_bound(w, road_class=road, duration_s=duration_s, seed=s, config=cfg).metrics
-            ev.bound_cpu_s[f"{road}/{w}"] = ev.bound_cpu_s.get(f"{road}/{w}", 0.0) + time.process_time() - t0
+            return m, time.thread_time() - t0
+
+        for (road, w, _), (m, cpu_s) in map_on_cores(bound_run, bound_jobs, "preview bound", progress):
+            ev.bound_cpu_s[f"{road}/{w}"] = ev.bound_cpu_s.get(f"{road}/{w}", 0.0) + cpu_s
             ev.bound.setdefault(road, {}).setdefault(w, []).append(m)
     if mpc_weightings:
         from mrd.simulate import preview_bound
@@ -666,20 +692,10 @@ def evaluate(
             base = baselines[f"lqr-clipped@{o}"]
             return rollout_law(road_class=road, duration_s=duration_s, seed=s, config=base.config).metrics
 
-        # Each run is independent and releases the GIL in Rust, so they share the cores; map
-        # keeps the jobs' order, so the table is the same whatever the thread count.
-        with ThreadPoolExecutor(max_workers=min(len(rollout_jobs), os.cpu_count() or 1)) as pool:
-            done = pool.map(rollout_run, rollout_jobs)
-            for (road, o, _), m in tqdm(
-                zip(rollout_jobs, done, strict=True),
-                total=len(rollout_jobs),
-                desc="lqr-rollout",
-                unit="run",
-                disable=not progress,
-            ):
-                name = f"{ROLLOUT_PREFIX}{o}"
-                per_seed[road].setdefault(name, []).append(m)
-                ev.kinds[name] = "mr"
+        for (road, o, _), m in map_on_cores(rollout_run, rollout_jobs, "lqr-rollout", progress):
+            name = f"{ROLLOUT_PREFIX}{o}"
+            per_seed[road].setdefault(name, []).append(m)
+            ev.kinds[name] = "mr"
     if names is not None and len(names) != len(models):
         raise ConfigError(f"names: expected {len(models)} agent names, got {len(names)}")
     for i, path in enumerate(models):

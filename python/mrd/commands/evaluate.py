@@ -139,7 +139,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         default=list(BOUND_WEIGHTINGS),
         metavar="W1,W2",
         help=f"preview-optimal bound weightings on every road and seed (default: {','.join(BOUND_WEIGHTINGS)}; "
-        "about 30 s of CPU per weighting for 5 seeds x 100 s of one road; 'none' skips it)",
+        "about 30 s of CPU per weighting for 5 seeds x 100 s of one road, the runs spread over the cores; "
+        "'none' skips it)",
     )
     ev.add_argument(
         "--mpc",
