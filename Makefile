@@ -48,7 +48,7 @@ test: lint test-rust test-nostd test-python ## Every test
 runner: ## Build the policy-runner binary (release)
 	cargo build --locked --release -p policy-runner
 
-reproduce: build runner ## Main job at the quick budget (about 2 h on 2 cores): writes report/
+reproduce: build runner ## Main job at the quick budget (about 1 h 50 min on 2 cores): writes report/
 	$(VENV)/bin/mrd reproduce --budget quick --out report
 
 bench: build runner ## Benchmarks (JSON); see docs/benchmarks.md

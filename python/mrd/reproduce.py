@@ -130,7 +130,7 @@ class Budget:
     agent_seeds: int = 5
 
 
-#: ``quick`` (2 000 episodes per PPO agent; about 60 min on the 2-core target, docs/results.md);
+#: ``quick`` (2 000 episodes per PPO agent; about 1 h 50 min on the 2-core target with its 14 agents, docs/results.md);
 #: ``paper`` trains 5 000 episodes per PPO agent, as the paper.
 BUDGETS = {
     "quick": Budget("quick", 2_000_000, 5, 100.0, 50, 30.0, 120.0),
