@@ -345,29 +345,34 @@ def test_runs_on_the_cores_come_back_in_the_jobs_order() -> None:
     assert map_on_cores(slow_first, [0, 1, 2, 3], "test", progress=False) == [(k, k * k) for k in range(4)]
 
 
-def test_the_bound_is_the_same_on_one_thread_as_on_several(tuned, monkeypatch) -> None:
+def test_the_runs_on_the_cores_are_the_same_on_one_thread_as_on_several(tuned, monkeypatch) -> None:
     import mrd.evaluate
     from mrd.simulate import preview_bound
 
-    cfg, _, _ = tuned
-    tables = {}
+    cfg, _, baselines = tuned
+    evs = {}
     for threads in (1, 3):
         monkeypatch.setattr(mrd.evaluate, "worker_threads", lambda n, t=threads: min(n, t))
-        ev = evaluate(
+        evs[threads] = evaluate(
             [],
-            roads="D",
+            roads="CD",
             seeds=[1, 2],
             duration_s=2.0,
             config=cfg,
             progress=False,
+            baselines=baselines,
             bound_weightings=("comfort", "balanced"),
+            mpc_weightings=("comfort",),
         )
-        tables[threads] = ev
-    assert tables[1].bound == tables[3].bound
-    # Each road's seeds in order, bit for bit as the bound run alone.
+    one, several = evs[1], evs[3]
+    # The baselines, the causal MPC and the bound, road by road in the same order, bit for bit.
+    assert several.bound == one.bound
+    assert [list(several.per_seed[r]) for r in "CD"] == [list(one.per_seed[r]) for r in "CD"]
+    assert several.per_seed == one.per_seed and several.kinds == one.kinds
+    # Each road's seeds in order, as the bound run alone gives them.
     direct = [preview_bound("balanced", road_class="D", duration_s=2.0, seed=s, config=cfg).metrics for s in (1, 2)]
-    assert tables[3].bound["D"]["balanced"] == direct
+    assert several.bound["D"]["balanced"] == direct
     # The CPU time is each run's own thread's, near what it is on one thread (the process's
     # would count the other threads' runs too).
-    for key, cpu_s in tables[3].bound_cpu_s.items():
-        assert 0 < cpu_s < 1.5 * tables[1].bound_cpu_s[key] + 0.05, key
+    for key, cpu_s in several.bound_cpu_s.items():
+        assert 0 < cpu_s < 1.5 * one.bound_cpu_s[key] + 0.05, key

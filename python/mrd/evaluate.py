@@ -644,12 +644,17 @@ def evaluate(
         ev.kinds = {"passive": "passive", **{v: law_kind(k) for k, v in SKYHOOK_LAWS.items()}}
         ev.kinds.update({name: b.kind for name, b in baselines.items()})
         base_jobs = [(r, n) for r in roads for n in baselines]
-        for road, name in tqdm(base_jobs, desc="Pareto baselines", unit="run", disable=not progress):
+
+        def baseline_run(job: tuple[str, str]) -> list[dict[str, float]]:
+            road, name = job
             b = baselines[name]
-            per_seed[road][name] = [
+            return [
                 simulate(b.controller, road_class=road, duration_s=duration_s, seed=s, config=b.config).metrics
                 for s in seeds
             ]
+
+        for (road, name), ms in map_on_cores(baseline_run, base_jobs, "Pareto baselines", progress):
+            per_seed[road][name] = ms
         ev.baseline_gains = {
             name: {k: v for k, v in b.config["control"].items() if cfg["control"].get(k) != v}
             for name, b in baselines.items()
@@ -673,13 +678,15 @@ def evaluate(
     if mpc_weightings:
         from mrd.simulate import preview_bound
 
-        mpc_jobs = [(r, w) for r in roads for w in mpc_weightings]
-        for road, w in tqdm(mpc_jobs, desc="causal MPC", unit="run", disable=not progress):
+        mpc_jobs = [(r, w, s) for r in roads for w in mpc_weightings for s in seeds]
+
+        def mpc_run(job: tuple[str, str, int]) -> dict[str, float]:
+            road, w, s = job
+            return preview_bound(w, causal=True, road_class=road, duration_s=duration_s, seed=s, config=cfg).metrics
+
+        for (road, w, _), m in map_on_cores(mpc_run, mpc_jobs, "causal MPC", progress):
             name = f"mpc-causal[{w}]"
-            per_seed[road][name] = [
-                preview_bound(w, causal=True, road_class=road, duration_s=duration_s, seed=s, config=cfg).metrics
-                for s in seeds
-            ]
+            per_seed[road].setdefault(name, []).append(m)
             if ev.kinds:
                 ev.kinds[name] = "mr"
     if rollout_objectives and baselines is not None:
