@@ -77,3 +77,32 @@ def test_csv_round_trip_and_errors(tmp_path) -> None:
     bad.write_text("t_s,z_m\n0.0,nan\n0.1,0\n")
     with pytest.raises(ConfigError, match=r":2: column z_m: not finite"):
         read_road_csv(bad)
+
+
+def test_one_replayed_road_is_the_same_input_at_every_control_period() -> None:
+    # docs/experiments/control_period_same_road.py compares periods on one profile replayed at
+    # each: on it the passive car (no controller to differ) must respond the same at 5, 2.5 and
+    # 1 ms, up to the rounding of the interpolation; the seeded road of each period is another
+    # draw, so there it does not.
+    from mrd import _core, default_config
+    from mrd.road import resample
+    from mrd.simulate import simulate
+
+    def cfg(period: float) -> dict:
+        c = default_config()
+        c["sim"].update(control_period_s=period, substeps=_core.substeps_for_period(period))
+        return c
+
+    t, z = road_profile("C", 20.0, 8.0, seed=3, sample_period_s=0.005)
+    replayed = {
+        p: simulate("passive", road_samples_m=resample(t, z, p, 7.5), duration_s=5.0, config=cfg(p))
+        for p in (0.005, 0.0025, 0.001)
+    }
+    seeded = {p: simulate("passive", road_class="C", duration_s=5.0, seed=3, config=cfg(p)) for p in (0.005, 0.0025)}
+    assert replayed[0.005].metrics == seeded[0.005].metrics  # the replay is the seeded 5 ms road
+    for p in (0.0025, 0.001):
+        for k in ("rms_body_acc_mps2", "rms_suspension_deflection_m", "rms_dynamic_tire_load_n"):
+            assert replayed[p].metrics[k] == pytest.approx(replayed[0.005].metrics[k], rel=1e-9)
+    # The seeded road at 2.5 ms is another road: more than 1 % apart in body acc.
+    acc = "rms_body_acc_mps2"
+    assert abs(seeded[0.0025].metrics[acc] / seeded[0.005].metrics[acc] - 1.0) > 0.01

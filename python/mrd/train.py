@@ -174,7 +174,9 @@ class TrainConfig:
     ~10 ms response. The plant is integrated at the default 0.5 ms step
     (``_core.substeps_for_period``); the run's config.toml records ``[sim]`` accordingly, and
     ``mrd evaluate`` runs the agent and every baseline at this period. With gamma = 0.99 per
-    decision PPO looks 0.5 s ahead; at 1 ms (0.1 s) it did not learn to damp the body."""
+    decision PPO looks 0.5 s ahead; at 1 ms (0.1 s) it did not learn to damp the body. The
+    seeded road is sampled at this period, so another period drives another road from the same
+    seed (docs/model.md, Road)."""
     torch_threads: int = 1
     """Torch threads: one, so the Rust env keeps the second core of the 2-core machine."""
     checkpoint_every: int = 1
