@@ -35,9 +35,9 @@ import numpy as np
 from mrd import _core, default_config
 from mrd.road import resample, road_profile
 from mrd.simulate import simulate
-from rollout_settings import DURATION_S, KEYS, ROADS, SEEDS  # the sibling script, on the path when run as one
+from rollout_settings import DURATION_S, KEYS, ROADS, SEEDS  # the sibling scripts, on the path when run as one
+from second_weighting_reach import WEIGHT_KEYS, most_comfortable_below_passive
 
-WEIGHT_KEYS = ("lqr_deflection_weight", "lqr_tire_load_weight", "lqr_force_weight")
 SPEED_MPS = 20.0
 
 
@@ -91,15 +91,7 @@ def main() -> None:
                 laws.append({"period_s": period, "law": law, "control": control, **ratios})
                 print(json.dumps(laws[-1]), flush=True)
 
-        def below(law: dict[str, Any], road: str) -> bool:
-            return law[road][1] < 1.0 and law[road][2] < 1.0
-
-        best: dict[str, Any] = {"period_s": period}
-        for road in ROADS:
-            ok = [law for law in laws if below(law, road)]
-            best[road] = min(ok, key=lambda law: law[road][0]) if ok else None
-        every = [law for law in laws if all(below(law, r) for r in ROADS)]
-        best["every road"] = min(every, key=lambda law: max(law[r][0] for r in ROADS)) if every else None
+        best = {"period_s": period, **most_comfortable_below_passive(laws)}
         print(json.dumps({"most comfortable below passive in deflection and tire load": best}), flush=True)
 
 

@@ -38,6 +38,23 @@ def floats(text: str) -> list[float]:
     return [float(x) for x in text.split(",")]
 
 
+def most_comfortable_below_passive(laws: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per road, the law with the least body acc among those below passive in deflection and
+    tire load there (``law[road]`` holds the three ratios), and under ``"every road"`` the one
+    below passive on every road whose worst road has the least body acc; None where no law is."""
+
+    def below(law: dict[str, Any], road: str) -> bool:
+        return law[road][1] < 1.0 and law[road][2] < 1.0
+
+    best: dict[str, Any] = {}
+    for road in ROADS:
+        ok = [law for law in laws if below(law, road)]
+        best[road] = min(ok, key=lambda law: law[road][0]) if ok else None
+    every = [law for law in laws if all(below(law, r) for r in ROADS)]
+    best["every road"] = min(every, key=lambda law: max(law[r][0] for r in ROADS)) if every else None
+    return best
+
+
 def main() -> None:
     cli = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     cli.add_argument("--w-x", type=floats, default=[0.01, 0.03, 0.1], help="deflection weights")
@@ -68,16 +85,7 @@ def main() -> None:
         laws.append({"law": "lqr-rollout", "control": control, **ratios(control, "lqr-rollout")})
         print(json.dumps(laws[-1]), flush=True)
 
-    def below(law: dict[str, Any], road: str) -> bool:
-        return law[road][1] < 1.0 and law[road][2] < 1.0
-
-    best: dict[str, Any] = {}
-    for road in ROADS:
-        ok = [law for law in laws if below(law, road)]
-        best[road] = min(ok, key=lambda law: law[road][0]) if ok else None
-    every = [law for law in laws if all(below(law, r) for r in ROADS)]
-    # On every road at once: the law whose worst road has the least body acc.
-    best["every road"] = min(every, key=lambda law: max(law[r][0] for r in ROADS)) if every else None
+    best = most_comfortable_below_passive(laws)
     print(json.dumps({"most comfortable below passive in deflection and tire load": best}), flush=True)
 
 
