@@ -157,3 +157,22 @@ def test_cli_refuses_rollout_without_tuning_and_unknown_objectives(capsys) -> No
     with pytest.raises(SystemExit):
         main(["evaluate", "--model", model, "--rollout", "comfy"])
     assert "expected objectives among comfort, reward, all-better" in capsys.readouterr().err
+
+
+def test_with_a_coil_lag_the_rollout_plans_around_it() -> None:
+    # The rollouts copy the whole plant, the coil's lag included, so a lag the clipped LQR
+    # ignores widens the rollout's lead over it (docs/results.md, twenty-first round: 2-3 points
+    # of body acc at 10 ms). Measured here on 4 s of C at a cheap search: the LQR cost falls
+    # 4 % below the clipped LQR's without a lag and 11 % with 20 ms, body acc 2 % and 6.5 %.
+    def lead(lag_s: float) -> tuple[float, float]:
+        cfg = quick_config()
+        cfg["damper"]["current_lag_s"] = lag_s
+        a = rollout_law(road_class="C", duration_s=4.0, seed=2, config=cfg)
+        b = simulate("lqr-clipped", road_class="C", duration_s=4.0, seed=2, config=cfg)
+        acc = "rms_body_acc_mps2"
+        return lqr_cost(a.metrics, cfg) / lqr_cost(b.metrics, cfg), a.metrics[acc] / b.metrics[acc]
+
+    cost_0, acc_0 = lead(0.0)
+    cost_lag, acc_lag = lead(0.02)
+    assert cost_lag < cost_0 - 0.04
+    assert acc_lag < acc_0 - 0.03
