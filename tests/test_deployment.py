@@ -181,10 +181,10 @@ def test_runner_closed_loop_equals_evaluate_at_the_agents_5_ms_period(tmp_path) 
     assert got["control_period_s"] == 0.005 and got["metrics"] == _core_metrics(want)
 
 
-def test_an_agent_observing_current_and_wheel_acc_deploys_bit_exactly(tmp_path) -> None:
-    """The longest observation kind end to end: trained, exported (6 inputs), replayed from the
+def test_an_agent_observing_current_wheel_acc_and_coil_current_deploys_bit_exactly(tmp_path) -> None:
+    """The longest observation kind end to end: trained, exported (7 inputs), replayed from the
     evaluation log and run in the runner's own closed loop, where it must see the same previous
-    current and wheel acceleration as in the Python evaluation."""
+    current, wheel acceleration and coil current as in the Python evaluation."""
     from mrd.evaluate import evaluation_config
     from mrd.export import export_all
     from mrd.train import load_train_config, train
@@ -192,12 +192,12 @@ def test_an_agent_observing_current_and_wheel_acc_deploys_bit_exactly(tmp_path) 
     cfg_file = tmp_path / "run.toml"
     cfg_file.write_text(
         '[train]\nrecipe = "ppo"\nn_steps = 64\nbatch_size = 64\nn_epochs = 1\n'
-        '[env]\nepisode_duration_s = 0.5\nobservation = "paper+current+wheel_acc"\n'
+        '[env]\nepisode_duration_s = 0.5\nobservation = "paper+current+wheel_acc+coil_current"\n'
     )
     tc, env_cfg = load_train_config(cfg_file, timesteps=256, num_envs=2, seed=4)
     model = train(tmp_path / "run", tc, env_cfg, progress=False)
     summary = export_all(model, tmp_path / "export")
-    assert "(N, 6)" in json.dumps(summary)
+    assert "(N, 7)" in json.dumps(summary)
     cfg = evaluation_config([model])
     want = run_policy(torch_predictor(model), "D", (2,), 4.0, cfg).metrics["D"][0]
     weights = str(tmp_path / "export" / "weights.bin")
@@ -208,11 +208,17 @@ def test_an_agent_observing_current_and_wheel_acc_deploys_bit_exactly(tmp_path) 
     replay = _runner("--weights", weights, "--log", str(log))
     assert replay["compared"] == replay["rows"] == 1000 and replay["fallbacks"] == 0
     assert replay["agreement_fraction"] == 1.0
-    # A log without the two extra columns cannot drive a 6-input policy.
-    short_log = tmp_path / "short.csv"
+    # A log without the extra columns cannot drive a 7-input policy; the error names the first
+    # column it lacks.
     lines = [ln for ln in log.read_text().splitlines() if not ln.startswith("#")]
     header = lines[0].split(",")
-    keep = [i for i, c in enumerate(header) if c not in ("previous_current_a", "wheel_acc_mps2")]
-    short_log.write_text("\n".join(",".join(ln.split(",")[i] for i in keep) for ln in lines[:10]) + "\n")
-    proc = subprocess.run([str(RUNNER), "--weights", weights, "--log", str(short_log)], capture_output=True, text=True)
-    assert proc.returncode == 2 and "previous_current_a" in proc.stderr
+    for dropped, named in (
+        (("previous_current_a", "wheel_acc_mps2", "coil_current_a"), "previous_current_a"),
+        (("coil_current_a",), "coil_current_a"),
+    ):
+        short_log = tmp_path / "short.csv"
+        keep = [i for i, c in enumerate(header) if c not in dropped]
+        short_log.write_text("\n".join(",".join(ln.split(",")[i] for i in keep) for ln in lines[:10]) + "\n")
+        args = [str(RUNNER), "--weights", weights, "--log", str(short_log)]
+        proc = subprocess.run(args, capture_output=True, text=True)
+        assert proc.returncode == 2 and named in proc.stderr, proc.stderr

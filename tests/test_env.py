@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import math
 import warnings
 from pathlib import Path
 
@@ -178,7 +179,7 @@ def test_vector_env_spaces_and_metadata() -> None:
     assert venv.observation_space.shape == (3, 6)
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
     assert venv.current_levels_a == [round(0.2 * k, 1) for k in range(16)]
-    assert len(OBSERVATION_SCALE) == 6
+    assert len(OBSERVATION_SCALE) == 7  # the longest kind, paper+current+wheel_acc+coil_current
 
 
 def test_observation_kinds_are_prefixes_of_one_vector() -> None:
@@ -193,7 +194,7 @@ def test_observation_kinds_are_prefixes_of_one_vector() -> None:
         o1, *_ = venv.step(np.array([15, 5]))
         o2, *_ = venv.step(np.array([5, 10]))
         obs[kind] = (o0, o1, o2)
-    full = obs["paper+current+wheel_acc"]
+    full = obs["paper+current+wheel_acc+coil_current"]
     for kind, n in OBSERVATION_KINDS.items():
         for a, b in zip(obs[kind], full, strict=True):
             np.testing.assert_array_equal(a, b[:, :n])
@@ -201,6 +202,9 @@ def test_observation_kinds_are_prefixes_of_one_vector() -> None:
     np.testing.assert_array_equal(full[0][:, 4], [0.0, 0.0])
     np.testing.assert_array_equal(full[1][:, 4] * scale, [3.0, 1.0])
     np.testing.assert_array_equal(full[2][:, 4] * scale, [1.0, 2.0])
+    # Without a coil lag the current in the coil is the one commanded over the last period.
+    for o in full:
+        np.testing.assert_array_equal(o[:, 6], o[:, 4])
     # The tire load seen through the two accelerometers gives the reward's tire-load term when
     # the period has one substep: the reward charges the trapezoid rule over the period, whose
     # ends are the samples of the last observation and of this one (the tire load does not jump
@@ -335,3 +339,22 @@ def test_bad_constructor_arguments() -> None:
     env.reset(seed=0)
     with pytest.raises(ValueError, match="out of range"):
         env.step(2**70)
+
+
+def test_the_coil_current_lags_the_commanded_one() -> None:
+    # [damper] current_lag_s is a first-order lag updated exactly: after one 5 ms period at
+    # 3 A from 0 A, the coil carries 3 (1 - exp(-T / tau)) A, and the observation says so while
+    # its previous-current component says 3 A.
+    cfg = default_config()
+    cfg["sim"].update(control_period_s=0.005, substeps=10)
+    cfg["damper"]["current_lag_s"] = 0.01
+    venv = QuarterCarVectorEnv(1, config=cfg, observation="paper+current+wheel_acc+coil_current")
+    venv.reset(seed=2)
+    top = len(venv.current_levels_a) - 1
+    o1, *_ = venv.step(np.array([top]))
+    commanded = venv.current_levels_a[top]
+    assert float(o1[0, 4]) * OBSERVATION_SCALE[4] == pytest.approx(commanded)
+    want = commanded * (1.0 - math.exp(-0.005 / 0.01))
+    assert float(o1[0, 6]) * OBSERVATION_SCALE[6] == pytest.approx(want, rel=1e-6)
+    o2, *_ = venv.step(np.array([0]))
+    assert float(o2[0, 6]) * OBSERVATION_SCALE[6] == pytest.approx(want * math.exp(-0.5), rel=1e-6)

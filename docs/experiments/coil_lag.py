@@ -17,7 +17,9 @@ among them (none: every clipped point has less deflection or tire load).
 
 With ``--train DIR`` it also trains, per lag, one student with ``mrd train``'s default recipe
 (DAgger of ``lqr-rollout``, then one PPO update; training seed 1) on the lagged plant into
-``DIR/lag<ms>/`` (unless it is already there) and runs it on the same roads.
+``DIR/lag<ms>/`` (``DIR/lag<ms>_<kind>/`` with ``--observation KIND``, e.g.
+``paper+current+wheel_acc+coil_current``), unless it is already there, and runs it on the same
+roads.
 
 Usage (``--train`` needs the training extra)::
 
@@ -49,12 +51,14 @@ def lagged(lag_s: float, control: dict[str, Any]) -> dict[str, Any]:
     return cfg
 
 
-def student(out: Path, lag_s: float) -> dict[tuple[str, int], dict[str, float]]:
-    """Trains (unless done) and runs one student on the plant with the lag."""
+def student(out: Path, lag_s: float, observation: str | None) -> dict[tuple[str, int], dict[str, float]]:
+    """Trains (unless done) and runs one student on the plant with the lag (and the
+    ``[env] observation`` kind, when given)."""
     if not (out / "model.zip").is_file():
         out.parent.mkdir(parents=True, exist_ok=True)
         cfg_file = out.parent / f"{out.name}.toml"
-        atomic_write_text(cfg_file, f"[damper]\ncurrent_lag_s = {lag_s!r}\n")
+        env = "" if observation is None else f"[env]\nobservation = {json.dumps(observation)}\n"
+        atomic_write_text(cfg_file, f"[damper]\ncurrent_lag_s = {lag_s!r}\n{env}")
         code = mrd_main(["train", "--seed", "1", "--out", str(out), "--config", str(cfg_file), "--quiet"])
         if code != 0:
             raise SystemExit(f"mrd train for {out} exited with {code}")
@@ -72,6 +76,7 @@ def main() -> None:
     cli.add_argument("--no-grid", action="store_true", help="skip the clipped-LQR grid")
     cli.add_argument("--rollout", default="[]", help="JSON list of [w_x, w_t, w_u] for lqr-rollout")
     cli.add_argument("--train", type=Path, help="also train and run one student per lag under this directory")
+    cli.add_argument("--observation", help="the students' [env] observation kind (default: mrd train's)")
     args = cli.parse_args()
     for lag in args.lags:
         passive = law_runs("passive", lagged(lag, {}))
@@ -93,8 +98,10 @@ def main() -> None:
                 against[road] = None if best is None else {"control": best["control"], "ratios": best[road]}
             print(json.dumps({"lag_s": lag, "rollout": w, "least clipped body acc it is no worse than": against}))
         if args.train is not None:
-            taught = student(args.train / f"lag{1000 * lag:g}", lag)
-            print(json.dumps({"lag_s": lag, "law": "student", **ratios(taught, passive)}), flush=True)
+            name = f"lag{1000 * lag:g}" + ("" if args.observation is None else f"_{args.observation}")
+            taught = student(args.train / name, lag, args.observation)
+            row = {"lag_s": lag, "law": "student", "observation": args.observation, **ratios(taught, passive)}
+            print(json.dumps(row), flush=True)
 
 
 if __name__ == "__main__":

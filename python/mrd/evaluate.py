@@ -167,7 +167,7 @@ def run_policy(
     car_scales: Sequence[Sequence[float]] | None = None,
     desc: str = "evaluating",
 ) -> PolicyRuns:
-    """Run the policy ``predict`` (every scaled observable, shape ``(K, 6)`` in the order of
+    """Run the policy ``predict`` (every scaled observable, shape ``(K, 7)`` in the order of
     :data:`OBSERVATION_NAMES`, to action indices of shape ``(K,)``) on one closed loop per
     (road, seed) pair for ``duration_s`` after ``[sim] warmup_s``. ``record`` lists the pairs
     whose time histories are kept; ``car_scales`` (one ``[m_s, m_u, k_s, k_t]`` multiplier row

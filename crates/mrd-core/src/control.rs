@@ -30,6 +30,10 @@ pub struct Measurement {
     /// Wheel (unsprung-mass) acceleration z̈_u, m/s²: a hub accelerometer. With the body
     /// accelerometer it gives the dynamic tire load, `−(m_s z̈_s + m_u z̈_u)`.
     pub wheel_acc_mps2: f64,
+    /// Current in the damper's coil, A: what it responds to now, the commanded current after
+    /// the coil's lag (`[damper] current_lag_s`; the commanded one when there is none). An MR
+    /// driver measures it.
+    pub coil_current_a: f64,
 }
 
 impl Measurement {

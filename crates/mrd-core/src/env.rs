@@ -17,7 +17,7 @@ use crate::rollout::RolloutLaw;
 use crate::simulation::Simulation;
 
 /// Most observation components any [`ObservationKind`] has.
-pub const MAX_OBSERVATION_SIZE: usize = 6;
+pub const MAX_OBSERVATION_SIZE: usize = 7;
 
 /// Components of the paper's observation ([`ObservationKind::Paper`]).
 pub const OBSERVATION_SIZE: usize = 4;
@@ -25,7 +25,8 @@ pub const OBSERVATION_SIZE: usize = 4;
 /// The signals an observation is made of, in the order of every observation vector (raw
 /// units in the names): an [`ObservationKind`] of `n` components takes the first `n`.
 /// `previous_current_a` is the current the controller commanded over the period that just
-/// ended (0 A after the warm-up); `wheel_acc_mps2` is a hub accelerometer's z̈_u.
+/// ended (0 A after the warm-up); `wheel_acc_mps2` is a hub accelerometer's z̈_u;
+/// `coil_current_a` is the current in the coil now, the commanded one after the coil's lag.
 pub const OBSERVATION_NAMES: [&str; MAX_OBSERVATION_SIZE] = [
     "body_acc_mps2",
     "body_vel_mps",
@@ -33,12 +34,13 @@ pub const OBSERVATION_NAMES: [&str; MAX_OBSERVATION_SIZE] = [
     "suspension_deflection_m",
     "previous_current_a",
     "wheel_acc_mps2",
+    "coil_current_a",
 ];
 
 /// Divisors that scale the raw observation (in the order of [`OBSERVATION_NAMES`]) to order
 /// one on B–D roads. The exported controller applies the same constants; this is their only
 /// definition.
-pub const OBSERVATION_SCALE: [f64; MAX_OBSERVATION_SIZE] = [5.0, 0.25, 1.0, 0.025, 3.0, 20.0];
+pub const OBSERVATION_SCALE: [f64; MAX_OBSERVATION_SIZE] = [5.0, 0.25, 1.0, 0.025, 3.0, 20.0, 3.0];
 
 /// Bound of every scaled observation component; a state beyond it is reported as diverged,
 /// so observations always lie in `[-OBSERVATION_LIMIT, OBSERVATION_LIMIT]`.
@@ -69,12 +71,20 @@ pub enum ObservationKind {
     /// on, docs/results.md).
     #[default]
     PaperCurrentWheelAcc,
+    /// Those six and the current in the coil: with a coil lag (`[damper] current_lag_s`) the
+    /// commanded current of one period does not tell what the damper responds to
+    /// (docs/results.md, twenty-first round).
+    PaperCurrentWheelAccCoil,
 }
 
 impl ObservationKind {
     /// Every kind, shortest first.
-    pub const ALL: [ObservationKind; 3] =
-        [ObservationKind::Paper, ObservationKind::PaperCurrent, ObservationKind::PaperCurrentWheelAcc];
+    pub const ALL: [ObservationKind; 4] = [
+        ObservationKind::Paper,
+        ObservationKind::PaperCurrent,
+        ObservationKind::PaperCurrentWheelAcc,
+        ObservationKind::PaperCurrentWheelAccCoil,
+    ];
 
     /// Number of components.
     pub const fn len(self) -> usize {
@@ -82,6 +92,7 @@ impl ObservationKind {
             ObservationKind::Paper => 4,
             ObservationKind::PaperCurrent => 5,
             ObservationKind::PaperCurrentWheelAcc => 6,
+            ObservationKind::PaperCurrentWheelAccCoil => 7,
         }
     }
 
@@ -96,6 +107,7 @@ impl ObservationKind {
             ObservationKind::Paper => "paper",
             ObservationKind::PaperCurrent => "paper+current",
             ObservationKind::PaperCurrentWheelAcc => "paper+current+wheel_acc",
+            ObservationKind::PaperCurrentWheelAccCoil => "paper+current+wheel_acc+coil_current",
         }
     }
 
@@ -114,7 +126,15 @@ impl ObservationKind {
 /// of [`OBSERVATION_NAMES`].
 #[inline]
 pub fn observables(m: &Measurement, previous_current_a: f64) -> [f64; MAX_OBSERVATION_SIZE] {
-    [m.body_acc_mps2, m.body_vel_mps, m.wheel_vel_mps, m.deflection_m, previous_current_a, m.wheel_acc_mps2]
+    [
+        m.body_acc_mps2,
+        m.body_vel_mps,
+        m.wheel_vel_mps,
+        m.deflection_m,
+        previous_current_a,
+        m.wheel_acc_mps2,
+        m.coil_current_a,
+    ]
 }
 
 /// The scaled observation of a measurement and the previous commanded current: every

@@ -73,6 +73,7 @@ impl<D: Damper, C: Controller, R: RoadProfile> Simulation<D, C, R> {
             wheel_vel_mps: self.state.wheel_vel_mps,
             deflection_m: out.suspension_deflection_m,
             wheel_acc_mps2: rate.wheel_vel_mps,
+            coil_current_a: self.damper.effective_current_a(),
         }
     }
 

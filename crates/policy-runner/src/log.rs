@@ -388,7 +388,7 @@ mod tests {
         assert!(cols.has_action() && cols.has_time());
         assert_eq!(cols.count(), 9);
         let row = cols.parse_row("0.001,\"C, seed 1\",1.5,-0.25,0.5,1e-3,3,1.5,12\r").unwrap();
-        assert_eq!(row.raw, [1.5, -0.25, 0.5, 1e-3, 0.0, 0.0]);
+        assert_eq!(row.raw, [1.5, -0.25, 0.5, 1e-3, 0.0, 0.0, 0.0]);
         assert_eq!(cols.observation_count(), 4);
         assert_eq!(cols.first_missing_observation(), Some("previous_current_a"));
         let six = LogColumns::parse_header(
@@ -396,7 +396,14 @@ mod tests {
         )
         .unwrap();
         assert_eq!(six.observation_count(), 6);
-        assert_eq!(six.parse_row("7,1,2,3,4,1.5").unwrap().raw, [1.0, 2.0, 3.0, 4.0, 1.5, 7.0]);
+        assert_eq!(six.parse_row("7,1,2,3,4,1.5").unwrap().raw, [1.0, 2.0, 3.0, 4.0, 1.5, 7.0, 0.0]);
+        assert_eq!(six.first_missing_observation(), Some("coil_current_a"));
+        let seven = LogColumns::parse_header(
+            "coil_current_a,wheel_acc_mps2,body_acc_mps2,body_vel_mps,wheel_vel_mps,suspension_deflection_m,previous_current_a",
+        )
+        .unwrap();
+        assert_eq!(seven.observation_count(), 7);
+        assert_eq!(seven.parse_row("0.8,7,1,2,3,4,1.5").unwrap().raw, [1.0, 2.0, 3.0, 4.0, 1.5, 7.0, 0.8]);
         // Without previous_current_a, wheel_acc_mps2 alone does not lengthen the prefix.
         let gap =
             LogColumns::parse_header("wheel_acc_mps2,body_acc_mps2,body_vel_mps,wheel_vel_mps,suspension_deflection_m")

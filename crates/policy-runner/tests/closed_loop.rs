@@ -118,7 +118,7 @@ fn falling_back_commands_the_fallback_current() {
 
 #[test]
 fn a_logged_run_replays_to_the_same_decisions() {
-    for n in [4, 5, 6] {
+    for n in [4, 5, 6, 7] {
         let policy = load(&encode_weights(&random_policy(&[n, 64, 64, 64, 7], WeightType::Int8, 21)));
         let mut run = ClosedLoopRun::with_defaults(RoadClass::D, 20.0, 5).unwrap();
         let mut c = PolicyController::new(&policy);
@@ -127,7 +127,7 @@ fn a_logged_run_replays_to_the_same_decisions() {
         let s = run_policy(&mut c, &mut run, 1_000, |st| {
             let m = &st.measurement;
             lines.push(format!(
-                "{:.16e},{:.16e},{:.16e},{:.16e},{:.16e},{:.16e},{:.16e},{}",
+                "{:.16e},{:.16e},{:.16e},{:.16e},{:.16e},{:.16e},{:.16e},{:.16e},{}",
                 st.time_s,
                 m.body_acc_mps2,
                 m.body_vel_mps,
@@ -135,6 +135,7 @@ fn a_logged_run_replays_to_the_same_decisions() {
                 m.deflection_m,
                 st.previous_current_a,
                 m.wheel_acc_mps2,
+                m.coil_current_a,
                 st.decision.level
             ));
             levels.push(st.decision.level);
@@ -145,7 +146,7 @@ fn a_logged_run_replays_to_the_same_decisions() {
         // The policy does not pick one level throughout (the test would prove little otherwise).
         assert!(levels.iter().any(|&l| l != levels[0]), "{n} inputs");
         let cols = LogColumns::parse_header(&lines[0]).unwrap();
-        assert_eq!(cols.observation_count(), 6);
+        assert_eq!(cols.observation_count(), 7);
         let mut replay = PolicyController::new(&policy);
         for (line, &level) in lines[1..].iter().zip(&levels) {
             let row = cols.parse_row(line).unwrap();

@@ -1,7 +1,7 @@
 //! The forward pass against straightforward references, and the fail-safe decision.
 
 use mrd_core::control::{Controller, Measurement};
-use mrd_core::env::{observe, ObservationKind, OBSERVATION_LIMIT, OBSERVATION_SCALE};
+use mrd_core::env::{observe, ObservationKind, MAX_OBSERVATION_SIZE, OBSERVATION_LIMIT, OBSERVATION_SCALE};
 use policy_runner::controller::{argmax, check_and_scale, raw_observation};
 use policy_runner::encode::{constant_policy, encode_weights, random_policy, LayerWeights, PolicySpec, SplitMix64};
 use policy_runner::weights::{Activation, WeightType};
@@ -143,10 +143,11 @@ fn scaling_is_exactly_the_envs_observe() {
                 wheel_vel_mps: rng.uniform(-3.0, 3.0),
                 deflection_m: rng.uniform(-0.1, 0.1),
                 wheel_acc_mps2: rng.uniform(-80.0, 80.0),
+                coil_current_a: rng.uniform(0.0, 3.0),
             };
             let previous_current_a = rng.uniform(0.0, 3.0);
             let raw = raw_observation(&m, previous_current_a);
-            let mut x = [0.0f32; 6];
+            let mut x = [0.0f32; MAX_OBSERVATION_SIZE];
             check_and_scale(&raw[..n], p.obs_scale(), p.obs_limit(), &mut x[..n]).unwrap();
             let want = observe(&m, previous_current_a);
             assert_eq!(

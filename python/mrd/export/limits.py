@@ -15,10 +15,10 @@ MAX_CONTROL_PERIOD_S = 1.0
 MAX_INPUTS, MAX_LAYERS, MAX_WIDTH, MAX_LEVELS = 16, 8, 128, 16
 
 #: Sensor range in raw units, in the order of :data:`mrd.env.OBSERVATION_NAMES` (|z̈_s| ≤ 100 m/s²,
-#: |ż_s| ≤ 10 m/s, |ż_u| ≤ 20 m/s, |z_s - z_u| ≤ 0.5 m, previous current ≤ 10 A, |z̈_u| ≤ 1000 m/s²):
-#: the default ``obs_limit`` of the weights file (its first ``n_inputs`` values); a reading outside
-#: it takes the fallback level.
-DEFAULT_OBS_LIMIT = (100.0, 10.0, 20.0, 0.5, 10.0, 1000.0)
+#: |ż_s| ≤ 10 m/s, |ż_u| ≤ 20 m/s, |z_s - z_u| ≤ 0.5 m, previous current ≤ 10 A, |z̈_u| ≤ 1000 m/s²,
+#: coil current ≤ 10 A): the default ``obs_limit`` of the weights file (its first ``n_inputs``
+#: values); a reading outside it takes the fallback level.
+DEFAULT_OBS_LIMIT = (100.0, 10.0, 20.0, 0.5, 10.0, 1000.0, 10.0)
 #: Default fail-safe level: 0, the lowest current (0 A with the default table). An MR damper whose
 #: driver loses power goes to 0 A, its soft passive mode, so commanding it is always safe.
 DEFAULT_FALLBACK_LEVEL = 0

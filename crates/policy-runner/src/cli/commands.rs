@@ -253,15 +253,14 @@ pub fn simulate(a: &SimulateArgs<'_>, report: &mut Report) -> Result<(), CliErro
         if let Some(f) = log.as_mut() {
             let m = &s.measurement;
             line.clear();
+            line.push_str(&format!("{},{label},", sig17(s.time_s)));
+            // Every observable, in the order of the header's OBSERVATION_COLUMNS.
+            for x in crate::controller::raw_observation(m, s.previous_current_a) {
+                line.push_str(&sig17(x));
+                line.push(',');
+            }
             line.push_str(&format!(
-                "{},{label},{},{},{},{},{},{},{},{},{}\n",
-                sig17(s.time_s),
-                sig17(m.body_acc_mps2),
-                sig17(m.body_vel_mps),
-                sig17(m.wheel_vel_mps),
-                sig17(m.deflection_m),
-                sig17(s.previous_current_a),
-                sig17(m.wheel_acc_mps2),
+                "{},{},{}\n",
                 s.decision.level,
                 sig17(s.decision.current_a),
                 sig17(s.record.damper_force_n),
