@@ -258,6 +258,13 @@ def quantize(w: np.ndarray, kind: str) -> tuple[np.ndarray, np.ndarray]:
     return stored.weights, stored.scales
 
 
+def test_the_default_sensor_range_covers_every_observable() -> None:
+    # DEFAULT_OBS_LIMIT is kept beside mrd_core's OBSERVATION_NAMES: one limit per observable,
+    # so a policy of the longest observation kind gets a full obs_limit.
+    assert len(DEFAULT_OBS_LIMIT) == len(_core.observation_names())
+    assert all(v > 0 for v in DEFAULT_OBS_LIMIT)
+
+
 def test_quantisation_rule() -> None:
     w = np.array([[0.0, 0.0, 0.0], [1.27, -0.005, 0.015], [-2.0, 1.0, 0.5]], dtype=np.float32)
     q, s = quantize(w, "int8")

@@ -37,12 +37,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-from mrd.cli import main as mrd_main
 from mrd.evaluate import evaluation_config, run_policy, torch_predictor
-from mrd.io import atomic_write_text
 from rollout_settings import DURATION_S, ROADS, SEEDS, config  # the sibling scripts, on the path when run as one
 from second_weighting_reach import WEIGHT_KEYS, floats
-from student_departure_weight import law_runs, ratios
+from student_departure_weight import law_runs, ratios, train_with
 
 
 def lagged(lag_s: float, control: dict[str, Any]) -> dict[str, Any]:
@@ -54,16 +52,10 @@ def lagged(lag_s: float, control: dict[str, Any]) -> dict[str, Any]:
 def student(out: Path, lag_s: float, observation: str | None) -> dict[tuple[str, int], dict[str, float]]:
     """Trains (unless done) and runs one student on the plant with the lag (and the
     ``[env] observation`` kind, when given)."""
-    if not (out / "model.zip").is_file():
-        out.parent.mkdir(parents=True, exist_ok=True)
-        cfg_file = out.parent / f"{out.name}.toml"
-        env = "" if observation is None else f"[env]\nobservation = {json.dumps(observation)}\n"
-        atomic_write_text(cfg_file, f"[damper]\ncurrent_lag_s = {lag_s!r}\n{env}")
-        code = mrd_main(["train", "--seed", "1", "--out", str(out), "--config", str(cfg_file), "--quiet"])
-        if code != 0:
-            raise SystemExit(f"mrd train for {out} exited with {code}")
-    cfg = evaluation_config([out / "model.zip"])
-    pol = run_policy(torch_predictor(out / "model.zip"), list(ROADS), list(SEEDS), DURATION_S, cfg)
+    env = "" if observation is None else f"[env]\nobservation = {json.dumps(observation)}\n"
+    model = train_with(out, f"[damper]\ncurrent_lag_s = {lag_s!r}\n{env}", seed=1)
+    cfg = evaluation_config([model])
+    pol = run_policy(torch_predictor(model), list(ROADS), list(SEEDS), DURATION_S, cfg)
     return {(road, s): m for road in ROADS for s, m in zip(SEEDS, pol.metrics[road], strict=True)}
 
 

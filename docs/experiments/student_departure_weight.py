@@ -30,15 +30,21 @@ from mrd.io import atomic_write_text
 from rollout_settings import DURATION_S, KEYS, ROADS, SEEDS, runs  # the sibling script, on the path when run as one
 
 
-def train(out: Path, weight: float, seed: int) -> Path:
+def train_with(out: Path, config_text: str, seed: int) -> Path:
+    """``mrd train`` at ``seed`` into ``out`` with the config file ``config_text`` (written
+    beside ``out``), unless ``out`` already holds a model; its ``model.zip``."""
     if not (out / "model.zip").is_file():
         out.parent.mkdir(parents=True, exist_ok=True)
         cfg = out.parent / f"{out.name}.toml"
-        atomic_write_text(cfg, f"[train]\nwarm_start_departure_weight = {weight!r}\n")
+        atomic_write_text(cfg, config_text)
         code = main(["train", "--seed", str(seed), "--out", str(out), "--config", str(cfg), "--quiet"])
         if code != 0:
             raise SystemExit(f"mrd train for {out} exited with {code}")
     return out / "model.zip"
+
+
+def train(out: Path, weight: float, seed: int) -> Path:
+    return train_with(out, f"[train]\nwarm_start_departure_weight = {weight!r}\n", seed)
 
 
 def ratios(metrics: dict[tuple[str, int], dict[str, float]], passive: dict) -> dict[str, list[float]]:

@@ -484,7 +484,7 @@ fn schema(py: Python<'_>) -> PyResult<Schema<'_>> {
     s.put("road_classes", classes, "ISO 8608 classes drawn from per episode, e.g. \"C\" or \"BCD\"")?;
     s.put("randomization", env.randomization, "half-width r of the uniform draw of m_s, m_u, k_s, k_t (0.2 = +-20 %)")?;
     s.put("current_levels_a", env.levels.levels().to_vec(), "action table: the current of each discrete action, A")?;
-    s.put("observation", env.observation.name(), "what the agent observes: \"paper\" (z_s acc, z_s vel, z_u vel, deflection), \"paper+current\" (and the previous commanded current) \"paper+current+wheel_acc\" (and the wheel acceleration) or \"paper+current+wheel_acc+coil_current\" (and the current in the coil, behind the commanded one when [damper] current_lag_s > 0)")?;
+    s.put("observation", env.observation.name(), "what the agent observes: \"paper\" (z_s acc, z_s vel, z_u vel, deflection), \"paper+current\" (and the previous commanded current), \"paper+current+wheel_acc\" (and the wheel acceleration) or \"paper+current+wheel_acc+coil_current\" (and the current in the coil, behind the commanded one when [damper] current_lag_s > 0)")?;
     s.finish()?;
 
     let r = env.reward;
