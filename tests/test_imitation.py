@@ -170,3 +170,86 @@ def test_the_departure_weight_is_checked_and_changes_nothing_without_a_base_law(
         cfg_file.write_text(f"[train]\nwarm_start_departure_weight = {bad}\n")
         with pytest.raises(ConfigError, match=r"\[train\] warm_start_departure_weight: expected a positive number"):
             load_train_config(cfg_file)
+
+
+def test_rollout_teacher_costs_rank_the_levels_and_are_reproducible_whatever_the_threads() -> None:
+    cfg = default_config()
+    cfg["sim"].update(control_period_s=0.005, substeps=10)
+    # Without a second look the teacher decides on the same futures the costs average over.
+    cfg["control"].update(rollout_horizon_s=0.1, rollout_samples=2, rollout_confirm_samples=0)
+    n_levels = len(cfg["env"]["current_levels_a"])
+    batches = [_core.EnvBatch(cfg, 6, 3, num_threads=n) for n in (1, 2)]
+    departed = 0
+    for _ in range(40):
+        costs = [b.teacher_costs("lqr-rollout") for b in batches]
+        np.testing.assert_array_equal(costs[0], costs[1])
+        assert costs[0].dtype == np.float64 and costs[0].shape == (6, n_levels)
+        assert np.all(np.isfinite(costs[0]) & (costs[0] > 0))
+        labels = batches[0].teacher_levels("lqr-rollout")
+        # Where the teacher leaves its base law's level it takes the level it found cheapest.
+        away = labels != batches[0].teacher_levels("lqr-clipped")
+        np.testing.assert_array_equal(np.argmin(costs[0], axis=1)[away], labels[away])
+        departed += int(away.sum())
+        for b in batches:
+            b.step(labels)
+    assert departed > 0
+    with pytest.raises(
+        ValueError, match=r'teacher_costs: only "lqr-rollout" estimates each level\'s cost, not "lqr-clipped"'
+    ):
+        batches[0].teacher_costs("lqr-clipped")
+
+
+def test_soft_cost_targets_share_the_label_among_the_cheap_levels() -> None:
+    from mrd.imitation import soft_cost_targets
+
+    costs = np.array([[1.0, 1.0003, 1.01, np.inf], [2.0, 2.0, 2.0, 2.0], [np.inf] * 4, [5.0, 4.0, 4.0012, 9.0]])
+    q = soft_cost_targets(costs, 0.0003)
+    assert q.dtype == np.float32 and q.shape == costs.shape
+    np.testing.assert_allclose(q.sum(axis=1), 1.0, rtol=1e-6)
+    # 0.03 % costlier than the cheapest: e^-1 of its share; 1 % costlier or diverged: none.
+    np.testing.assert_allclose(q[0, 1] / q[0, 0], np.exp(-1.0), rtol=1e-4)
+    assert q[0, 2] < 1e-12 and q[0, 3] == 0.0
+    np.testing.assert_allclose(q[1], 0.25)
+    np.testing.assert_array_equal(q[2], [1.0, 0.0, 0.0, 0.0])  # nothing finite: no label to learn
+    np.testing.assert_allclose(q[3, 2] / q[3, 1], np.exp(-1.0), rtol=1e-4)
+    # A hotter label spreads over more levels: e^-1 of the cheapest one's share for 1 % at 0.01.
+    hot = soft_cost_targets(costs, 0.01)
+    np.testing.assert_allclose(hot[0, 2] / hot[0, 0], np.exp(-1.0), rtol=1e-4)
+
+
+def test_cost_labels_fit_a_student_to_the_cheap_levels(tmp_path) -> None:
+    cfg_file = tmp_path / "run.toml"
+    regrets = {}
+    for temperature in (0.0003, 1.0):
+        text = ROLLOUT_TOML.replace(
+            "[control]", f'warm_start_labels = "costs"\nwarm_start_cost_temperature = {temperature}\n[control]'
+        )
+        cfg_file.write_text(text)
+        tc, env_cfg = load_train_config(cfg_file, seed=5)
+        train(tmp_path / f"t{temperature:g}", tc, env_cfg, progress=False)
+        report = json.loads((tmp_path / f"t{temperature:g}" / "warm_start.json").read_text())
+        assert report["cost_temperature"] == temperature
+        assert 0.0 < report["departure_share"] < 0.9
+        regrets[temperature] = report["rounds"][-1]["fit_regret"]
+    # Sharp targets make the student pick levels near the cheapest; at a temperature far above
+    # every regret the targets are nearly uniform and only their slight tilt orders its picks
+    # (measured: 0.050 % and 0.133 % above the cheapest level's cost).
+    assert 0.0 <= regrets[0.0003] < 0.5 * regrets[1.0], regrets
+
+
+def test_cost_labels_are_checked(tmp_path) -> None:
+    cfg_file = tmp_path / "run.toml"
+    positive = r"\[train\] warm_start_cost_temperature: expected a positive number"
+    cases = {
+        'warm_start_labels = "values"': r"\[train\] warm_start_labels: expected one of \('levels', 'costs'\)",
+        'warm_start = "lqr-clipped"\nwarm_start_labels = "costs"': (
+            r"\[train\] warm_start_labels = \"costs\": only \('lqr-rollout',\) .* not warm_start = 'lqr-clipped'"
+        ),
+        "warm_start_cost_temperature = 0": positive,
+        "warm_start_cost_temperature = nan": positive,
+        'warm_start_cost_temperature = "hot"': positive,
+    }
+    for text, message in cases.items():
+        cfg_file.write_text(f"[train]\n{text}\n")
+        with pytest.raises(ConfigError, match=message):
+            load_train_config(cfg_file)

@@ -19,12 +19,19 @@ With ``--train DIR`` it also trains, per lag, one student with ``mrd train``'s d
 (DAgger of ``lqr-rollout``, then one PPO update; training seed 1) on the lagged plant into
 ``DIR/lag<ms>/`` (``DIR/lag<ms>_<kind>/`` with ``--observation KIND``, e.g.
 ``paper+current+wheel_acc+coil_current``), unless it is already there, and runs it on the same
-roads.
+roads. ``--train-keys`` gives the students other ``[train]`` keys (a JSON object), ``--name``
+their directory and ``--train-seed`` their training seed; the student's line also gives its
+agreement with its teacher on its own states (``warm_start.json``) and, under ``departures``,
+where the two part: on 300 decisions of the student driving 16 training envs, the share of
+states where the teacher departs from its base law, how far above the base law's level it goes
+there, and the student's agreement and mean level difference there and elsewhere.
 
 Usage (``--train`` needs the training extra)::
 
     python docs/experiments/coil_lag.py --lags 0.01 --rollout '[[0.1, 0.0, 0.01], [0.1, 0.1, 0.01]]'
     python docs/experiments/coil_lag.py --lags 0,0.01 --train runs/lag --no-grid
+    python docs/experiments/coil_lag.py --lags 0.01 --no-grid --train runs/lag \
+        --train-keys '{"warm_start_rounds": 8}' --name rounds8
 
 About 1 CPU-min for the grid, 4 CPU-min per rollout law and 10 min of 2 cores per student.
 """
@@ -37,6 +44,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from mrd.evaluate import evaluation_config, run_policy, torch_predictor
 from rollout_settings import DURATION_S, ROADS, SEEDS, config  # the sibling scripts, on the path when run as one
 from second_weighting_reach import WEIGHT_KEYS, floats
@@ -49,14 +57,60 @@ def lagged(lag_s: float, control: dict[str, Any]) -> dict[str, Any]:
     return cfg
 
 
-def student(out: Path, lag_s: float, observation: str | None) -> dict[tuple[str, int], dict[str, float]]:
+def train_keys(text: str) -> dict[str, Any]:
+    """``--train-keys``: a JSON object of ``[train]`` keys, e.g. ``{"warm_start_rounds": 8}``."""
+    keys = json.loads(text)
+    if not isinstance(keys, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object of [train] keys, got {text!r}")
+    return keys
+
+
+def student(
+    out: Path, lag_s: float, observation: str | None, keys: dict[str, Any], seed: int = 1
+) -> tuple[dict[tuple[str, int], dict[str, float]], float]:
     """Trains (unless done) and runs one student on the plant with the lag (and the
-    ``[env] observation`` kind, when given)."""
+    ``[env] observation`` kind and ``[train]`` keys, when given); its metrics per (road, seed)
+    and its agreement with the teacher on its own states (``warm_start.json``)."""
     env = "" if observation is None else f"[env]\nobservation = {json.dumps(observation)}\n"
-    model = train_with(out, f"[damper]\ncurrent_lag_s = {lag_s!r}\n{env}", seed=1)
+    train = "".join(f"{k} = {json.dumps(v)}\n" for k, v in keys.items())
+    train = f"[train]\n{train}" if train else ""
+    model = train_with(out, f"[damper]\ncurrent_lag_s = {lag_s!r}\n{env}{train}", seed=seed)
     cfg = evaluation_config([model])
     pol = run_policy(torch_predictor(model), list(ROADS), list(SEEDS), DURATION_S, cfg)
-    return {(road, s): m for road in ROADS for s, m in zip(SEEDS, pol.metrics[road], strict=True)}
+    agreement = float(json.loads((out / "warm_start.json").read_text())["student_agreement"])
+    return {(road, s): m for road in ROADS for s, m in zip(SEEDS, pol.metrics[road], strict=True)}, agreement
+
+
+def departures(model: Path, steps: int = 300, envs: int = 16, seed: int = 999) -> dict[str, float]:
+    """Where the student and its teacher part: the student drives ``envs`` training envs (its
+    run's config, batch seed ``seed``) for ``steps`` decisions, and at each state the teacher's
+    and its base law's levels are asked too. The share of states where the teacher departs from
+    its base law, how far up it goes there, and how often and by how much the student follows."""
+    import tomllib
+
+    from mrd.imitation import _student_levels
+    from mrd.sb3 import RustVecEnv
+    from stable_baselines3 import PPO
+
+    run = tomllib.loads((model.parent / "config.toml").read_text())
+    env = RustVecEnv(envs, config={k: v for k, v in run.items() if k != "train"}, seed=seed)
+    policy = PPO.load(model, device="cpu").policy
+    obs = env.reset()
+    rows = []
+    for _ in range(steps):
+        act = _student_levels(policy, obs)
+        rows.append((act, env.batch.teacher_levels("lqr-rollout"), env.batch.teacher_levels("lqr-clipped")))
+        obs, *_ = env.step(act)
+    s, t, b = (np.concatenate(c).astype(float) for c in zip(*rows, strict=True))
+    away = t != b
+    return {
+        "teacher_departs": round(float(away.mean()), 4),
+        "teacher_above_base_where_it_departs": round(float((t - b)[away].mean()), 3),
+        "student_agrees_where_teacher_departs": round(float((s == t)[away].mean()), 4),
+        "student_agrees_elsewhere": round(float((s == t)[~away].mean()), 4),
+        "student_minus_teacher_where_it_departs": round(float((s - t)[away].mean()), 3),
+        "student_minus_teacher_elsewhere": round(float((s - t)[~away].mean()), 3),
+    }
 
 
 def main() -> None:
@@ -69,6 +123,14 @@ def main() -> None:
     cli.add_argument("--rollout", default="[]", help="JSON list of [w_x, w_t, w_u] for lqr-rollout")
     cli.add_argument("--train", type=Path, help="also train and run one student per lag under this directory")
     cli.add_argument("--observation", help="the students' [env] observation kind (default: mrd train's)")
+    cli.add_argument(
+        "--train-keys",
+        type=train_keys,
+        default={},
+        help="JSON object of the students' [train] keys, e.g. '{\"warm_start_rounds\": 8}' (default: mrd train's)",
+    )
+    cli.add_argument("--name", help="the student's directory under --train (default: from the lag and observation)")
+    cli.add_argument("--train-seed", type=int, default=1, help="the students' training seed")
     args = cli.parse_args()
     for lag in args.lags:
         passive = law_runs("passive", lagged(lag, {}))
@@ -90,9 +152,18 @@ def main() -> None:
                 against[road] = None if best is None else {"control": best["control"], "ratios": best[road]}
             print(json.dumps({"lag_s": lag, "rollout": w, "least clipped body acc it is no worse than": against}))
         if args.train is not None:
-            name = f"lag{1000 * lag:g}" + ("" if args.observation is None else f"_{args.observation}")
-            taught = student(args.train / name, lag, args.observation)
-            row = {"lag_s": lag, "law": "student", "observation": args.observation, **ratios(taught, passive)}
+            name = args.name or f"lag{1000 * lag:g}" + ("" if args.observation is None else f"_{args.observation}")
+            taught, agreement = student(args.train / name, lag, args.observation, args.train_keys, args.train_seed)
+            row = {
+                "lag_s": lag,
+                "law": "student",
+                "observation": args.observation,
+                "train_keys": args.train_keys,
+                "train_seed": args.train_seed,
+                "agreement": round(agreement, 4),
+                **ratios(taught, passive),
+                "departures": departures(args.train / name / "model.zip"),
+            }
             print(json.dumps(row), flush=True)
 
 

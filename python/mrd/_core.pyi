@@ -316,6 +316,8 @@ class EnvBatch:
         """Take the teachers' gains (``[control]``) and damper from ``config``."""
     def teacher_levels(self, teacher: str) -> npt.NDArray[np.int64]:
         """Per env, the level nearest to the current ``teacher`` would command now."""
+    def teacher_costs(self, teacher: str) -> npt.NDArray[np.float64]:
+        """``(num_envs, levels)``: ``lqr-rollout``'s cost estimate of every level now."""
     def episode_summaries(self) -> list[tuple[int, dict[str, Any]]]:
         """``(env_index, summary)`` of the episodes that ended in the last step."""
     def get_state(self) -> bytes:

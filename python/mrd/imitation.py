@@ -62,6 +62,8 @@ class WarmStartReport:
     #: teacher without one), and the weight each such label had in the actor's fit.
     departure_share: float | None = None
     departure_weight: float = 1.0
+    #: Temperature of the cost-weighted labels (None: the teacher's levels, by cross-entropy).
+    cost_temperature: float | None = None
     #: Student's agreement with the teacher on the critic's rollout (states it visits itself; every
     #: decision, or every :data:`AGREEMENT_STRIDE`-th one).
     student_agreement: float = 0.0
@@ -77,6 +79,7 @@ class WarmStartReport:
             "rounds": self.rounds,
             "departure_share": self.departure_share,
             "departure_weight": self.departure_weight,
+            "cost_temperature": self.cost_temperature,
             "student_agreement": self.student_agreement,
             "critic_targets": self.critic_targets,
             "critic_rmse": self.critic_rmse,
@@ -130,6 +133,36 @@ AGREEMENT_STRIDE = {"lqr-rollout": 10}
 #: itself, and its level at a state is what the teacher's departing labels differ from
 #: (``departure_weight``).
 BASE_LAW = {"lqr-rollout": "lqr-clipped"}
+#: Teachers that estimate every level's cost (:meth:`mrd._core.EnvBatch.teacher_costs`).
+COST_TEACHERS = ("lqr-rollout",)
+#: What a warm start's labels can be (``[train] warm_start_labels``): the teacher's levels, or
+#: every level's cost (a teacher of :data:`COST_TEACHERS`).
+WARM_START_LABELS = ("levels", "costs")
+
+
+def soft_cost_targets(costs: npt.NDArray[np.float64], temperature: float) -> npt.NDArray[np.float32]:
+    """Per row of ``costs`` (states x levels), the distribution ``softmax(-regret / temperature)``
+    over the levels, where a level's regret is its cost above the row's least, divided by that
+    least: a level within ``temperature`` of the cheapest keeps a share of the label, and a
+    costlier one (or a diverged one, cost infinity) next to none. A row without a finite cost
+    is given to its first level (such a state cannot be labelled; none was seen)."""
+    least = costs.min(axis=1, keepdims=True)
+    finite = np.isfinite(least[:, 0])
+    usable = finite[:, None] & np.isfinite(costs)
+    regret = np.divide(
+        costs - np.where(finite, least[:, 0], 0.0)[:, None],
+        np.maximum(least, 1e-300),
+        where=usable,
+        out=np.zeros_like(costs),
+    )
+    logits = np.where(usable, -regret / temperature, -np.inf)
+    logits[~finite, 0] = 0.0
+    logits -= logits.max(axis=1, keepdims=True)
+    e = np.exp(logits)
+    out: npt.NDArray[np.float32] = (e / e.sum(axis=1, keepdims=True)).astype(np.float32)
+    return out
+
+
 #: Road classes and seeds the teacher is tuned on (``tune``).
 TUNING_ROADS = "CD"
 TUNING_SEEDS = (101, 102)
@@ -146,14 +179,18 @@ def warm_start(
     progress: bool = False,
     tune: Config | None = None,
     departure_weight: float = 1.0,
+    cost_temperature: float | None = None,
 ) -> WarmStartReport:
     """DAgger from ``teacher`` then a critic fit, on ``model`` (an SB3 PPO) in ``env`` (its
     :class:`mrd.sb3.RustVecEnv`), with ``decisions`` decisions in all (half for DAgger, half
     for the critic's rollout). With ``tune`` (the run's config), the teacher's gains are first
     tuned for that config's reward. ``departure_weight`` weighs the labels where the teacher
     departs from its base law (a teacher of :data:`BASE_LAW`; the others have no such labels;
-    1 weighs every label alike).
-    Leaves ``env`` reset for PPO."""
+    1 weighs every label alike). With ``cost_temperature`` τ (a teacher of :data:`COST_TEACHERS`
+    only), each state is labelled with the teacher's cost estimate of every level instead, and
+    the actor is fitted to the soft targets ``softmax(-regret / τ)``, where a level's regret is
+    its cost above the cheapest level's, relative to that cost; the DAgger rollouts act on the
+    cheapest level. Leaves ``env`` reset for PPO."""
     import torch
     from tqdm import tqdm
 
@@ -163,10 +200,18 @@ def warm_start(
         raise ConfigError(f"[train] warm_start: unknown teacher {teacher!r} (use one of {_core.teacher_names()})")
     if rounds < 1 or epochs < 1:
         raise ConfigError("[train] warm_start_rounds and warm_start_epochs must be >= 1")
+    if cost_temperature is not None:
+        if teacher not in COST_TEACHERS:
+            raise ConfigError(
+                f'[train] warm_start_labels = "costs": only {COST_TEACHERS} estimate each level\'s cost, '
+                f"not {teacher!r}"
+            )
+        if not (np.isfinite(cost_temperature) and cost_temperature > 0):
+            raise ConfigError(f"[train] warm_start_cost_temperature: expected a number > 0, got {cost_temperature!r}")
     # A teacher without a base law (the clipped LQR itself, Skyhook) never departs from one,
     # so the weight changes nothing there.
     base_law = BASE_LAW.get(teacher)
-    report = WarmStartReport(teacher, departure_weight=departure_weight)
+    report = WarmStartReport(teacher, departure_weight=departure_weight, cost_temperature=cost_temperature)
     if tune is not None:
         from mrd.tuning import tune_baselines
 
@@ -183,6 +228,7 @@ def warm_start(
     obs_rows: list[npt.NDArray[np.float32]] = []
     label_rows: list[npt.NDArray[np.int64]] = []
     departed_rows: list[npt.NDArray[np.bool_]] = []
+    cost_rows: list[npt.NDArray[np.float64]] = []
     total = rounds * per_round + critic_steps
     bar = tqdm(total=total * n_envs, unit="step", desc=f"warm start from {teacher}", disable=not progress)
     obs = env.reset()
@@ -190,7 +236,12 @@ def warm_start(
     for k in range(rounds):
         beta = 0.5**k
         for _ in range(per_round):
-            labels = env.batch.teacher_levels(teacher)
+            if cost_temperature is None:
+                labels = env.batch.teacher_levels(teacher)
+            else:
+                costs = env.batch.teacher_costs(teacher)
+                cost_rows.append(costs)
+                labels = np.argmin(costs, axis=1).astype(np.int64)
             obs_rows.append(obs.copy())
             label_rows.append(labels)
             if base_law is not None:
@@ -208,14 +259,30 @@ def warm_start(
             *policy.action_net.parameters(),
         ]
 
-        def actor_loss(idx: Any, x: Any = x, y: Any = y, wt: Any = wt) -> Any:
-            each = torch.nn.functional.cross_entropy(_actor_logits(policy, x[idx]), y[idx], reduction="none")
+        # Soft targets from the relative regrets when the label of a state is every level's cost.
+        q_all = None
+        if cost_temperature is not None:
+            q_all = torch.as_tensor(soft_cost_targets(np.concatenate(cost_rows), cost_temperature))
+
+        def actor_loss(idx: Any, x: Any = x, y: Any = y, wt: Any = wt, q: Any = q_all) -> Any:
+            logits = _actor_logits(policy, x[idx])
+            if q is not None:
+                return -(q[idx] * torch.nn.functional.log_softmax(logits, dim=1)).sum(dim=1).mean()
+            each = torch.nn.functional.cross_entropy(logits, y[idx], reduction="none")
             return (wt[idx] * each).sum() / wt[idx].sum()
 
         _fit(actor_params, actor_loss, len(y), epochs, rng)
         policy.set_training_mode(False)
-        agree = float((_student_levels(policy, x.numpy()) == y.numpy()).mean())
-        report.rounds.append({"labels": float(len(y)), "fit_agreement": agree})
+        picks = _student_levels(policy, x.numpy())
+        fitted = {"labels": float(len(y)), "fit_agreement": float((picks == y.numpy()).mean())}
+        if cost_rows:
+            # What the student's picks cost above the cheapest level, relative to it (mean).
+            c = np.concatenate(cost_rows)
+            least = c.min(axis=1)
+            ok = np.isfinite(least) & (least > 0)
+            chosen = c[np.arange(len(c)), picks]
+            fitted["fit_regret"] = float(np.mean(np.minimum((chosen[ok] - least[ok]) / least[ok], 1e6)))
+        report.rounds.append(fitted)
     if base_law is not None:
         report.departure_share = float(np.concatenate(departed_rows).mean())
     # The critic: the student's own rollout, discounted returns within each episode.

@@ -41,6 +41,7 @@ from mrd.constraints import (
     passive_references,
 )
 from mrd.errors import ConfigError
+from mrd.imitation import COST_TEACHERS, WARM_START_LABELS
 from mrd.io import atomic_open, atomic_save, atomic_write_text
 from mrd.normalization import NORMALIZATION_KINDS, STATS_FILE, ObservationStats, fold_into_policy, measure
 
@@ -204,6 +205,22 @@ class TrainConfig:
     the student from the clipped LQR's front to below it on all three metrics, 1, 2 and 6 less so
     (docs/results.md, nineteenth round). 1 weighs every label alike; a teacher without a base
     law, such as "lqr-clipped", has no such labels."""
+    warm_start_labels: str = "levels"
+    """What the warm start's labels are (``mrd.imitation``): "levels" (the default), the level
+    nearest to the teacher's current at each state, fitted by cross-entropy (weighted by
+    ``warm_start_departure_weight``); "costs" (``lqr-rollout`` only), the teacher's estimate of
+    every level's cost at the state, on the road futures of its screen and second look, fitted
+    as soft targets ``softmax(-regret / warm_start_cost_temperature)`` (a level's regret: its
+    cost above the cheapest level's, relative to that cost). Costs tell the student how much
+    each level matters where its observation cannot tell the teacher's states apart; they take
+    about 2.4 times the teacher's work per label. Under a 10 ms coil lag they brought the
+    student no closer to its teacher (docs/results.md, twenty-second round)."""
+    warm_start_cost_temperature: float = 0.0003
+    """Temperature of ``warm_start_labels = "costs"``, in relative regret. One period's current
+    moves the cost of the teacher's 0.25 s horizon by a fraction of a percent (the next levels
+    are typically 0.01-0.5 % costlier than the cheapest), so at 0.0003 a level 0.03 % costlier
+    keeps e⁻¹ of the cheapest one's share (chosen; 0.001 measured alike, docs/results.md,
+    twenty-second round)."""
     warm_start_tune: bool = False
     """Tune the teacher's gains for the run's reward first (``mrd.tuning``, road seeds 101-102 of
     C and D); false keeps the config's ``[control]`` gains. The default is the recipe's."""
@@ -247,6 +264,15 @@ class TrainConfig:
             raise ConfigError(f"[train] warm_start_decisions: expected an integer >= 0, got {v!r}")
         if not isinstance(self.warm_start_tune, bool):
             raise ConfigError(f"[train] warm_start_tune: expected true or false, got {self.warm_start_tune!r}")
+        if self.warm_start_labels not in WARM_START_LABELS:
+            raise ConfigError(
+                f"[train] warm_start_labels: expected one of {WARM_START_LABELS}, got {self.warm_start_labels!r}"
+            )
+        if self.warm_start_labels == "costs" and self.warm_start not in COST_TEACHERS:
+            raise ConfigError(
+                f'[train] warm_start_labels = "costs": only {COST_TEACHERS} estimate every level\'s cost, '
+                f"not warm_start = {self.warm_start!r}"
+            )
         if self.observation_normalization not in NORMALIZATION_KINDS:
             raise ConfigError(
                 f"[train] observation_normalization: expected one of {NORMALIZATION_KINDS}, "
@@ -289,6 +315,7 @@ class TrainConfig:
             "vf_coef",
             "constraint_lr",
             "warm_start_departure_weight",
+            "warm_start_cost_temperature",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int | float) and 0 < v and np.isfinite(v)):
@@ -650,6 +677,7 @@ def _train(
             progress,
             tune=env_cfg if tc.warm_start_tune else None,
             departure_weight=float(tc.warm_start_departure_weight),
+            cost_temperature=float(tc.warm_start_cost_temperature) if tc.warm_start_labels == "costs" else None,
         )
         atomic_write_text(out / "warm_start.json", json.dumps(report.as_dict(), indent=2) + "\n")
 

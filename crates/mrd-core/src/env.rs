@@ -758,13 +758,28 @@ impl QuarterCarEnv {
     /// episode's road class; the decision is named by the episode's road seed and step, so a
     /// label depends only on the env's state and the law's seed.
     pub fn rollout_teacher_level(&self, law: &RolloutLaw) -> usize {
+        let (road, decision) = self.rollout_decision();
+        self.params.levels.nearest(law.decide(&self.sim, road, decision).current_a)
+    }
+
+    /// The rollout law's cost estimate of each current level in the present state
+    /// ([`RolloutLaw::level_costs`], on the road futures of the decision
+    /// [`Self::rollout_teacher_level`] takes): `out[k]` for level `k`, `out` one slot per level.
+    /// Returns the periods simulated.
+    pub fn rollout_teacher_costs(&self, law: &RolloutLaw, out: &mut [f64]) -> u64 {
+        let (road, decision) = self.rollout_decision();
+        law.level_costs(&self.sim, road, decision, out)
+    }
+
+    /// The road statistics of the rollout law's futures (this episode's class) and the name of
+    /// the present decision (the episode's road seed and step).
+    fn rollout_decision(&self) -> (IsoRoadParams, u64) {
         let road = IsoRoadParams {
             class: self.setup.road_class,
             speed_mps: self.params.speed_mps,
             sample_period_s: self.params.integrator.control_period_s,
         };
-        let decision = self.setup.road_seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ u64::from(self.step_in_episode);
-        self.params.levels.nearest(law.decide(&self.sim, road, decision).current_a)
+        (road, self.setup.road_seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ u64::from(self.step_in_episode))
     }
 
     /// Summary of the episode so far.

@@ -240,6 +240,85 @@ impl RolloutLaw {
             + self.w[3] * p.damper_force_n.mean_square
     }
 
+    /// The sum of `current`'s costs (one period at `current`, then the base law for the rest
+    /// of the horizon, plus the terminal charge) over `count` road futures from the generator
+    /// streams `first + i`, or infinity once it passes `bound` (or diverges); `work` counts
+    /// the periods simulated.
+    #[allow(clippy::too_many_arguments)]
+    fn futures_cost<C, R>(
+        &self,
+        sim: &Simulation<MrDamper, C, R>,
+        road: IsoRoadParams,
+        current: f64,
+        bound: f64,
+        first: u64,
+        count: u32,
+        work: &mut u64,
+    ) -> f64
+    where
+        C: Controller,
+        R: RoadProfile,
+    {
+        let measurement = sim.measurement();
+        let plant = sim.plant_state();
+        let mut total = 0.0;
+        for sample in 0..count {
+            let rng = Xoshiro256PlusPlus::new(self.params.seed, first.wrapping_add(u64::from(sample)));
+            let mut copy = sim.fork(self.base, IsoRoad::continuing_from(road, plant.road_m, rng));
+            total += self.stage_cost(&copy.step_with_current(measurement, current));
+            *work += 1;
+            for _ in 1..self.horizon_periods {
+                total += self.stage_cost(&copy.step());
+                *work += 1;
+                // Stage costs are never negative, so a candidate past the best sum stays
+                // past it; NaN (a diverged rollout) is rejected too.
+                if total.is_nan() || total >= bound {
+                    return f64::INFINITY;
+                }
+            }
+            if self.params.terminal_weight > 0.0 {
+                total += self.terminal_cost(&copy.plant_state().lqr_state());
+                if total.is_nan() || total >= bound {
+                    return f64::INFINITY;
+                }
+            }
+        }
+        total
+    }
+
+    /// Each level's mean cost per period for the plant of `sim` now: one period at the level,
+    /// then the base law for the rest of the horizon (plus the terminal charge), over the
+    /// road futures of both the screen (`samples`) and the second look (`confirm_samples`)
+    /// of decision `decision`, the same futures for every level, none pruned. `out[k]` gets
+    /// level `k`'s (infinity for a rollout that diverged); `out` must have one slot per
+    /// level. These are the rollout's estimates of each action's cost-to-go, the labels of
+    /// cost-weighted imitation (`[train] warm_start_loss = "cost"`). Returns the periods
+    /// simulated: levels × (samples + confirm_samples) × horizon periods.
+    pub fn level_costs<C, R>(
+        &self,
+        sim: &Simulation<MrDamper, C, R>,
+        road: IsoRoadParams,
+        decision: u64,
+        out: &mut [f64],
+    ) -> u64
+    where
+        C: Controller,
+        R: RoadProfile,
+    {
+        debug_assert_eq!(out.len(), self.levels.len(), "one cost per level");
+        let (samples, confirm) = (self.params.samples, self.params.confirm_samples);
+        let screen = 1 + decision.wrapping_mul(u64::from(samples));
+        let look = CONFIRM_STREAM_BASE | decision.wrapping_mul(u64::from(confirm));
+        let per = f64::from(samples + confirm) * f64::from(self.horizon_periods);
+        let mut work = 0;
+        for (slot, &level) in out.iter_mut().zip(self.levels.levels()) {
+            let total = self.futures_cost(sim, road, level, f64::INFINITY, screen, samples, &mut work)
+                + self.futures_cost(sim, road, level, f64::INFINITY, look, confirm, &mut work);
+            *slot = if total.is_finite() { total / per } else { f64::INFINITY };
+        }
+        work
+    }
+
     /// The current for the plant of `sim` now, on a road with the statistics of `road`.
     /// `decision` names the decision (a run counts them): the road futures are drawn from the
     /// generator streams `1 + decision · samples + i` of the law's seed, so equal arguments
@@ -256,32 +335,8 @@ impl RolloutLaw {
         // As the simulation would apply it: NaN as 0 A, the rest clipped to the damper's range.
         let own = if own.is_nan() { 0.0 } else { own.clamp(0.0, sim.damper().max_current_a()) };
         let mut work = 0;
-        // The sum of `current`'s costs over `count` futures from the streams
-        // `first + i`, or infinity once it passes `bound` (or diverges).
         let mut cost_of = |current: f64, bound: f64, first: u64, count: u32| -> f64 {
-            let mut total = 0.0;
-            for sample in 0..count {
-                let rng = Xoshiro256PlusPlus::new(self.params.seed, first.wrapping_add(u64::from(sample)));
-                let mut copy = sim.fork(self.base, IsoRoad::continuing_from(road, plant.road_m, rng));
-                total += self.stage_cost(&copy.step_with_current(measurement, current));
-                work += 1;
-                for _ in 1..self.horizon_periods {
-                    total += self.stage_cost(&copy.step());
-                    work += 1;
-                    // Stage costs are never negative, so a candidate past the best sum stays
-                    // past it; NaN (a diverged rollout) is rejected too.
-                    if total.is_nan() || total >= bound {
-                        return f64::INFINITY;
-                    }
-                }
-                if self.params.terminal_weight > 0.0 {
-                    total += self.terminal_cost(&copy.plant_state().lqr_state());
-                    if total.is_nan() || total >= bound {
-                        return f64::INFINITY;
-                    }
-                }
-            }
-            total
+            self.futures_cost(sim, road, current, bound, first, count, &mut work)
         };
         let samples = self.params.samples;
         let screen = 1 + decision.wrapping_mul(u64::from(samples));
@@ -405,7 +460,7 @@ impl<R: RoadProfile> RolloutRun<R> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::env::EnvParams;
+    use crate::env::{EnvParams, MAX_CURRENT_LEVELS};
     use crate::metrics::RideMetrics;
     use crate::road::{RoadClass, SampledRoad};
 
@@ -546,6 +601,42 @@ mod tests {
         let (run, _) = run_on::<_, 200>(IsoRoad::seeded(road, 5), params);
         assert!(run.overturned_decisions() > 0);
         assert!(run.overturned_decisions() + run.changed_decisions() <= run.decisions());
+    }
+
+    #[test]
+    fn level_costs_rank_the_levels_as_the_screen_does() {
+        // Without a second look the costs are the screen's sums over the same futures, per
+        // period: where the screen departs from the base law it picks the cheapest level.
+        // Every level is costed on every future, none pruned, and the look's futures count too.
+        let (car, _, dp, road, levels, w) = setup();
+        let base = ClippedLqr::new(&car, &w, dp).unwrap();
+        let law = RolloutLaw::new(&car, base, w, levels, quick(), PERIOD_S).unwrap();
+        let looked = RolloutParams { confirm_samples: 3, ..quick() };
+        let with_look = RolloutLaw::new(&car, base, w, levels, looked, PERIOD_S).unwrap();
+        let (mut run, _) = run_on::<_, 0>(IsoRoad::seeded(road, 5), quick());
+        let mut costs = [0.0; MAX_CURRENT_LEVELS];
+        let mut again = [0.0; MAX_CURRENT_LEVELS];
+        let costs = &mut costs[..levels.len()];
+        let again = &mut again[..levels.len()];
+        let mut departed = 0;
+        for decision in 0..200 {
+            let work = law.level_costs(run.simulation(), road, decision, costs);
+            assert_eq!(work, levels.len() as u64 * 2 * u64::from(law.horizon_periods()));
+            assert!(costs.iter().all(|c| c.is_finite() && *c > 0.0), "{costs:?}");
+            let d = law.decide(run.simulation(), road, decision);
+            if d.current_a != d.base_current_a {
+                let cheapest = (0..costs.len()).min_by(|&a, &b| costs[a].total_cmp(&costs[b])).unwrap();
+                assert_eq!(levels.levels()[cheapest], d.current_a, "decision {decision}");
+                departed += 1;
+            }
+            let work = with_look.level_costs(run.simulation(), road, decision, again);
+            assert_eq!(work, levels.len() as u64 * 5 * u64::from(law.horizon_periods()));
+            assert_ne!(costs, again, "the look's futures are averaged in");
+            assert_eq!(with_look.level_costs(run.simulation(), road, decision, costs), work);
+            assert_eq!(costs, again, "deterministic");
+            run.step();
+        }
+        assert!(departed > 0);
     }
 
     #[test]

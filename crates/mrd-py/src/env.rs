@@ -348,6 +348,23 @@ impl EnvBatch {
         Ok(PyArray1::from_vec(py, levels))
     }
 
+    /// `(num_envs, levels)` float64: per env and current level, `lqr-rollout`'s estimate of
+    /// the level's cost in the present state (one period at the level, then its base law over
+    /// the horizon, as a mean cost per period over the screen's and the second look's road
+    /// futures; infinity for a diverged rollout). The labels of cost-weighted imitation
+    /// (`[train] warm_start_loss = "cost"`). Only `lqr-rollout` has them.
+    fn teacher_costs<'py>(&self, py: Python<'py>, teacher: &str) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        if teacher != "lqr-rollout" {
+            return Err(value_error(format!(
+                "teacher_costs: only \"lqr-rollout\" estimates each level's cost, not {teacher:?}"
+            )));
+        }
+        let n = self.params.levels.len();
+        let (law, envs, pool) = (self.teachers.lqr_rollout, &self.envs, self.pool.as_ref());
+        let costs = py.detach(|| rollout_costs(pool, &law, envs, n));
+        PyArray1::from_vec(py, costs).reshape([envs.len(), n])
+    }
+
     /// Resets every env (reseeding the batch when `seed` is given) into `observations`.
     #[pyo3(signature = (seed = None))]
     fn reset(&mut self, py: Python<'_>, seed: Option<u64>) -> PyResult<()> {
@@ -558,6 +575,36 @@ fn rollout_labels(pool: Option<&rayon::ThreadPool>, law: &RolloutLaw, envs: &[Qu
         }
     }
     labels
+}
+
+/// `rollout_labels` for the costs of every level: `levels` values per env, row-major.
+fn rollout_costs(
+    pool: Option<&rayon::ThreadPool>,
+    law: &RolloutLaw,
+    envs: &[QuarterCarEnv],
+    levels: usize,
+) -> Vec<f64> {
+    let mut costs = vec![0.0; envs.len() * levels];
+    match pool {
+        Some(pool) if envs.len() > 1 => {
+            let chunk = envs.len().div_ceil(pool.current_num_threads());
+            pool.scope(|scope| {
+                for (e, c) in envs.chunks(chunk).zip(costs.chunks_mut(chunk * levels)) {
+                    scope.spawn(move |_| {
+                        for (env, row) in e.iter().zip(c.chunks_mut(levels)) {
+                            env.rollout_teacher_costs(law, row);
+                        }
+                    });
+                }
+            });
+        }
+        _ => {
+            for (env, row) in envs.iter().zip(costs.chunks_mut(levels)) {
+                env.rollout_teacher_costs(law, row);
+            }
+        }
+    }
+    costs
 }
 
 /// Splits the batch into `threads` contiguous chunks stepped in parallel. Each env is
