@@ -324,6 +324,7 @@ for flag, values in {
     "--speed": ["0", "-1", "41", "nan", "inf", "1e308", "abc", ""],
     "--duration": ["0", "-1", "nan", "inf", "1e-9", "1e8", "x"],
     "--seed": ["-1", "18446744073709551616", "1.5", "x"],
+    "--current-lag": ["-0.01", "nan", "inf", "2", "10ms", ""],
 }.items():
     for v in values:
         case("runner", f"simulate{flag}={v or 'empty'}", "--weights", "{w.bin}", "--simulate", "--duration", "0.5",

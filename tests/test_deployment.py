@@ -135,6 +135,22 @@ def test_runner_closed_loop_equals_evaluate_and_int8_stays_close(exported) -> No
     assert abs(rel) <= 0.02
 
 
+def test_runner_closed_loop_with_a_coil_lag_equals_evaluate(exported) -> None:
+    """``--current-lag`` is ``[damper] current_lag_s``: the same run to the bit, and not the
+    lag-free one."""
+    import copy
+
+    cfg = copy.deepcopy(MODEL_CONFIG)
+    cfg["damper"]["current_lag_s"] = 0.01
+    want = run_policy(torch_predictor(MODEL), "C", (1,), 4.0, cfg).metrics["C"][0]
+    args = ("--weights", str(exported / "weights.bin"), "--simulate", "--road", "C", "--duration", "4", "--seed", "1")
+    got = _runner(*args, "--current-lag", "0.01")
+    assert got["current_lag_s"] == 0.01 and got["metrics"] == _core_metrics(want)
+    free = _runner(*args)
+    assert free["current_lag_s"] == 0.0
+    assert free["metrics"]["rms_body_acc_mps2"] != got["metrics"]["rms_body_acc_mps2"]
+
+
 def test_runner_refuses_a_corrupt_weights_file(exported, tmp_path) -> None:
     data = bytearray((exported / "weights.bin").read_bytes())
     data[100] ^= 0x40

@@ -50,7 +50,7 @@
 //! one's). It is a reference for what a causal law with the whole plant state and an exact
 //! model reaches, not a law for a controller board.
 
-use crate::control::{ClippedLqr, Controller};
+use crate::control::{ClippedLqr, Controller, Measurement};
 use crate::damper::{Damper, MrDamper, MrDamperParams};
 use crate::env::CurrentLevels;
 use crate::error::{in_range, ParamError, ParamErrorKind};
@@ -244,11 +244,9 @@ impl RolloutLaw {
     /// of the horizon, plus the terminal charge) over `count` road futures from the generator
     /// streams `first + i`, or infinity once it passes `bound` (or diverges); `work` counts
     /// the periods simulated.
-    #[allow(clippy::too_many_arguments)]
     fn futures_cost<C, R>(
         &self,
-        sim: &Simulation<MrDamper, C, R>,
-        road: IsoRoadParams,
+        start: &RolloutStart<'_, C, R>,
         current: f64,
         bound: f64,
         first: u64,
@@ -259,12 +257,11 @@ impl RolloutLaw {
         C: Controller,
         R: RoadProfile,
     {
-        let measurement = sim.measurement();
-        let plant = sim.plant_state();
+        let RolloutStart { sim, road, measurement, road_m } = *start;
         let mut total = 0.0;
         for sample in 0..count {
             let rng = Xoshiro256PlusPlus::new(self.params.seed, first.wrapping_add(u64::from(sample)));
-            let mut copy = sim.fork(self.base, IsoRoad::continuing_from(road, plant.road_m, rng));
+            let mut copy = sim.fork(self.base, IsoRoad::continuing_from(road, road_m, rng));
             total += self.stage_cost(&copy.step_with_current(measurement, current));
             *work += 1;
             for _ in 1..self.horizon_periods {
@@ -310,10 +307,11 @@ impl RolloutLaw {
         let screen = 1 + decision.wrapping_mul(u64::from(samples));
         let look = CONFIRM_STREAM_BASE | decision.wrapping_mul(u64::from(confirm));
         let per = f64::from(samples + confirm) * f64::from(self.horizon_periods);
+        let start = RolloutStart::new(sim, road);
         let mut work = 0;
         for (slot, &level) in out.iter_mut().zip(self.levels.levels()) {
-            let total = self.futures_cost(sim, road, level, f64::INFINITY, screen, samples, &mut work)
-                + self.futures_cost(sim, road, level, f64::INFINITY, look, confirm, &mut work);
+            let total = self.futures_cost(&start, level, f64::INFINITY, screen, samples, &mut work)
+                + self.futures_cost(&start, level, f64::INFINITY, look, confirm, &mut work);
             *slot = if total.is_finite() { total / per } else { f64::INFINITY };
         }
         work
@@ -328,15 +326,15 @@ impl RolloutLaw {
         C: Controller,
         R: RoadProfile,
     {
-        let measurement = sim.measurement();
         let plant = sim.plant_state();
+        let start = RolloutStart { sim, road, measurement: sim.measurement(), road_m: plant.road_m };
         let mut base = self.base;
-        let own = base.current_full_state_a(&measurement, &plant);
+        let own = base.current_full_state_a(&start.measurement, &plant);
         // As the simulation would apply it: NaN as 0 A, the rest clipped to the damper's range.
         let own = if own.is_nan() { 0.0 } else { own.clamp(0.0, sim.damper().max_current_a()) };
         let mut work = 0;
         let mut cost_of = |current: f64, bound: f64, first: u64, count: u32| -> f64 {
-            self.futures_cost(sim, road, current, bound, first, count, &mut work)
+            self.futures_cost(&start, current, bound, first, count, &mut work)
         };
         let samples = self.params.samples;
         let screen = 1 + decision.wrapping_mul(u64::from(samples));
@@ -363,6 +361,30 @@ impl RolloutLaw {
             }
         }
         RolloutDecision { current_a: best.1, base_current_a: own, rollout_periods: work, overturned }
+    }
+}
+
+/// Where every rollout of one decision starts: the plant of `sim` now, what its controller
+/// measures there and the road height the futures continue from (computed once per decision,
+/// not once per candidate).
+struct RolloutStart<'a, C, R> {
+    sim: &'a Simulation<MrDamper, C, R>,
+    road: IsoRoadParams,
+    measurement: Measurement,
+    road_m: f64,
+}
+
+// (by hand: the derive would ask `C: Clone, R: Clone` for what is only a reference)
+impl<C, R> Clone for RolloutStart<'_, C, R> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<C, R> Copy for RolloutStart<'_, C, R> {}
+
+impl<'a, C: Controller, R: RoadProfile> RolloutStart<'a, C, R> {
+    fn new(sim: &'a Simulation<MrDamper, C, R>, road: IsoRoadParams) -> Self {
+        Self { sim, road, measurement: sim.measurement(), road_m: sim.plant_state().road_m }
     }
 }
 

@@ -551,33 +551,15 @@ impl EnvBatch {
     }
 }
 
-/// The `lqr-rollout` label of every env, the envs split into contiguous chunks over `pool`
-/// (each label depends on its env alone, so the result does not depend on the thread count).
+/// The `lqr-rollout` label of every env (see [`per_env`]).
 fn rollout_labels(pool: Option<&rayon::ThreadPool>, law: &RolloutLaw, envs: &[QuarterCarEnv]) -> Vec<i64> {
     let mut labels = vec![0i64; envs.len()];
-    match pool {
-        Some(pool) if envs.len() > 1 => {
-            let chunk = envs.len().div_ceil(pool.current_num_threads());
-            pool.scope(|scope| {
-                for (e, l) in envs.chunks(chunk).zip(labels.chunks_mut(chunk)) {
-                    scope.spawn(move |_| {
-                        for (env, label) in e.iter().zip(l.iter_mut()) {
-                            *label = env.rollout_teacher_level(law) as i64;
-                        }
-                    });
-                }
-            });
-        }
-        _ => {
-            for (env, label) in envs.iter().zip(labels.iter_mut()) {
-                *label = env.rollout_teacher_level(law) as i64;
-            }
-        }
-    }
+    per_env(pool, envs, &mut labels, 1, |env, slot| slot[0] = env.rollout_teacher_level(law) as i64);
     labels
 }
 
-/// `rollout_labels` for the costs of every level: `levels` values per env, row-major.
+/// The `lqr-rollout` cost of every level for every env: `levels` values per env, row-major
+/// (see [`per_env`]).
 fn rollout_costs(
     pool: Option<&rayon::ThreadPool>,
     law: &RolloutLaw,
@@ -585,26 +567,43 @@ fn rollout_costs(
     levels: usize,
 ) -> Vec<f64> {
     let mut costs = vec![0.0; envs.len() * levels];
+    per_env(pool, envs, &mut costs, levels, |env, row| {
+        env.rollout_teacher_costs(law, row);
+    });
+    costs
+}
+
+/// Runs `fill` on every env and its `width`-value slot of `out` (row-major, one slot per env),
+/// the envs split into contiguous chunks over `pool`. Each slot depends on its env alone, so
+/// `out` does not depend on the thread count.
+fn per_env<T: Send>(
+    pool: Option<&rayon::ThreadPool>,
+    envs: &[QuarterCarEnv],
+    out: &mut [T],
+    width: usize,
+    fill: impl Fn(&QuarterCarEnv, &mut [T]) + Sync,
+) {
+    debug_assert_eq!(out.len(), envs.len() * width);
+    let fill = &fill;
     match pool {
         Some(pool) if envs.len() > 1 => {
             let chunk = envs.len().div_ceil(pool.current_num_threads());
             pool.scope(|scope| {
-                for (e, c) in envs.chunks(chunk).zip(costs.chunks_mut(chunk * levels)) {
+                for (e, o) in envs.chunks(chunk).zip(out.chunks_mut(chunk * width)) {
                     scope.spawn(move |_| {
-                        for (env, row) in e.iter().zip(c.chunks_mut(levels)) {
-                            env.rollout_teacher_costs(law, row);
+                        for (env, slot) in e.iter().zip(o.chunks_mut(width)) {
+                            fill(env, slot);
                         }
                     });
                 }
             });
         }
         _ => {
-            for (env, row) in envs.iter().zip(costs.chunks_mut(levels)) {
-                env.rollout_teacher_costs(law, row);
+            for (env, slot) in envs.iter().zip(out.chunks_mut(width)) {
+                fill(env, slot);
             }
         }
     }
-    costs
 }
 
 /// Splits the batch into `threads` contiguous chunks stepped in parallel. Each env is

@@ -116,7 +116,7 @@ fn int_weights(sizes: &[usize], seed: u64) -> (Box<Policy>, Vec<u8>, Vec<Vec<f64
     let n = f32_policy.n_inputs();
     let mut states = Vec::new();
     for (class, road_seed) in [(RoadClass::B, 21), (RoadClass::C, 22), (RoadClass::D, 23)] {
-        let mut run = closed_loop_run(class, 20.0, road_seed, f32_policy.control_period_s()).unwrap();
+        let mut run = closed_loop_run(class, 20.0, road_seed, f32_policy.control_period_s(), 0.0).unwrap();
         let mut c = PolicyController::new(&f32_policy);
         run_policy(&mut c, &mut run, 10_000, |s| {
             states.push(raw_observation(&s.measurement, s.previous_current_a)[..n].to_vec());

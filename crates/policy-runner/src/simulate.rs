@@ -6,10 +6,10 @@
 //! metrics count only the periods after the warm-up.
 //!
 //! [`closed_loop_run`] builds the run at the control period a weights file declares
-//! (`Policy::control_period_s`): every other parameter is mrd-core's default, the integrator
-//! keeps its default substep ([`substeps_for_period`]), the road is sampled at the period and
-//! the warm-up is [`DEFAULT_WARMUP_S`] counted in periods. At the default 1 ms it is exactly
-//! `ClosedLoopRun::with_defaults`.
+//! (`Policy::control_period_s`) and the coil lag it is given: every other parameter is
+//! mrd-core's default, the integrator keeps its default substep ([`substeps_for_period`]), the
+//! road is sampled at the period and the warm-up is [`DEFAULT_WARMUP_S`] counted in periods.
+//! At the default 1 ms without a lag it is exactly `ClosedLoopRun::with_defaults`.
 
 use crate::controller::{raw_observation, Decide, Decision};
 use mrd_core::closed_loop::{periods_in, ClosedLoopError, ClosedLoopRun, DEFAULT_WARMUP_S};
@@ -35,16 +35,18 @@ pub fn integrator_for_period(control_period_s: f64) -> Result<IntegratorParams, 
 
 /// A closed-loop run with every default of the core except the control period: the
 /// integrator of [`integrator_for_period`], a class `class` road at `speed_mps` sampled at the
-/// period, [`DEFAULT_WARMUP_S`] of warm-up counted in periods ([`periods_in`]), for `seed`.
+/// period, [`DEFAULT_WARMUP_S`] of warm-up counted in periods ([`periods_in`]), for `seed`;
+/// the default MR damper but for its coil lag, `current_lag_s` (0: none).
 pub fn closed_loop_run(
     class: RoadClass,
     speed_mps: f64,
     seed: u64,
     control_period_s: f64,
+    current_lag_s: f64,
 ) -> Result<ClosedLoopRun, ParamError> {
     let integrator = integrator_for_period(control_period_s)?;
     let car = QuarterCarParams::default().validate()?;
-    let damper = MrDamper::new(MrDamperParams::default())?;
+    let damper = MrDamper::new(MrDamperParams { current_lag_s, ..MrDamperParams::default() })?;
     let road = IsoRoadParams::new(class, speed_mps, integrator.control_period_s)?;
     let warmup_steps = periods_in(DEFAULT_WARMUP_S, integrator.control_period_s);
     Ok(ClosedLoopRun::new(car, integrator, damper, road, seed, warmup_steps))

@@ -31,7 +31,7 @@ fn closed_loop_states(policy: &Policy, steps: u64) -> Vec<Vec<f64>> {
     let n = policy.n_inputs();
     let mut states = Vec::new();
     for (class, seed) in [(RoadClass::B, 11), (RoadClass::C, 12), (RoadClass::D, 13)] {
-        let mut run = closed_loop_run(class, 20.0, seed, policy.control_period_s()).unwrap();
+        let mut run = closed_loop_run(class, 20.0, seed, policy.control_period_s(), 0.0).unwrap();
         let mut c = PolicyController::new(policy);
         run_policy(&mut c, &mut run, steps, |s| {
             states.push(raw_observation(&s.measurement, s.previous_current_a)[..n].to_vec());
@@ -278,9 +278,9 @@ fn closed_loop_body_acc_of_the_integer_path_is_within_2_percent_of_f32() {
     let bytes = encode_int_weights(&quantize_policy(&f32_policy, &states).unwrap());
     let policy = IntPolicy::parse(&bytes).unwrap();
     let period = f32_policy.control_period_s();
-    let mut run = closed_loop_run(RoadClass::C, 20.0, 21, period).unwrap();
+    let mut run = closed_loop_run(RoadClass::C, 20.0, 21, period, 0.0).unwrap();
     let f = run_policy(&mut PolicyController::new(&f32_policy), &mut run, 10_000, |_| Ok::<(), ()>(())).unwrap();
-    let mut run = closed_loop_run(RoadClass::C, 20.0, 21, period).unwrap();
+    let mut run = closed_loop_run(RoadClass::C, 20.0, 21, period, 0.0).unwrap();
     let q = run_policy(&mut IntController::new(&policy), &mut run, 10_000, |_| Ok::<(), ()>(())).unwrap();
     let (a, b) = (f.metrics.summary()[0], q.metrics.summary()[0]);
     println!("rms body acc: f32 {a} m/s², int {b} m/s² ({:+.3} %)", 100.0 * (b / a - 1.0));

@@ -276,7 +276,7 @@ fn simulate_runs_at_the_files_control_period() {
 
     let mut policy = Box::new(Policy::new());
     policy.load(&bytes).unwrap();
-    let mut run_ = closed_loop_run(RoadClass::C, 20.0, 3, 0.004).unwrap();
+    let mut run_ = closed_loop_run(RoadClass::C, 20.0, 3, 0.004, 0.0).unwrap();
     let mut c = PolicyController::new(&policy);
     let want = run_policy(&mut c, &mut run_, 500, |_| Ok::<(), ()>(())).unwrap();
     for (k, v) in SUMMARY_NAMES.iter().zip(want.metrics.summary()) {

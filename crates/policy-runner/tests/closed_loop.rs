@@ -58,7 +58,7 @@ fn constant_policy_equals_the_constant_current_baseline_to_the_bit() {
 #[test]
 fn closed_loop_run_at_the_default_period_is_with_defaults() {
     let policy = load(&encode_weights(&random_policy(&[4, 16, 7], WeightType::Int8, 9)));
-    let mut a = closed_loop_run(RoadClass::D, 20.0, 4, 0.001).unwrap();
+    let mut a = closed_loop_run(RoadClass::D, 20.0, 4, 0.001, 0.0).unwrap();
     let mut b = ClosedLoopRun::with_defaults(RoadClass::D, 20.0, 4).unwrap();
     let sa = run_policy(&mut PolicyController::new(&policy), &mut a, 1_500, |_| Ok::<(), ()>(())).unwrap();
     let sb = run_policy(&mut PolicyController::new(&policy), &mut b, 1_500, |_| Ok::<(), ()>(())).unwrap();
@@ -74,7 +74,7 @@ fn closed_loop_run_at_another_period() {
         assert_eq!(integrator.scheme, IntegratorParams::default().scheme);
         // The constant policy equals the baseline built by hand at that period.
         let policy = load(&encode_weights(&constant_policy(&[4, 8, 7], 3)));
-        let mut run = closed_loop_run(RoadClass::C, 20.0, 2, period).unwrap();
+        let mut run = closed_loop_run(RoadClass::C, 20.0, 2, period, 0.0).unwrap();
         assert_eq!(run.warmup_steps(), warmup);
         let steps = 400;
         let s = run_policy(&mut PolicyController::new(&policy), &mut run, steps, |_| Ok::<(), ()>(())).unwrap();
@@ -93,7 +93,36 @@ fn closed_loop_run_at_another_period() {
     }
     assert!(integrator_for_period(0.0).is_err());
     assert!(integrator_for_period(2.0).is_err());
-    assert!(closed_loop_run(RoadClass::C, 0.0, 1, 0.001).is_err());
+    assert!(closed_loop_run(RoadClass::C, 0.0, 1, 0.001, 0.0).is_err());
+}
+
+#[test]
+fn closed_loop_run_with_a_coil_lag_is_the_lagged_damper() {
+    // A policy that changes its current, so that the lag shows.
+    let policy = load(&encode_weights(&random_policy(&[4, 16, 7], WeightType::F32, 5)));
+    let run_with = |lag: f64| {
+        let mut run = closed_loop_run(RoadClass::C, 20.0, 3, 0.005, lag).unwrap();
+        run_policy(&mut PolicyController::new(&policy), &mut run, 600, |_| Ok::<(), ()>(())).unwrap()
+    };
+    let (lagged, free) = (run_with(0.01), run_with(0.0));
+    assert_ne!(lagged.metrics, free.metrics, "a 10 ms lag changes the run");
+    assert_eq!(lagged, run_with(0.01), "deterministic");
+    // The same run built by hand on the lagged damper (the runner's loop is ClosedLoopRun's).
+    let integrator = integrator_for_period(0.005).unwrap();
+    let damper = MrDamper::new(MrDamperParams { current_lag_s: 0.01, ..MrDamperParams::default() }).unwrap();
+    let road = IsoRoadParams::new(RoadClass::C, 20.0, 0.005).unwrap();
+    let mut by_hand = ClosedLoopRun::new(
+        QuarterCarParams::default(),
+        integrator,
+        damper,
+        road,
+        3,
+        periods_in(DEFAULT_WARMUP_S, 0.005),
+    );
+    let want = run_policy(&mut PolicyController::new(&policy), &mut by_hand, 600, |_| Ok::<(), ()>(())).unwrap();
+    assert_eq!(lagged, want);
+    let err = closed_loop_run(RoadClass::C, 20.0, 3, 0.005, -0.01).unwrap_err();
+    assert_eq!(err.field, "current_lag_s");
 }
 
 #[test]

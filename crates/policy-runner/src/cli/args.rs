@@ -13,6 +13,9 @@ use std::vec::Vec;
 pub const DEFAULT_DURATION_S: f64 = 120.0;
 /// Default road seed of `--simulate`.
 pub const DEFAULT_SEED: u64 = 1;
+/// Largest `--current-lag`, s: MR coils settle in milliseconds to tens of them, so a larger
+/// value is taken for a unit slip (ms given as s).
+pub const MAX_CURRENT_LAG_S: f64 = 1.0;
 /// Default decisions timed by `bench`.
 pub const DEFAULT_ITERATIONS: u64 = 1_000_000;
 
@@ -32,6 +35,8 @@ pub enum Command {
         speed_mps: f64,
         duration_s: f64,
         seed: u64,
+        /// The coil's first-order lag, s (`[damper] current_lag_s`; 0: none).
+        current_lag_s: f64,
         log_out: Option<PathBuf>,
         json: bool,
     },
@@ -61,7 +66,7 @@ fn number<T: std::str::FromStr>(flag: &str, text: &str, what: &str) -> Result<T,
 }
 
 /// Flags that take a value.
-const VALUE_FLAGS: [&str; 11] = [
+const VALUE_FLAGS: [&str; 12] = [
     "--weights",
     "--log",
     "--out",
@@ -69,6 +74,7 @@ const VALUE_FLAGS: [&str; 11] = [
     "--speed",
     "--duration",
     "--seed",
+    "--current-lag",
     "--log-out",
     "--iterations",
     "--baseline",
@@ -180,7 +186,7 @@ pub fn parse(args: &[String]) -> Result<Command, CliError> {
         return Ok(Command::Bench { weights, baseline, iterations, kernel, json });
     }
     if simulate {
-        only(&["--weights", "--road", "--speed", "--duration", "--seed", "--log-out"], "--simulate")?;
+        only(&["--weights", "--road", "--speed", "--duration", "--seed", "--current-lag", "--log-out"], "--simulate")?;
         let road = match value("--road") {
             None => DEFAULT_ROAD_CLASS,
             Some(t) => {
@@ -207,8 +213,17 @@ pub fn parse(args: &[String]) -> Result<Command, CliError> {
             Some(t) => number::<u64>("--seed", &t, "a non-negative integer")?,
             None => DEFAULT_SEED,
         };
+        let current_lag_s = match value("--current-lag") {
+            Some(t) => number::<f64>("--current-lag", &t, "a time constant in s")?,
+            None => 0.0,
+        };
+        if !(current_lag_s.is_finite() && (0.0..=MAX_CURRENT_LAG_S).contains(&current_lag_s)) {
+            return Err(usage(format!(
+                "--current-lag: must be a time constant in s within [0, {MAX_CURRENT_LAG_S}], got {current_lag_s}"
+            )));
+        }
         let log_out = value("--log-out").map(PathBuf::from);
-        return Ok(Command::Simulate { weights, road, speed_mps, duration_s, seed, log_out, json });
+        return Ok(Command::Simulate { weights, road, speed_mps, duration_s, seed, current_lag_s, log_out, json });
     }
     if let Some(log) = value("--log") {
         only(&["--weights", "--log", "--out"], "--log replay")?;
@@ -233,7 +248,11 @@ mod tests {
         );
         assert!(matches!(
             parse(&args("--weights w --simulate --road d --seed 4")).unwrap(),
-            Command::Simulate { road: RoadClass::D, seed: 4, .. }
+            Command::Simulate { road: RoadClass::D, seed: 4, current_lag_s: 0.0, .. }
+        ));
+        assert!(matches!(
+            parse(&args("--weights w --simulate --current-lag 0.012")).unwrap(),
+            Command::Simulate { current_lag_s: 0.012, .. }
         ));
         assert!(matches!(
             parse(&args("bench --weights w --iterations 10")).unwrap(),
@@ -253,6 +272,11 @@ mod tests {
             "--weights w --simulate --road X",
             "--weights w --simulate --duration 0",
             "--weights w --simulate --speed fast",
+            "--weights w --simulate --current-lag -0.01",
+            "--weights w --simulate --current-lag nan",
+            "--weights w --simulate --current-lag 10",
+            "--weights w --simulate --current-lag 10ms",
+            "--weights w --log r --current-lag 0.01",
             "--weights w --log r --frobnicate",
             "bench --weights w --iterations 0",
             "--weights a --weights b --log r",

@@ -189,6 +189,8 @@ pub struct SimulateArgs<'a> {
     pub duration_s: f64,
     /// Road seed.
     pub seed: u64,
+    /// The coil's first-order lag, s (0: none).
+    pub current_lag_s: f64,
     /// Where to write the closed-loop log.
     pub log_out: Option<&'a Path>,
     /// Print JSON.
@@ -211,8 +213,10 @@ pub fn simulate(a: &SimulateArgs<'_>, report: &mut Report) -> Result<(), CliErro
             a.weights.display()
         ))
     })?;
-    let mut run =
-        closed_loop_run(a.road, a.speed_mps, a.seed, period).map_err(|e| CliError::Usage(format!("--speed: {e}")))?;
+    let mut run = closed_loop_run(a.road, a.speed_mps, a.seed, period, a.current_lag_s).map_err(|e| {
+        let flag = if e.field == "current_lag_s" { "--current-lag" } else { "--speed" };
+        CliError::Usage(format!("{flag}: {e}"))
+    })?;
     let steps = periods_in(a.duration_s, period);
     if steps == 0 {
         return Err(CliError::Usage(format!(
@@ -294,6 +298,7 @@ pub fn simulate(a: &SimulateArgs<'_>, report: &mut Report) -> Result<(), CliErro
             .num("speed_mps", a.speed_mps)
             .num("duration_s", a.duration_s)
             .int("seed", a.seed)
+            .num("current_lag_s", a.current_lag_s)
             .num("control_period_s", period)
             .int("substeps", u64::from(integrator.substeps))
             .int("warmup_steps", summary.warmup_steps)

@@ -76,7 +76,7 @@ policy (weights file format v1, or v2 integer-only; docs/weights-format.md).
 USAGE
   policy-runner --weights W.bin --log run.csv [--out actions.csv] [--json]
   policy-runner --weights W.bin --simulate [--road C] [--speed 20] [--duration 120]
-                [--seed 1] [--log-out FILE.csv] [--json]
+                [--seed 1] [--current-lag 0] [--log-out FILE.csv] [--json]
   policy-runner bench --weights W.bin [--baseline B.bin] [--iterations 1000000]
                 [--kernel auto|avx2|portable] [--json]
   policy-runner quantize --weights W.bin --log calibration.csv --out W-int8q.bin
@@ -103,7 +103,9 @@ MODES
                   default 0.5 ms step: max(1, round(period / 0.0005))), the road is sampled at
                   it, and the 1 s warm-up (during which the policy already decides but nothing
                   is recorded) is counted in its periods. Everything else is mrd-core's default
-                  (car, MR damper).
+                  (car, MR damper), except the coil's lag: --current-lag S is its first-order
+                  time constant in s (default 0, none; at most 1), as [damper] current_lag_s in
+                  the Python config, which a policy trained with a lag should be run with.
                   --road is the ISO 8608 class A-H (default C), --speed m/s (default 20),
                   --duration the recorded seconds after the warm-up (default 120), --seed the
                   road seed (default 1, the same road as `mrd simulate --seed`). Prints the
@@ -211,18 +213,21 @@ fn dispatch(argv: &[String], report: &mut Report) -> Result<(), CliError> {
             )
         }
         Command::Replay { weights, log, out, json } => commands::replay(&weights, &log, out.as_deref(), json, report)?,
-        Command::Simulate { weights, road, speed_mps, duration_s, seed, log_out, json } => commands::simulate(
-            &commands::SimulateArgs {
-                weights: &weights,
-                road,
-                speed_mps,
-                duration_s,
-                seed,
-                log_out: log_out.as_deref(),
-                json,
-            },
-            report,
-        )?,
+        Command::Simulate { weights, road, speed_mps, duration_s, seed, current_lag_s, log_out, json } => {
+            commands::simulate(
+                &commands::SimulateArgs {
+                    weights: &weights,
+                    road,
+                    speed_mps,
+                    duration_s,
+                    seed,
+                    current_lag_s,
+                    log_out: log_out.as_deref(),
+                    json,
+                },
+                report,
+            )?
+        }
         Command::Bench { weights, baseline, iterations, kernel, json } => {
             commands::bench(&weights, baseline.as_deref(), iterations, kernel, json, report)?
         }
