@@ -253,3 +253,63 @@ def test_cost_labels_are_checked(tmp_path) -> None:
         cfg_file.write_text(f"[train]\n{text}\n")
         with pytest.raises(ConfigError, match=message):
             load_train_config(cfg_file)
+
+
+def test_draws_labels_are_the_level_nearest_the_mean_of_independent_draws() -> None:
+    from mrd.imitation import draws_labels
+
+    cfg = default_config()
+    cfg["sim"].update(control_period_s=0.005, substeps=10)
+    cfg["damper"]["current_lag_s"] = 0.01
+    cfg["control"].update(rollout_horizon_s=0.1, rollout_samples=2, rollout_confirm_samples=2, rollout_seed=5)
+    table = np.asarray(cfg["env"]["current_levels_a"])
+    batch = _core.EnvBatch(cfg, 6, 3)
+    # The same envs with each draw's teacher, by hand: rollout seeds 5, 6, 7.
+    copies = []
+    for k in range(3):
+        drawn = {**cfg, "control": {**cfg["control"], "rollout_seed": 5 + k}}
+        copies.append(_core.EnvBatch(drawn, 6, 3))
+    disagreements = 0
+    for _ in range(40):
+        labels = draws_labels(batch, "lqr-rollout", cfg, 3)
+        picks = np.stack([c.teacher_levels("lqr-rollout") for c in copies])
+        disagreements += int((picks != picks[0]).any(axis=0).sum())
+        mean_a = table[picks].mean(axis=0)
+        want = np.array([min(range(len(table)), key=lambda j, m=m: (abs(table[j] - m), j)) for m in mean_a])
+        np.testing.assert_array_equal(labels, want)
+        assert labels.dtype == np.int64
+        # One draw is the teacher itself, and the batch's teacher is its own again afterwards.
+        np.testing.assert_array_equal(draws_labels(batch, "lqr-rollout", cfg, 1), picks[0])
+        np.testing.assert_array_equal(batch.teacher_levels("lqr-rollout"), picks[0])
+        for b in (batch, *copies):
+            b.step(labels)
+    # The draws part at some states, so the mean is not any one draw's level everywhere.
+    assert disagreements > 0
+
+
+def test_teacher_draws_reach_warm_start_json_and_are_checked(tmp_path) -> None:
+    cfg_file = tmp_path / "run.toml"
+    cfg_file.write_text(ROLLOUT_TOML.replace("[control]", "warm_start_teacher_draws = 2\n[control]"))
+    tc, env_cfg = load_train_config(cfg_file, seed=5)
+    assert tc.warm_start_teacher_draws == 2
+    train(tmp_path / "d2", tc, env_cfg, progress=False)
+    report = json.loads((tmp_path / "d2" / "warm_start.json").read_text())
+    assert report["teacher_draws"] == 2 and 0.0 < report["student_agreement"] <= 1.0
+    whole = r"\[train\] warm_start_teacher_draws: expected an integer in \[1, 16\]"
+    cases = {
+        "warm_start_teacher_draws = 0": whole,
+        "warm_start_teacher_draws = 17": whole,
+        "warm_start_teacher_draws = 2.5": whole,
+        'warm_start_teacher_draws = "3"': whole,
+        "warm_start_teacher_draws = true": whole,
+        'warm_start = "lqr-clipped"\nwarm_start_teacher_draws = 3': (
+            r"warm_start_teacher_draws = 3: only \('lqr-rollout',\) draw road futures, not warm_start = 'lqr-clipped'"
+        ),
+        'warm_start_labels = "costs"\nwarm_start_teacher_draws = 2': (
+            r"warm_start_teacher_draws = 2: averages level labels; warm_start_labels = \"costs\""
+        ),
+    }
+    for text, message in cases.items():
+        cfg_file.write_text(f"[train]\n{text}\n")
+        with pytest.raises(ConfigError, match=message):
+            load_train_config(cfg_file)

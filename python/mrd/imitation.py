@@ -32,6 +32,7 @@ comparable. Everything is seeded by ``[train] seed``: the same seed gives the sa
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -64,6 +65,8 @@ class WarmStartReport:
     departure_weight: float = 1.0
     #: Temperature of the cost-weighted labels (None: the teacher's levels, by cross-entropy).
     cost_temperature: float | None = None
+    #: Independent draws of the teacher's road futures behind each label (:func:`draws_labels`).
+    teacher_draws: int = 1
     #: Student's agreement with the teacher on the critic's rollout (states it visits itself; every
     #: decision, or every :data:`AGREEMENT_STRIDE`-th one).
     student_agreement: float = 0.0
@@ -80,6 +83,7 @@ class WarmStartReport:
             "departure_share": self.departure_share,
             "departure_weight": self.departure_weight,
             "cost_temperature": self.cost_temperature,
+            "teacher_draws": self.teacher_draws,
             "student_agreement": self.student_agreement,
             "critic_targets": self.critic_targets,
             "critic_rmse": self.critic_rmse,
@@ -138,6 +142,56 @@ COST_TEACHERS = ("lqr-rollout",)
 #: What a warm start's labels can be (``[train] warm_start_labels``): the teacher's levels, or
 #: every level's cost (a teacher of :data:`COST_TEACHERS`).
 WARM_START_LABELS = ("levels", "costs")
+#: Teachers whose choice depends on the road futures they draw (``[control] rollout_seed``), so
+#: that a label can average several draws (``[train] warm_start_teacher_draws``).
+DRAW_TEACHERS = ("lqr-rollout",)
+#: Most draws a label may average (each costs a whole teacher's work).
+MAX_TEACHER_DRAWS = 16
+
+
+def draws_labels(batch: Any, teacher: str, config: Config, draws: int) -> npt.NDArray[np.int64]:
+    """The label of every env of ``batch`` (an :class:`mrd._core.EnvBatch` whose teachers have
+    ``config``'s gains) from ``draws`` independent draws of the teacher's road futures: the
+    teacher is asked with ``[control] rollout_seed`` = the config's + 0, 1, ..., ``draws`` - 1,
+    and the label is the level nearest to the mean of the currents it picks (the lower of two
+    equally near). One draw is the teacher's own level. The teacher picks by a few sampled
+    futures, so at one state another draw often picks another level (docs/results.md,
+    twenty-third round); the mean of several draws is a steadier function of the state, which a
+    student can fit. Leaves the teachers at ``config``."""
+    if draws == 1:
+        labels: npt.NDArray[np.int64] = batch.teacher_levels(teacher)
+        return labels
+    table = np.asarray(config["env"]["current_levels_a"], dtype=np.float64)
+    seed = int(config["control"]["rollout_seed"])
+    picks = []
+    try:
+        for k in range(draws):
+            drawn = copy.deepcopy(config)
+            drawn["control"]["rollout_seed"] = seed + k
+            batch.set_teachers(drawn)
+            picks.append(table[batch.teacher_levels(teacher)])
+    finally:
+        batch.set_teachers(config)
+    mean_a = np.mean(picks, axis=0)
+    out: npt.NDArray[np.int64] = np.abs(mean_a[:, None] - table[None, :]).argmin(axis=1).astype(np.int64)
+    return out
+
+
+def check_teacher_draws(draws: Any, teacher: str, labels: str) -> None:
+    """Raises :class:`ConfigError` unless ``draws`` is a whole number of draws a label of
+    ``teacher``'s ``labels`` can average (``[train] warm_start_teacher_draws``)."""
+    name = "[train] warm_start_teacher_draws"
+    if isinstance(draws, bool) or not isinstance(draws, int) or not 1 <= draws <= MAX_TEACHER_DRAWS:
+        raise ConfigError(f"{name}: expected an integer in [1, {MAX_TEACHER_DRAWS}], got {draws!r}")
+    if draws > 1 and teacher not in DRAW_TEACHERS:
+        raise ConfigError(
+            f"{name} = {draws}: only {DRAW_TEACHERS} draw road futures, not warm_start = {teacher!r} (use 1)"
+        )
+    if draws > 1 and labels != "levels":
+        raise ConfigError(
+            f'{name} = {draws}: averages level labels; warm_start_labels = "{labels}" already averages '
+            "its screen's and second look's futures (use 1)"
+        )
 
 
 def soft_cost_targets(costs: npt.NDArray[np.float64], temperature: float) -> npt.NDArray[np.float32]:
@@ -180,6 +234,7 @@ def warm_start(
     tune: Config | None = None,
     departure_weight: float = 1.0,
     cost_temperature: float | None = None,
+    teacher_draws: int = 1,
 ) -> WarmStartReport:
     """DAgger from ``teacher`` then a critic fit, on ``model`` (an SB3 PPO) in ``env`` (its
     :class:`mrd.sb3.RustVecEnv`), with ``decisions`` decisions in all (half for DAgger, half
@@ -190,7 +245,10 @@ def warm_start(
     only), each state is labelled with the teacher's cost estimate of every level instead, and
     the actor is fitted to the soft targets ``softmax(-regret / τ)``, where a level's regret is
     its cost above the cheapest level's, relative to that cost; the DAgger rollouts act on the
-    cheapest level. Leaves ``env`` reset for PPO."""
+    cheapest level. With ``teacher_draws`` > 1 (a teacher of :data:`DRAW_TEACHERS`, level labels
+    only), each label is the mean of that many draws of the teacher's road futures
+    (:func:`draws_labels`), and so is the teacher the student's agreement is measured against.
+    Leaves ``env`` reset for PPO."""
     import torch
     from tqdm import tqdm
 
@@ -208,17 +266,22 @@ def warm_start(
             )
         if not (np.isfinite(cost_temperature) and cost_temperature > 0):
             raise ConfigError(f"[train] warm_start_cost_temperature: expected a number > 0, got {cost_temperature!r}")
+    check_teacher_draws(teacher_draws, teacher, "costs" if cost_temperature is not None else "levels")
     # A teacher without a base law (the clipped LQR itself, Skyhook) never departs from one,
     # so the weight changes nothing there.
     base_law = BASE_LAW.get(teacher)
-    report = WarmStartReport(teacher, departure_weight=departure_weight, cost_temperature=cost_temperature)
+    report = WarmStartReport(
+        teacher, departure_weight=departure_weight, cost_temperature=cost_temperature, teacher_draws=teacher_draws
+    )
+    teacher_config: Config = env.config
     if tune is not None:
         from mrd.tuning import tune_baselines
 
         # lqr-rollout is tuned through its base law: its own search is far too slow to sweep.
         law = BASE_LAW.get(teacher, teacher)
         tuning = tune_baselines(laws=(law,), roads=TUNING_ROADS, seeds=TUNING_SEEDS, config=tune, progress=progress)
-        env.batch.set_teachers(tuning.config_for(law, "reward", tune))
+        teacher_config = tuning.config_for(law, "reward", tune)
+        env.batch.set_teachers(teacher_config)
         report.teacher_gains = dict(tuning.best["reward"][law])
     n_envs = int(env.num_envs)
     per_round = max(1, decisions // 2 // rounds // n_envs)
@@ -237,7 +300,7 @@ def warm_start(
         beta = 0.5**k
         for _ in range(per_round):
             if cost_temperature is None:
-                labels = env.batch.teacher_levels(teacher)
+                labels = draws_labels(env.batch, teacher, teacher_config, teacher_draws)
             else:
                 costs = env.batch.teacher_costs(teacher)
                 cost_rows.append(costs)
@@ -295,7 +358,7 @@ def warm_start(
     for t in range(critic_steps):
         act = _student_levels(policy, obs)
         if t % stride == 0:
-            agree_n += int((act == env.batch.teacher_levels(teacher)).sum())
+            agree_n += int((act == draws_labels(env.batch, teacher, teacher_config, teacher_draws)).sum())
             asked += 1
         obs_seq[t] = obs
         obs, rew, done, _ = env.step(act)

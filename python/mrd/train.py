@@ -41,7 +41,7 @@ from mrd.constraints import (
     passive_references,
 )
 from mrd.errors import ConfigError
-from mrd.imitation import COST_TEACHERS, WARM_START_LABELS
+from mrd.imitation import COST_TEACHERS, WARM_START_LABELS, check_teacher_draws
 from mrd.io import atomic_open, atomic_save, atomic_write_text
 from mrd.normalization import NORMALIZATION_KINDS, STATS_FILE, ObservationStats, fold_into_policy, measure
 
@@ -221,6 +221,15 @@ class TrainConfig:
     are typically 0.01-0.5 % costlier than the cheapest), so at 0.0003 a level 0.03 % costlier
     keeps e⁻¹ of the cheapest one's share (chosen; 0.001 measured alike, docs/results.md,
     twenty-second round)."""
+    warm_start_teacher_draws: int = 1
+    """Independent draws of the teacher's road futures behind each label (``lqr-rollout`` with
+    ``warm_start_labels = "levels"`` only; ``mrd.imitation.draws_labels``): the label is the
+    level nearest to the mean current of this many copies of the teacher, each with its own
+    ``[control] rollout_seed`` (the config's + 0, 1, ...). The teacher picks by 8 + 16 sampled
+    futures, so under a 10 ms coil lag another draw keeps its level at only 30 % of the states
+    where it departs from the clipped LQR; the mean of 3 draws drives the car as well as one
+    draw and is a steadier function of the state. Each draw costs a whole teacher's work; 1
+    (the default) is the teacher's own level (docs/results.md, twenty-third round)."""
     warm_start_tune: bool = False
     """Tune the teacher's gains for the run's reward first (``mrd.tuning``, road seeds 101-102 of
     C and D); false keeps the config's ``[control]`` gains. The default is the recipe's."""
@@ -273,6 +282,7 @@ class TrainConfig:
                 f'[train] warm_start_labels = "costs": only {COST_TEACHERS} estimate every level\'s cost, '
                 f"not warm_start = {self.warm_start!r}"
             )
+        check_teacher_draws(self.warm_start_teacher_draws, self.warm_start, self.warm_start_labels)
         if self.observation_normalization not in NORMALIZATION_KINDS:
             raise ConfigError(
                 f"[train] observation_normalization: expected one of {NORMALIZATION_KINDS}, "
@@ -678,6 +688,7 @@ def _train(
             tune=env_cfg if tc.warm_start_tune else None,
             departure_weight=float(tc.warm_start_departure_weight),
             cost_temperature=float(tc.warm_start_cost_temperature) if tc.warm_start_labels == "costs" else None,
+            teacher_draws=int(tc.warm_start_teacher_draws),
         )
         atomic_write_text(out / "warm_start.json", json.dumps(report.as_dict(), indent=2) + "\n")
 
