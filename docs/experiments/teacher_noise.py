@@ -14,7 +14,8 @@ current_lag_s = --lag``, the seven-input observation ``paper+current+wheel_acc+c
   chance.
 - ``closed-loop`` (``--rules``): the same ``--envs`` episodes (batch seed 777, 5 s each) driven
   by the base law, by one copy (``teacher``) and by the nearest level to the mean current of
-  ``--draws`` copies (``mean``) or their median level (``median``). Printed: each rule's body
+  ``--draws`` copies (``mean``: ``mrd.imitation.draws_labels``, the labels of ``[train]
+  warm_start_teacher_draws``) or their median level (``median``). Printed: each rule's body
   acc / deflection / tire load RMS as a ratio to the base law's on the same episode, the mean
   over the episodes of each road class.
 
@@ -36,6 +37,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 from mrd.config import default_config
+from mrd.imitation import draws_labels
 from mrd.sb3 import RustVecEnv
 
 OBSERVATION = "paper+current+wheel_acc+coil_current"
@@ -81,24 +83,22 @@ def agreement(lag_s: float, envs: int, steps: int, draws: int) -> dict[str, Any]
     }
 
 
-def act(rule: str, runs: list[RustVecEnv], table: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
+def act(rule: str, runs: list[RustVecEnv], draws: int) -> npt.NDArray[np.int64]:
     if rule == "base":
         return runs[0].batch.teacher_levels("lqr-clipped")
     if rule == "teacher":
         return runs[0].batch.teacher_levels("lqr-rollout")
+    if rule == "mean":  # the labels of [train] warm_start_teacher_draws
+        return draws_labels(runs[0].batch, "lqr-rollout", runs[0].config, draws)
     levels = np.stack([r.batch.teacher_levels("lqr-rollout") for r in runs])
-    if rule == "median":
-        return np.median(levels, axis=0).astype(np.int64)
-    mean_a = table[levels].mean(axis=0)
-    return np.abs(table[None, :] - mean_a[:, None]).argmin(axis=1).astype(np.int64)
+    return np.median(levels, axis=0).astype(np.int64)
 
 
 def closed_loop(lag_s: float, envs: int, draws: int, rule: str) -> list[dict[str, float]]:
-    runs = copies(lag_s, envs, draws if rule in ("mean", "median") else 1, 777)
-    table = np.asarray(runs[0].config["env"]["current_levels_a"], dtype=float)
+    runs = copies(lag_s, envs, draws if rule == "median" else 1, 777)
     done: list[dict[str, Any] | None] = [None] * envs
     while any(s is None for s in done):
-        a = act(rule, runs, table)
+        a = act(rule, runs, draws)
         for r in runs:
             _, _, _, infos = r.step(a)
         for i, info in enumerate(infos):

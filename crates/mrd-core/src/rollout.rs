@@ -289,7 +289,7 @@ impl RolloutLaw {
     /// of decision `decision`, the same futures for every level, none pruned. `out[k]` gets
     /// level `k`'s (infinity for a rollout that diverged); `out` must have one slot per
     /// level. These are the rollout's estimates of each action's cost-to-go, the labels of
-    /// cost-weighted imitation (`[train] warm_start_loss = "cost"`). Returns the periods
+    /// cost-weighted imitation (`[train] warm_start_labels = "costs"`). Returns the periods
     /// simulated: levels × (samples + confirm_samples) × horizon periods.
     pub fn level_costs<C, R>(
         &self,

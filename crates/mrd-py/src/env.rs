@@ -352,7 +352,7 @@ impl EnvBatch {
     /// the level's cost in the present state (one period at the level, then its base law over
     /// the horizon, as a mean cost per period over the screen's and the second look's road
     /// futures; infinity for a diverged rollout). The labels of cost-weighted imitation
-    /// (`[train] warm_start_loss = "cost"`). Only `lqr-rollout` has them.
+    /// (`[train] warm_start_labels = "costs"`). Only `lqr-rollout` has them.
     fn teacher_costs<'py>(&self, py: Python<'py>, teacher: &str) -> PyResult<Bound<'py, PyArray2<f64>>> {
         if teacher != "lqr-rollout" {
             return Err(value_error(format!(
