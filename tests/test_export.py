@@ -456,6 +456,24 @@ def test_bad_models_are_refused(run_dir, tmp_path) -> None:
     assert not (tmp_path / "out").exists()
 
 
+def test_cli_names_the_plants_coil_lag(run_dir, tmp_path, cli, exported) -> None:
+    """A run trained with a coil lag: the lag is the plant's, so no weights file holds it, but
+    export_check.json gives it and the export prints the runner flag that runs that plant."""
+    assert exported[1]["onnx"]["plant_current_lag_s"] == 0.0
+    lagged = tmp_path / "lagged"
+    lagged.mkdir()
+    shutil.copy(run_dir / "model.zip", lagged / "model.zip")
+    tc, cfg = load_train_config(run_dir / "config.toml")
+    cfg["damper"]["current_lag_s"] = 0.015
+    (lagged / "config.toml").write_text(run_toml(tc, cfg))
+    out = tmp_path / "exp"
+    proc = cli("export", "--model", str(lagged), "--out", str(out), "--precision", "f32")
+    assert "policy-runner --simulate --current-lag 0.015" in proc.stdout
+    assert json.loads((out / "export_check.json").read_text())["onnx"]["plant_current_lag_s"] == 0.015
+    plain = cli("export", "--model", str(run_dir), "--out", str(tmp_path / "plain"), "--precision", "f32")
+    assert "--current-lag" not in plain.stdout
+
+
 def test_cli(run_dir, tmp_path, cli) -> None:
     out = tmp_path / "exp"
     proc = cli(

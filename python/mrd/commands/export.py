@@ -44,6 +44,10 @@ Convert a trained PPO policy (the model.zip of `mrd train`) into the deployment 
                      earlier export's copy is then removed). A config.toml in DIR that no
                      export wrote is never replaced: the export stops before writing anything
 
+The run's coil lag ([damper] current_lag_s) belongs to the plant, not the controller, so no weights
+file holds it: export_check.json gives it (onnx.plant_current_lag_s), and when it is not 0 the
+export prints the `policy-runner --simulate --current-lag` that runs the policy on its own plant.
+
 The weights files command --fallback-level (default 0 = the lowest current: 0 A, the soft state an
 MR damper takes when its driver loses power) for a reading outside the sensor range --obs-limit
 (default 100 m/s^2, 10 m/s, 20 m/s, 0.5 m) or not finite.
@@ -145,6 +149,12 @@ def run(args: argparse.Namespace) -> int:
         for path in w.get("c", []):
             print(f"wrote {path}")
     print(f"wrote {args.out}/export_check.json")
+    lag = o["plant_current_lag_s"]
+    if lag > 0:
+        print(
+            f"note: the training run's plant has a coil lag ([damper] current_lag_s = {lag!r} s), which no weights "
+            f"file records: run it with `policy-runner --simulate --current-lag {lag!r} ...`"
+        )
     return 0
 
 
