@@ -228,6 +228,14 @@ def test_only_a_mean_over_five_seeds_decides_the_best_agent_targets() -> None:
         lqr["met"] is True
         and "agent_a_imitation-mean5: body acc 3.5 points below lqr-clipped@comfort" in lqr["measured"]
     )
+    # The row says what the strongest causal law reaches on the same comparison.
+    assert "the causal reference lqr-rollout@comfort: body acc 3.0 points below" in lqr["measured"]
+    controllers["lqr-rollout@comfort"] = entry("mr", 0.72, 0.99, 1.36)
+    assert (
+        "the causal reference lqr-rollout@comfort: worse deflection or tire load"
+        in target(control_targets(ev), MARGIN)["measured"]
+    )
+    controllers["lqr-rollout@comfort"] = entry("mr", 0.72, 0.99, 1.33)
     assert target(rows, GAP)["met"] is False and "agent_a_imitation: 70 %" in target(rows, GAP)["measured"]
     controllers["agent_a_imitation-mean5"] = entry("agent", 0.73, 1.02, 1.34)  # 2 points: missed
     assert target(control_targets(ev), MARGIN)["met"] is False

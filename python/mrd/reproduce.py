@@ -610,11 +610,20 @@ def control_targets(ev: dict[str, Any]) -> list[dict[str, Any]]:
             return f"{a}: body acc {100 * abs(m):.1f} points {'below' if m >= 0 else 'above'} {best}"
 
         decided = [m for a, m in margins.items() if a in deciding and m is not None]
+        # What a causal law reaches on the same comparison: the rollout laws (full plant state,
+        # an exact model, sampled road futures) are the strongest of this project.
+        reference = [
+            said(n, pts[best][0] - pts[n][0] if pts[n][1] <= pts[best][1] and pts[n][2] <= pts[best][2] else None)
+            for n in sorted(pts)
+            if n.startswith("lqr-rollout@")
+        ]
         row(
             f"{road}: {best_agent} has >= 3 points lower body acc than the best clipped LQR at no worse "
             "deflection and tire load",
             "; ".join(said(a, m) for a, m in margins.items())
-            + f" ({best}: {' / '.join(f'{v:.3f}' for v in pts[best])} x passive)",
+            + f" ({best}: {' / '.join(f'{v:.3f}' for v in pts[best])} x passive"
+            + (f"; the causal reference {'; '.join(reference)}" if reference else "")
+            + ")",
             verdict(bool(decided) and max(decided) >= 0.03),
         )
         fracs = {a: p["gap_to_bound"][a]["fraction"] for a in shown if a in p["gap_to_bound"]}
