@@ -1,8 +1,8 @@
 """NumPy oracle of the environment's dynamics — THE ONE ALLOWED SECOND COPY of the physics.
 
 It re-implements, vectorised over envs, exactly what ``mrd_core`` does per control period
-(quarter car, MR damper with its split SDIRK2 step, observation, reward over the period's
-substeps), so that tests can
+(quarter car, MR damper with its split SDIRK2 step and the coil's first-order lag,
+observation, reward over the period's substeps), so that tests can
 check the Rust environment against an independent implementation, and ``mrd bench env`` can
 compare speeds. Nothing outside ``tests/`` and the benchmark may import it.
 
@@ -52,10 +52,20 @@ class NumpyQuarterCarBatch:
             self.class_scale = np.array([2.0 ** ("ABCDEFGH".index(c) - 2) for c in road_classes])
         else:
             self.class_scale = np.ones(self.ms.size)
-        kinds = {"paper": 4, "paper+current": 5, "paper+current+wheel_acc": 6}
+        kinds = {
+            "paper": 4,
+            "paper+current": 5,
+            "paper+current+wheel_acc": 6,
+            "paper+current+wheel_acc+coil_current": 7,
+        }
         self.n_obs = kinds[config["env"]["observation"]]
-        # [z̈_s, ż_s, ż_u, z_s - z_u, previous current, z̈_u]: the divisors of docs/model.md.
-        self.scale = np.array([5.0, 0.25, 1.0, 0.025, 3.0, 20.0])[: self.n_obs]
+        # [z̈_s, ż_s, ż_u, z_s - z_u, previous current, z̈_u, coil current]: the divisors of docs/model.md.
+        self.scale = np.array([5.0, 0.25, 1.0, 0.025, 3.0, 20.0, 3.0])[: self.n_obs]
+        # The coil's lag: the current the damper feels follows the commanded one by
+        # exp(-h / tau) per integration step, after each step's hysteresis update (none at 0).
+        self.tau = self.d["current_lag_s"]
+        self.commanded = np.zeros(self.n)
+        self.coil = np.zeros(self.n)
         self.previous = np.zeros(0)
         self.zu = np.sqrt(self.d["a_hysteresis"] / (self.d["beta_per_m2"] + self.d["gamma_per_m2"]))
         self.rows = np.arange(self.n)
@@ -116,7 +126,10 @@ class NumpyQuarterCarBatch:
         self.z = np.where(np.abs(z0) <= self.zu, np.clip(z1, -self.zu, self.zu), z1)
 
     def _period(self, current: np.ndarray) -> None:
-        self._set_current(current)
+        self.commanded = current
+        if self.tau <= 0.0:
+            self.coil = current
+            self._set_current(current)
         r0 = self.roads[self.rows, self.k]
         r1 = self.roads[self.rows, self.k + 1]
         slope = (r1 - r0) / self.period
@@ -137,6 +150,9 @@ class NumpyQuarterCarBatch:
             t0 = j * h
             self._car_midpoint(0.5 * h, t0, r0, slope)
             self._damper_advance(self.s[1] - self.s[3], h)
+            if self.tau > 0.0:
+                self.coil = self.commanded + (self.coil - self.commanded) * np.exp(-h / self.tau)
+                self._set_current(self.coil)
             self._car_midpoint(0.5 * h, t0 + 0.5 * h, r0, slope)
             last = j + 1 == self.substeps
             charge(r1 if last else r0 + slope * (t0 + h), 0.5 if last else 1.0)
@@ -154,7 +170,7 @@ class NumpyQuarterCarBatch:
         acc, defl, tire, _ = self._outputs()
         # m_s z̈_s + m_u z̈_u = -k_t (z_u - z_r): the wheel accelerometer, from Newton's law.
         wheel_acc = (-tire - self.ms * acc) / self.mu
-        raw = np.stack([acc, self.s[1], self.s[3], defl, self.previous, wheel_acc], axis=1)[:, : self.n_obs]
+        raw = np.stack([acc, self.s[1], self.s[3], defl, self.previous, wheel_acc, self.coil], axis=1)[:, : self.n_obs]
         return (raw / self.scale).astype(np.float32)
 
     # -- env API ----------------------------------------------------------------------------
@@ -163,6 +179,8 @@ class NumpyQuarterCarBatch:
         self.s = np.stack([r, np.zeros(self.n), r, np.zeros(self.n)])
         self.z = np.zeros(self.n)
         self.k = 0
+        self.commanded = np.zeros(self.n)
+        self.coil = np.zeros(self.n)
         self._set_current(np.zeros(self.n))
         for _ in range(self.warmup):
             self._period(np.zeros(self.n))

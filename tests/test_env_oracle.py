@@ -9,16 +9,19 @@ from numpy_oracle import NumpyQuarterCarBatch
 
 
 @pytest.mark.parametrize(
-    ("observation", "form", "scaling"),
+    ("observation", "form", "scaling", "lag_s"),
     [
-        ("paper", "absolute", "fixed"),
-        ("paper+current+wheel_acc", "squared", "fixed"),
-        ("paper+current+wheel_acc", "squared", "road_class"),
+        ("paper", "absolute", "fixed", 0.0),
+        ("paper+current+wheel_acc", "squared", "fixed", 0.0),
+        ("paper+current+wheel_acc", "squared", "road_class", 0.0),
+        # The coil's lag, with the coil's current observed: 12 ms against 1 ms periods.
+        ("paper+current+wheel_acc+coil_current", "squared", "fixed", 0.012),
     ],
 )
-def test_rust_env_matches_numpy_oracle(observation: str, form: str, scaling: str) -> None:
+def test_rust_env_matches_numpy_oracle(observation: str, form: str, scaling: str, lag_s: float) -> None:
     n, horizon = 8, 400
     cfg = default_config()
+    cfg["damper"]["current_lag_s"] = lag_s
     cfg["env"].update(
         episode_duration_s=1.0, warmup_s=0.1, randomization=0.2, road_classes="BCD", observation=observation
     )
