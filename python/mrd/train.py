@@ -229,7 +229,10 @@ class TrainConfig:
     futures, so under a 10 ms coil lag another draw keeps its level at only 30 % of the states
     where it departs from the clipped LQR; the mean of 3 draws drives the car as well as one
     draw and is a steadier function of the state. Each draw costs a whole teacher's work; 1
-    (the default) is the teacher's own level (docs/results.md, twenty-third round)."""
+    (the default) is the teacher's own level (docs/results.md, twenty-third round). With a coil
+    lag, 3 draws on a third of the labels (``warm_start_decisions = 66667``, the same work as one
+    draw) gave students with less of all three metrics than one draw; without a lag they were
+    no better (twenty-fourth round)."""
     warm_start_tune: bool = False
     """Tune the teacher's gains for the run's reward first (``mrd.tuning``, road seeds 101-102 of
     C and D); false keeps the config's ``[control]`` gains. The default is the recipe's."""
