@@ -135,7 +135,8 @@ class NumpyQuarterCarBatch:
         slope = (r1 - r0) / self.period
         h = self.period / self.substeps
         # Each output's mean |y| and mean y^2 over the period, by the trapezoid rule over its start
-        # (at the new current) and its substep ends (what the reward charges).
+        # (at the coil's current when the period starts: the new command without a lag) and its
+        # substep ends (what the reward charges).
         sums = np.zeros((2, 3, self.n))
 
         def charge(road: np.ndarray, weight: float) -> None:

@@ -21,6 +21,7 @@ ort = pytest.importorskip("onnxruntime")
 
 import weights_reader  # noqa: E402
 from mrd import _core  # noqa: E402
+from mrd.commands.export import lag_note  # noqa: E402
 from mrd.config import ConfigError, validate  # noqa: E402
 from mrd.export import (  # noqa: E402
     DEFAULT_OBS_LIMIT,
@@ -468,10 +469,18 @@ def test_cli_names_the_plants_coil_lag(run_dir, tmp_path, cli, exported) -> None
     (lagged / "config.toml").write_text(run_toml(tc, cfg))
     out = tmp_path / "exp"
     proc = cli("export", "--model", str(lagged), "--out", str(out), "--precision", "f32")
-    assert "policy-runner --simulate --current-lag 0.015" in proc.stdout
+    assert f"policy-runner --weights {out / 'weights.bin'} --simulate --current-lag 0.015" in proc.stdout
     assert json.loads((out / "export_check.json").read_text())["onnx"]["plant_current_lag_s"] == 0.015
     plain = cli("export", "--model", str(run_dir), "--out", str(tmp_path / "plain"), "--precision", "f32")
     assert "--current-lag" not in plain.stdout
+    # Without the run's config.toml the lag is unknown, and said to be.
+    lonely = tmp_path / "lonely"
+    lonely.mkdir()
+    shutil.copy(run_dir / "model.zip", lonely / "model.zip")
+    bare = export_all(lonely / "model.zip", tmp_path / "bare", precisions=["f32"], levels_a=LEVELS)
+    assert bare["onnx"]["plant_current_lag_s"] is None
+    # A lag beyond what the runner simulates is said to be.
+    assert "takes at most 1.0 s" in lag_note(2.0, out / "weights.bin")
 
 
 def test_cli(run_dir, tmp_path, cli) -> None:

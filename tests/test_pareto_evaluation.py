@@ -178,6 +178,7 @@ def test_targets_say_met_and_missed() -> None:
     assert target(rows, DOMINANCE)["met"] is True
     lqr = target(rows, MARGIN)
     assert lqr["met"] is True and "agent_a_imitation-mean5: body acc 5.0 points below" in lqr["measured"]
+    assert "causal reference" not in lqr["measured"]  # no lqr-rollout@ controller here
     assert "agent_b: worse deflection or tire load than lqr-clipped@comfort" in lqr["measured"]
     gap = target(rows, GAP)
     assert gap["met"] is False and "agent_a_imitation-mean5: 40 %" in gap["measured"]
@@ -229,12 +230,12 @@ def test_only_a_mean_over_five_seeds_decides_the_best_agent_targets() -> None:
         and "agent_a_imitation-mean5: body acc 3.5 points below lqr-clipped@comfort" in lqr["measured"]
     )
     # The row says what the strongest causal law reaches on the same comparison.
-    assert "the causal reference lqr-rollout@comfort: body acc 3.0 points below" in lqr["measured"]
+    reference = "[causal reference, the strongest causal laws: lqr-rollout@comfort: body acc 3.0 points below"
+    assert reference in lqr["measured"]
     controllers["lqr-rollout@comfort"] = entry("mr", 0.72, 0.99, 1.36)
-    assert (
-        "the causal reference lqr-rollout@comfort: worse deflection or tire load"
-        in target(control_targets(ev), MARGIN)["measured"]
-    )
+    assert "laws: lqr-rollout@comfort: worse deflection or tire load" in target(control_targets(ev), MARGIN)["measured"]
+    controllers["lqr-rollout@comfort"] = entry("mr", 0.76, 0.99, 1.33)
+    assert "laws: lqr-rollout@comfort: body acc 1.0 points above" in target(control_targets(ev), MARGIN)["measured"]
     controllers["lqr-rollout@comfort"] = entry("mr", 0.72, 0.99, 1.33)
     assert target(rows, GAP)["met"] is False and "agent_a_imitation: 70 %" in target(rows, GAP)["measured"]
     controllers["agent_a_imitation-mean5"] = entry("agent", 0.73, 1.02, 1.34)  # 2 points: missed

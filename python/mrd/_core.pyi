@@ -7,6 +7,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "MAX_RUNNER_CURRENT_LAG_S",
     "ClosedLoop",
     "DivergedError",
     "Env",
@@ -54,6 +55,8 @@ __all__ = [
 ]
 
 __version__: str
+#: Largest coil lag ``policy-runner --simulate --current-lag`` takes, s.
+MAX_RUNNER_CURRENT_LAG_S: float
 
 class InputError(ValueError):
     """Bad input; the message names the thing and where it is."""

@@ -562,6 +562,7 @@ def reachable_all_better(pareto: dict[str, Any]) -> str:
 def control_targets(ev: dict[str, Any]) -> list[dict[str, Any]]:
     """Issue 11's targets, measured on ``ev`` (the evaluation table with its ``pareto`` block
     and robustness): one ``{"target", "measured", "met"}`` per line."""
+    from mrd.evaluate import ROLLOUT_PREFIX
     from mrd.pareto import METRICS, means
 
     out: list[dict[str, Any]] = []
@@ -597,12 +598,13 @@ def control_targets(ev: dict[str, Any]) -> list[dict[str, Any]]:
         if not lqr:
             continue
         best = min(lqr, key=lambda n: pts[n][0])
-        # Each agent's body-acc margin below the best clipped LQR, where it is no worse on the other two.
-        margins = {
-            a: pts[best][0] - pts[a][0] if pts[a][1] <= pts[best][1] and pts[a][2] <= pts[best][2] else None
-            for a in shown
-            if a in pts
-        }
+
+        def margin(n: str, best: str = best, pts: dict[str, Any] = pts) -> float | None:
+            """``n``'s body-acc margin below ``best``, where it is no worse on the other two."""
+            p_n, p_b = pts[n], pts[best]
+            return p_b[0] - p_n[0] if p_n[1] <= p_b[1] and p_n[2] <= p_b[2] else None
+
+        margins = {a: margin(a) for a in shown if a in pts}
 
         def said(a: str, m: float | None, best: str = best) -> str:
             if m is None:
@@ -612,18 +614,13 @@ def control_targets(ev: dict[str, Any]) -> list[dict[str, Any]]:
         decided = [m for a, m in margins.items() if a in deciding and m is not None]
         # What a causal law reaches on the same comparison: the rollout laws (full plant state,
         # an exact model, sampled road futures) are the strongest of this project.
-        reference = [
-            said(n, pts[best][0] - pts[n][0] if pts[n][1] <= pts[best][1] and pts[n][2] <= pts[best][2] else None)
-            for n in sorted(pts)
-            if n.startswith("lqr-rollout@")
-        ]
+        reference = [said(n, margin(n)) for n in sorted(pts) if n.startswith(ROLLOUT_PREFIX)]
         row(
             f"{road}: {best_agent} has >= 3 points lower body acc than the best clipped LQR at no worse "
             "deflection and tire load",
             "; ".join(said(a, m) for a, m in margins.items())
-            + f" ({best}: {' / '.join(f'{v:.3f}' for v in pts[best])} x passive"
-            + (f"; the causal reference {'; '.join(reference)}" if reference else "")
-            + ")",
+            + f" ({best}: {' / '.join(f'{v:.3f}' for v in pts[best])} x passive)"
+            + (f" [causal reference, the strongest causal laws: {', '.join(reference)}]" if reference else ""),
             verdict(bool(decided) and max(decided) >= 0.03),
         )
         fracs = {a: p["gap_to_bound"][a]["fraction"] for a in shown if a in p["gap_to_bound"]}

@@ -22,6 +22,10 @@ use mrd_core::road::{IsoRoadParams, RoadClass};
 use mrd_core::simulation::StepRecord;
 use mrd_core::ParamError;
 
+/// Largest coil lag of `--simulate` (`--current-lag`), s: MR coils settle in milliseconds to
+/// tens of them, so a larger value is taken for a unit slip (ms given as s).
+pub const MAX_CURRENT_LAG_S: f64 = 1.0;
+
 /// The integrator of a closed loop at `control_period_s`: the default scheme, the period, and
 /// [`substeps_for_period`] substeps (2 per 1 ms, the default step), validated.
 pub fn integrator_for_period(control_period_s: f64) -> Result<IntegratorParams, ParamError> {

@@ -45,8 +45,9 @@ Convert a trained PPO policy (the model.zip of `mrd train`) into the deployment 
                      export wrote is never replaced: the export stops before writing anything
 
 The run's coil lag ([damper] current_lag_s) belongs to the plant, not the controller, so no weights
-file holds it: export_check.json gives it (onnx.plant_current_lag_s), and when it is not 0 the
-export prints the `policy-runner --simulate --current-lag` that runs the policy on its own plant.
+file holds it: export_check.json gives it (onnx.plant_current_lag_s; null without the run's
+config.toml), and when it is not 0 the export prints the `policy-runner --simulate --current-lag`
+that simulates the policy with that lag (the runner's car and damper are otherwise the defaults).
 
 The weights files command --fallback-level (default 0 = the lowest current: 0 A, the soft state an
 MR damper takes when its driver loses power) for a reading outside the sensor range --obs-limit
@@ -150,12 +151,27 @@ def run(args: argparse.Namespace) -> int:
             print(f"wrote {path}")
     print(f"wrote {args.out}/export_check.json")
     lag = o["plant_current_lag_s"]
-    if lag > 0:
-        print(
-            f"note: the training run's plant has a coil lag ([damper] current_lag_s = {lag!r} s), which no weights "
-            f"file records: run it with `policy-runner --simulate --current-lag {lag!r} ...`"
-        )
+    if lag:
+        print(lag_note(lag, Path(args.out) / WEIGHTS_FILES[precisions[0]]))
     return 0
+
+
+def lag_note(lag_s: float, weights_file: Path) -> str:
+    """What ``mrd export`` says about a training run's coil lag of ``lag_s`` > 0 s: no weights
+    file holds it, so ``policy-runner --simulate`` needs it as ``--current-lag`` (at most
+    ``mrd._core.MAX_RUNNER_CURRENT_LAG_S``)."""
+    from mrd._core import MAX_RUNNER_CURRENT_LAG_S
+
+    head = (
+        f"note: the training run's damper has a coil lag ([damper] current_lag_s = {lag_s!r} s), "
+        "which no weights file holds"
+    )
+    if lag_s > MAX_RUNNER_CURRENT_LAG_S:
+        return f"{head}; policy-runner --simulate takes at most {MAX_RUNNER_CURRENT_LAG_S} s (--current-lag)"
+    return (
+        f"{head}: simulate the policy with it by `policy-runner --weights {weights_file} --simulate "
+        f"--current-lag {lag_s!r} ...` (the runner's car and damper are otherwise the defaults)"
+    )
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:

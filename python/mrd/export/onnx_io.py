@@ -207,8 +207,11 @@ def _export_onnx(
         "levels_a": list(levels),
         "control_period_s": period,
         # The plant's coil lag is not in any weights file (it is the plant's, not the
-        # controller's); `policy-runner --simulate --current-lag` takes it.
-        "plant_current_lag_s": float(cfg["damper"]["current_lag_s"]),
+        # controller's); `policy-runner --simulate --current-lag` takes it. Unknown (None)
+        # without the run's config.toml.
+        "plant_current_lag_s": float(cfg["damper"]["current_lag_s"])
+        if (path.parent / "config.toml").is_file()
+        else None,
         "source_sha256": meta[META_SOURCE_SHA256],
         "state_sources": {k: v[1] - v[0] for k, v in sources.items()},
         "tolerance": {

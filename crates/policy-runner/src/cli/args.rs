@@ -13,9 +13,7 @@ use std::vec::Vec;
 pub const DEFAULT_DURATION_S: f64 = 120.0;
 /// Default road seed of `--simulate`.
 pub const DEFAULT_SEED: u64 = 1;
-/// Largest `--current-lag`, s: MR coils settle in milliseconds to tens of them, so a larger
-/// value is taken for a unit slip (ms given as s).
-pub const MAX_CURRENT_LAG_S: f64 = 1.0;
+pub use crate::simulate::MAX_CURRENT_LAG_S;
 /// Default decisions timed by `bench`.
 pub const DEFAULT_ITERATIONS: u64 = 1_000_000;
 
