@@ -8,10 +8,19 @@ import pytest
 from mrd import _core
 from mrd.config import ConfigError, default_config, validate
 from mrd.simulate import CONTROLLERS, PREVIEW_WEIGHTINGS, preview_bound, simulate
-from mrd.tuning import OBJECTIVES, tune_baselines
+from mrd.tuning import GAIN_SEARCHES, LINEAR_GAIN_KEYS, OBJECTIVES, GainPoint, search_linear_gain, tune_baselines
 from scipy.linalg import solve_continuous_are
 
-NEW = ("skyhook-passive", "skyhook-passive-ideal", "sh-add", "sh-add-ideal", "lqr-clipped", "lqr-clipped-ideal")
+NEW = (
+    "skyhook-passive",
+    "skyhook-passive-ideal",
+    "sh-add",
+    "sh-add-ideal",
+    "lqr-clipped",
+    "lqr-clipped-ideal",
+    "linear-clipped",
+    "linear-clipped-ideal",
+)
 
 
 def agents_config() -> dict:
@@ -171,7 +180,7 @@ def test_tune_baselines_picks_the_best_point_per_objective() -> None:
             assert law not in t.best["all-better"]
     cfg = t.config_for("skyhook", "comfort")
     assert cfg["control"]["skyhook_nspm"] == t.best["comfort"]["skyhook"]["skyhook_nspm"]
-    with pytest.raises(ValueError, match="no gain grid"):
+    with pytest.raises(ValueError, match="no gain grid or search for passive"):
         tune_baselines(laws=("passive",), progress=False)
 
 
@@ -238,3 +247,102 @@ def test_car_scales_perturb_the_plant_and_keep_the_design(name: str) -> None:
 def test_bad_car_scales_name_the_argument(scales: list, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         simulate("passive", car_scales=scales, duration_s=1.0)
+
+
+def _with_gain(k: list[float], cfg: dict | None = None) -> dict:
+    cfg = default_config() if cfg is None else cfg
+    cfg["control"].update(zip(LINEAR_GAIN_KEYS, k, strict=True))
+    return cfg
+
+
+@pytest.mark.parametrize("ideal", [False, True])
+def test_linear_clipped_with_the_lqr_gain_is_the_clipped_lqr(ideal: bool) -> None:
+    """``linear-clipped`` is the clipped-LQR law with its gain given instead of solved: at the
+    LQR's own gain the two runs are identical, and another gain changes the run."""
+    suffix = "-ideal" if ideal else ""
+    run = {"road_class": "D", "duration_s": 5.0, "seed": 6}
+    cfg = default_config()
+    cfg["control"].update(lqr_deflection_weight=0.3, lqr_tire_load_weight=0.1)
+    lqr = simulate(f"lqr-clipped{suffix}", config=cfg, **run).metrics
+    k = _core.lqr_gain(cfg)
+    assert simulate(f"linear-clipped{suffix}", config=_with_gain(k, cfg), **run).metrics == lqr
+    other = simulate(f"linear-clipped{suffix}", config=_with_gain([2 * k[0], *k[1:]], cfg), **run).metrics
+    assert other["rms_body_acc_mps2"] != lqr["rms_body_acc_mps2"]
+
+
+@pytest.mark.parametrize("key", LINEAR_GAIN_KEYS)
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -5e7, "1"])
+def test_a_bad_linear_gain_names_its_key(key: str, value: object) -> None:
+    cfg = default_config()
+    cfg["control"][key] = value
+    with pytest.raises(ConfigError, match=rf"\[control\] {key}"):
+        validate(cfg)
+    with pytest.raises(ConfigError, match=key):
+        simulate("linear-clipped", duration_s=1.0, config=cfg)
+
+
+def test_the_gain_search_starts_at_its_start_keeps_its_budget_and_is_deterministic() -> None:
+    """The search scores the start first, never runs more than its budget, finds a comfort
+    gain no worse than the LQR's it starts from (here better: the LQR is not the clipped
+    law's optimum), and gives the same points twice."""
+    cfg = default_config()
+    cfg["sim"].update(control_period_s=0.005, substeps=_core.substeps_for_period(0.005))
+    passive = simulate("passive", road_class="C", duration_s=6.0, seed=101, config=cfg).metrics
+
+    def score(gains: dict[str, float]) -> GainPoint:
+        c = {k: dict(v) for k, v in cfg.items()}
+        c["control"].update(gains)
+        m = simulate("linear-clipped", road_class="C", duration_s=6.0, seed=101, config=c).metrics
+        ratio = [
+            m[k] / passive[k] for k in ("rms_body_acc_mps2", "rms_suspension_deflection_m", "rms_dynamic_tire_load_n")
+        ]
+        return GainPoint(gains, ratio[0], m["mean_reward"], ratio[1], ratio[2])
+
+    start = np.array(_core.lqr_gain(cfg))
+    ticks: list[int] = []
+    pts = search_linear_gain(score, start, "comfort", evaluations=40, tick=ticks.append)
+    assert len(pts) == len(ticks) == 40
+    assert [pts[0].gains[k] for k in LINEAR_GAIN_KEYS] == list(start)
+    best = min(pts, key=lambda p: p.relative_body_acc)
+    assert best.relative_body_acc < pts[0].relative_body_acc
+    assert search_linear_gain(score, start, "comfort", evaluations=40) == pts
+    with pytest.raises(ValueError, match="start: expected 4 finite gains"):
+        search_linear_gain(score, np.array([1.0, np.nan, 0.0, 0.0]), "comfort")
+    with pytest.raises(ValueError, match="evaluations: must be >= 1"):
+        search_linear_gain(score, start, "comfort", evaluations=0)
+
+
+def test_tune_baselines_searches_the_linear_gain_from_the_tuned_lqr() -> None:
+    """With a search, ``linear-clipped`` gets a point per objective, each starting from the
+    tuned ``lqr-clipped`` point of the same objective, so none is worse than it at that
+    objective (the start is among the points searched)."""
+    grids = {
+        "lqr-clipped": {
+            "lqr_deflection_weight": (0.1,),
+            "lqr_tire_load_weight": (0.0, 3.0),
+            "lqr_force_weight": (0.1,),
+        }
+    }
+    t = tune_baselines(
+        roads="CD",
+        seeds=(101,),
+        duration_s=6.0,
+        grids=grids,
+        searches={"linear-clipped": GAIN_SEARCHES["linear-clipped"]},
+        search_evaluations=25,
+        progress=False,
+    )
+    lqr = {p.gains["lqr_tire_load_weight"]: p for p in t.points["lqr-clipped"]}
+    lin = {tuple(p.gains[k] for k in LINEAR_GAIN_KEYS): p for p in t.points["linear-clipped"]}
+    assert set(t.best["comfort"]) == set(t.best["reward"]) == {"lqr-clipped", "linear-clipped"}
+    comfort = lin[tuple(t.best["comfort"]["linear-clipped"][k] for k in LINEAR_GAIN_KEYS)]
+    reward = lin[tuple(t.best["reward"]["linear-clipped"][k] for k in LINEAR_GAIN_KEYS)]
+    assert comfort.relative_body_acc <= lqr[0.0].relative_body_acc
+    assert reward.mean_reward >= max(p.mean_reward for p in lqr.values())
+    if "all-better" in t.best and "linear-clipped" in t.best["all-better"]:
+        ab = lin[tuple(t.best["all-better"]["linear-clipped"][k] for k in LINEAR_GAIN_KEYS)]
+        assert ab.better_than_passive
+    # Without a grid to start from, the search starts from the config's LQR gain.
+    assert tune_baselines(
+        laws=("linear-clipped",), roads="C", seeds=(101,), duration_s=2.0, search_evaluations=3, progress=False
+    ).best["comfort"]

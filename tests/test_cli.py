@@ -42,7 +42,7 @@ def test_simulate_all_table_and_json(cli) -> None:
     for name in ("passive", "mrd-max", "skyhook", "skyhook-ideal", "hybrid"):
         assert name in table
     objs = json.loads(cli("simulate", "--controller", "all", "--duration", "2", "--json").stdout)
-    assert isinstance(objs, list) and len(objs) == len(CONTROLLERS) == 18
+    assert isinstance(objs, list) and len(objs) == len(CONTROLLERS) == 20
     assert {o["controller"] for o in objs} == set(CONTROLLERS)
 
 

@@ -52,12 +52,14 @@ PARETO_TUNED_LAWS = (
     "skyhook-passive",
     "sh-add",
     "lqr-clipped",
+    "linear-clipped",
     "skyhook-ideal",
     "groundhook-ideal",
     "hybrid-ideal",
     "skyhook-passive-ideal",
     "sh-add-ideal",
     "lqr-clipped-ideal",
+    "linear-clipped-ideal",
 )
 #: Laws without gains in the comparison besides the tables' on-off Skyhook: its ideal variant
 #: and the MR damper at 0 A (the passive reference of many MR papers) and at the largest current.

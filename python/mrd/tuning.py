@@ -11,14 +11,18 @@ is kept.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from tqdm import tqdm
 
+from mrd import _core
 from mrd.config import Config, default_config
 from mrd.errors import ConfigError
 from mrd.simulate import simulate
@@ -141,6 +145,24 @@ GAIN_GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
     },
 }
 
+#: Laws whose gains a direct search on the closed loop finds instead of a grid (their gain has
+#: too many entries for one): each law -> the grid law whose tuned point, for the same
+#: objective, gives the search its start (its LQR gain, through :func:`mrd._core.lqr_gain`).
+GAIN_SEARCHES: dict[str, str] = {"linear-clipped": "lqr-clipped", "linear-clipped-ideal": "lqr-clipped-ideal"}
+#: The ``[control]`` keys of the gain K of ``linear-clipped`` (u = -K x, x = [z_s - z_u, z_s',
+#: z_u - z_r, z_u']), in the order of :func:`mrd._core.lqr_gain`.
+LINEAR_GAIN_KEYS = (
+    "linear_gain_deflection_npm",
+    "linear_gain_body_vel_nspm",
+    "linear_gain_tire_deflection_npm",
+    "linear_gain_wheel_vel_nspm",
+)
+#: Closed-loop evaluations per objective of a direct search (Nelder-Mead on the gain's relative
+#: change from its start; about 10 ms each per road and seed of 30 s at 5 ms).
+SEARCH_EVALUATIONS = 300
+#: Size of the search's first steps, as a relative change of each gain entry.
+SEARCH_FIRST_STEP = 0.25
+
 
 @dataclass
 class GainPoint:
@@ -238,48 +260,38 @@ def _grid(spec: dict[str, tuple[float, ...]]) -> list[dict[str, float]]:
     return [dict(zip(keys, values, strict=True)) for values in itertools.product(*(spec[k] for k in keys))]
 
 
-def tune_baselines(
-    laws: tuple[str, ...] | None = None,
-    roads: str = TUNING_ROADS,
-    seeds: tuple[int, ...] = TUNING_SEEDS,
-    duration_s: float = 30.0,
-    config: Config | None = None,
-    grids: dict[str, dict[str, tuple[float, ...]]] | None = None,
-    progress: bool = True,
-) -> BaselineTuning:
-    """Sweep every law of ``grids`` (default :data:`GAIN_GRIDS`; ``laws`` picks a subset) on
-    ``roads`` x ``seeds`` and keep, per objective of :data:`OBJECTIVES`, the best grid point
-    (for ``all-better``, only among the points better than passive in deflection and tire load
-    on every road; a law without one has no ``all-better`` entry).
+@dataclass
+class TuningRuns:
+    """The tuning roads and seeds with the passive car's runs on them: scores one law's gains
+    the way :func:`tune_baselines` does."""
 
-    The config's other sections (control period, car, reward...) apply to every run, so tune
-    with the config of the evaluation. The default seeds 101-102 are disjoint from the
-    evaluation seeds 1-5.
-    """
-    cfg = default_config() if config is None else {k: dict(v) for k, v in config.items()}
-    grids = GAIN_GRIDS if grids is None else grids
-    chosen = tuple(grids) if laws is None else laws
-    unknown = [law for law in chosen if law not in grids]
-    if unknown:
-        raise ValueError(f"laws: no gain grid for {', '.join(unknown)} (known: {', '.join(grids)})")
-    runs = [(r, s) for r in roads for s in seeds]
-    passive = {
-        (r, s): simulate("passive", road_class=r, duration_s=duration_s, seed=s, config=cfg).metrics for r, s in runs
-    }
-    out = BaselineTuning(roads, tuple(seeds), duration_s)
-    out.passive = {
-        f"{r}{s}": {"rms_body_acc_mps2": m["rms_body_acc_mps2"], "mean_reward": m["mean_reward"]}
-        for (r, s), m in passive.items()
-    }
-    jobs = [(law, gains) for law in chosen for gains in _grid(grids[law])]
-    for law, gains in tqdm(jobs, desc="baseline sweep", unit="point", disable=not progress):
-        c = {k: dict(v) for k, v in cfg.items()}
+    roads: str
+    seeds: tuple[int, ...]
+    duration_s: float
+    config: Config
+    #: The passive car's metrics per (road, seed).
+    passive: dict[tuple[str, int], dict[str, float]]
+
+    @classmethod
+    def of(cls, roads: str, seeds: tuple[int, ...], duration_s: float, config: Config) -> TuningRuns:
+        """The runs of ``config`` (copied) with its passive car simulated on each road."""
+        cfg = {k: dict(v) for k, v in config.items()}
+        passive = {
+            (r, s): simulate("passive", road_class=r, duration_s=duration_s, seed=s, config=cfg).metrics
+            for r in roads
+            for s in seeds
+        }
+        return cls(roads, tuple(seeds), duration_s, cfg, passive)
+
+    def score(self, law: str, gains: dict[str, float]) -> GainPoint:
+        """``law`` with ``[control]`` ``gains`` on every road and seed: the mean body-acc ratio
+        and reward, and the worst road's mean deflection and tire-load ratios to passive."""
+        c = {k: dict(v) for k, v in self.config.items()}
         c["control"].update(gains)
         rel, rew = [], []
         per_road: dict[str, list[tuple[float, float]]] = {}
-        for r, s in runs:
-            m = simulate(law, road_class=r, duration_s=duration_s, seed=s, config=c).metrics
-            p = passive[(r, s)]
+        for (r, s), p in self.passive.items():
+            m = simulate(law, road_class=r, duration_s=self.duration_s, seed=s, config=c).metrics
             rel.append(m["rms_body_acc_mps2"] / p["rms_body_acc_mps2"])
             rew.append(m["mean_reward"])
             per_road.setdefault(r, []).append(
@@ -289,14 +301,138 @@ def tune_baselines(
                 )
             )
         worst = np.max([np.mean(v, axis=0) for v in per_road.values()], axis=0)
-        point = GainPoint(gains, float(np.mean(rel)), float(np.mean(rew)), float(worst[0]), float(worst[1]))
-        out.points.setdefault(law, []).append(point)
+        return GainPoint(gains, float(np.mean(rel)), float(np.mean(rew)), float(worst[0]), float(worst[1]))
+
+
+def _objective_key(objective: str) -> Callable[[GainPoint], float]:
+    """What ``objective`` minimises over a law's points (``all-better``: among the feasible)."""
+    if objective == "reward":
+        return lambda p: -p.mean_reward
+    return lambda p: p.relative_body_acc
+
+
+def _best_of(pts: list[GainPoint], objective: str) -> GainPoint | None:
+    """``objective``'s best of ``pts`` (the first of equals, so the result does not depend on
+    float noise in the order), None when no point is feasible for it."""
+    if objective == "all-better":
+        pts = [p for p in pts if p.better_than_passive]
+    return min(pts, key=_objective_key(objective)) if pts else None
+
+
+def tune_baselines(
+    laws: tuple[str, ...] | None = None,
+    roads: str = TUNING_ROADS,
+    seeds: tuple[int, ...] = TUNING_SEEDS,
+    duration_s: float = 30.0,
+    config: Config | None = None,
+    grids: dict[str, dict[str, tuple[float, ...]]] | None = None,
+    progress: bool = True,
+    searches: dict[str, str] | None = None,
+    search_evaluations: int = SEARCH_EVALUATIONS,
+) -> BaselineTuning:
+    """Sweep every law of ``grids`` (default :data:`GAIN_GRIDS`) on ``roads`` x ``seeds`` and
+    keep, per objective of :data:`OBJECTIVES`, the best grid point (for ``all-better``, only
+    among the points better than passive in deflection and tire load on every road; a law
+    without one has no ``all-better`` entry). Then search the gain of every law of
+    ``searches`` (default :data:`GAIN_SEARCHES` with the default grids, none with grids of the
+    caller's) for each objective, see :func:`search_linear_gain`. ``laws`` picks a subset of
+    both.
+
+    The config's other sections (control period, car, reward...) apply to every run, so tune
+    with the config of the evaluation. The default seeds 101-102 are disjoint from the
+    evaluation seeds 1-5.
+    """
+    cfg = default_config() if config is None else {k: dict(v) for k, v in config.items()}
+    searches = (GAIN_SEARCHES if grids is None else {}) if searches is None else searches
+    grids = GAIN_GRIDS if grids is None else grids
+    known = [*grids, *(law for law in searches if law not in grids)]
+    chosen = tuple(known) if laws is None else laws
+    unknown = [law for law in chosen if law not in known]
+    if unknown:
+        raise ValueError(f"laws: no gain grid or search for {', '.join(unknown)} (known: {', '.join(known)})")
+    tuning_runs = TuningRuns.of(roads, seeds, duration_s, cfg)
+    score = tuning_runs.score
+    out = BaselineTuning(roads, tuple(seeds), duration_s)
+    out.passive = {
+        f"{r}{s}": {"rms_body_acc_mps2": m["rms_body_acc_mps2"], "mean_reward": m["mean_reward"]}
+        for (r, s), m in tuning_runs.passive.items()
+    }
+
+    jobs = [(law, gains) for law in chosen if law in grids for gains in _grid(grids[law])]
+    for law, gains in tqdm(jobs, desc="baseline sweep", unit="point", disable=not progress):
+        out.points.setdefault(law, []).append(score(law, gains))
     out.best = {objective: {} for objective in OBJECTIVES}
     for law, pts in out.points.items():
-        # First best wins ties, so the result does not depend on float noise in the order.
-        out.best["comfort"][law] = dict(min(pts, key=lambda p: p.relative_body_acc).gains)
-        out.best["reward"][law] = dict(max(pts, key=lambda p: p.mean_reward).gains)
-        feasible = [p for p in pts if p.better_than_passive]
-        if feasible:
-            out.best["all-better"][law] = dict(min(feasible, key=lambda p: p.relative_body_acc).gains)
+        for objective in OBJECTIVES:
+            best = _best_of(pts, objective)
+            if best is not None:
+                out.best[objective][law] = dict(best.gains)
+    searched = [law for law in chosen if law in searches and law not in grids]
+    bar = tqdm(
+        total=len(searched) * len(OBJECTIVES) * search_evaluations,
+        desc="gain search",
+        unit="run",
+        disable=not progress or not searched,
+    )
+    for law in searched:
+        start_law = searches[law]
+        for objective in OBJECTIVES:
+            start_cfg = {k: dict(v) for k, v in cfg.items()}
+            start_cfg["control"].update(out.best[objective].get(start_law, {}))
+            start = np.array(_core.lqr_gain(start_cfg))
+            pts = search_linear_gain(functools.partial(score, law), start, objective, search_evaluations, bar.update)
+            best = _best_of(pts, objective)
+            if best is not None:
+                out.best[objective][law] = dict(best.gains)
+                if best not in out.points.setdefault(law, []):
+                    out.points[law].append(best)
+    bar.close()
     return out
+
+
+def search_linear_gain(
+    score: Callable[[dict[str, float]], GainPoint],
+    start: npt.NDArray[np.float64],
+    objective: str,
+    evaluations: int = SEARCH_EVALUATIONS,
+    tick: Callable[[int], Any] | None = None,
+) -> list[GainPoint]:
+    """A direct search of the gain K of ``linear-clipped`` for ``objective``: Nelder-Mead over
+    the relative change ``theta`` of each entry from ``start`` (K = start * (1 + theta), first
+    steps of :data:`SEARCH_FIRST_STEP`), at most ``evaluations`` closed-loop runs of ``score``
+    (the tuning's scoring of one gain on every tuning road and seed).
+
+    Every evaluated point is returned, the start first; the caller keeps the objective's best
+    of them (:func:`_best_of`), so a point the simplex passed over still counts. ``all-better``
+    searches the body acc plus ten times how far the worse of deflection and tire load is
+    above passive's, and keeps only points below passive on both. Deterministic: Nelder-Mead
+    has no randomness and every run is seeded."""
+    from scipy.optimize import minimize
+
+    if start.shape != (len(LINEAR_GAIN_KEYS),) or not np.all(np.isfinite(start)):
+        raise ValueError(f"start: expected {len(LINEAR_GAIN_KEYS)} finite gains, got {start!r}")
+    if evaluations < 1:
+        raise ValueError(f"evaluations: must be >= 1, got {evaluations}")
+    pts: list[GainPoint] = []
+    key = _objective_key(objective)
+
+    def cost(theta: npt.NDArray[np.float64]) -> float:
+        if len(pts) >= evaluations:
+            # scipy may ask once past maxfev; answer without a run so the budget is exact.
+            return math.inf
+        k = start * (1.0 + theta)
+        p = score({name: float(v) for name, v in zip(LINEAR_GAIN_KEYS, k, strict=True)})
+        pts.append(p)
+        if tick is not None:
+            tick(1)
+        c = key(p)
+        if objective == "all-better":
+            c += 10.0 * max(0.0, p.worst_relative_deflection - 1.0, p.worst_relative_tire_load - 1.0)
+        return c if math.isfinite(c) else math.inf
+
+    n = len(LINEAR_GAIN_KEYS)
+    x0 = np.zeros(n)
+    simplex = np.vstack([x0, *(x0 + SEARCH_FIRST_STEP * np.eye(n)[j] for j in range(n))])
+    options = {"maxfev": evaluations, "xatol": 1e-4, "fatol": 1e-7, "initial_simplex": simplex}
+    minimize(cost, x0, method="Nelder-Mead", options=options)
+    return pts

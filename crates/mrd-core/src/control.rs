@@ -321,6 +321,8 @@ pub struct BaselineGains {
     pub add_crossover_radps: f64,
     /// Cost weights of `lqr-clipped`.
     pub lqr: LqrWeights,
+    /// Gain of `linear-clipped`.
+    pub linear: StateFeedbackGain,
 }
 
 impl Default for BaselineGains {
@@ -328,7 +330,12 @@ impl Default for BaselineGains {
     /// 2026-12-15; the probe used 600), α = 2π · 2 Hz (between the body mode, 1.3 Hz,
     /// and wheel hop, 11.6 Hz; the sweep's best on the MR damper was 13 rad/s).
     fn default() -> Self {
-        Self { passive_part_nspm: 300.0, add_crossover_radps: 12.566, lqr: LqrWeights::default() }
+        Self {
+            passive_part_nspm: 300.0,
+            add_crossover_radps: 12.566,
+            lqr: LqrWeights::default(),
+            linear: StateFeedbackGain::default(),
+        }
     }
 }
 
@@ -338,11 +345,62 @@ impl BaselineGains {
         in_range("passive_part_nspm", self.passive_part_nspm, 0.0, 1e6)?;
         in_range("add_crossover_radps", self.add_crossover_radps, 0.0, 1e5)?;
         self.lqr.validate()?;
+        self.linear.validate()?;
         Ok(self)
     }
 }
 
-/// Clipped-optimal LQR (Tseng & Hedrick 1994) with **full-state feedback**: the active LQR
+/// Largest magnitude of a [`StateFeedbackGain`] entry (N/m or N·s/m): 100 times the car's
+/// tire stiffness, far beyond any gain that still changes what the damper does.
+pub const MAX_STATE_FEEDBACK_GAIN: f64 = 3.0e7;
+
+/// The gain `K` of a clipped linear full-state feedback `u = −K x`, `x = [z_s − z_u, ż_s,
+/// z_u − z_r, ż_u]`, entry by entry with its unit. `linear-clipped` takes it as given (tuned by
+/// a direct search on the closed loop, `mrd.tuning`), where `lqr-clipped` solves it from LQR
+/// weights. Any finite gain is safe: the damper only dissipates, whatever force is asked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct StateFeedbackGain {
+    /// On the suspension deflection z_s − z_u, N/m.
+    pub deflection_npm: f64,
+    /// On the body velocity ż_s, N·s/m.
+    pub body_vel_nspm: f64,
+    /// On the tire deflection z_u − z_r, N/m.
+    pub tire_deflection_npm: f64,
+    /// On the wheel velocity ż_u, N·s/m.
+    pub wheel_vel_nspm: f64,
+}
+
+impl Default for StateFeedbackGain {
+    /// The comfort optimum of the direct search on the MR damper at the agents' 5 ms, started
+    /// from the default comfort LQR's gain `[8 804, −2 787, −10 904, 189]`
+    /// (`mrd.tuning.tune_baselines`, C and D roads, seeds 101-102 x 30 s, 2026-12-25).
+    fn default() -> Self {
+        Self { deflection_npm: 15_389.0, body_vel_nspm: -2_970.0, tire_deflection_npm: -517.0, wheel_vel_nspm: 212.0 }
+    }
+}
+
+impl StateFeedbackGain {
+    /// Every entry finite, of magnitude at most [`MAX_STATE_FEEDBACK_GAIN`].
+    pub fn validate(self) -> Result<Self, ParamError> {
+        let m = MAX_STATE_FEEDBACK_GAIN;
+        in_range("linear_gain_deflection_npm", self.deflection_npm, -m, m)?;
+        in_range("linear_gain_body_vel_nspm", self.body_vel_nspm, -m, m)?;
+        in_range("linear_gain_tire_deflection_npm", self.tire_deflection_npm, -m, m)?;
+        in_range("linear_gain_wheel_vel_nspm", self.wheel_vel_nspm, -m, m)?;
+        Ok(self)
+    }
+
+    /// `K` in the state order of [`crate::lqr`].
+    pub fn as_array(self) -> [f64; LQR_STATES] {
+        [self.deflection_npm, self.body_vel_nspm, self.tire_deflection_npm, self.wheel_vel_nspm]
+    }
+}
+
+/// Clipped linear full-state feedback, here the clipped-optimal LQR (Tseng & Hedrick 1994,
+/// [`ClippedLqr::new`]) or a gain given as such (`linear-clipped`, [`StateFeedbackGain`]).
+///
+/// Clipped-optimal LQR with **full-state feedback**: the active LQR
 /// force `u = −K x` of the linear car (see [`crate::lqr`]) is clipped to what a semi-active
 /// damper can give at the present suspension velocity `v`: the damping `c = u / v` when `u v > 0`
 /// (0 otherwise), limited to the actuator's range by the force map, which also turns it into
@@ -392,7 +450,7 @@ impl<M: ForceMap> Controller for ClippedLqr<M> {
 
 /// The baseline controllers by name, with what each is (`mrd simulate --controller NAME`);
 /// the names the bindings dispatch on.
-pub const BASELINE_CONTROLLERS: [(&str, &str); 18] = [
+pub const BASELINE_CONTROLLERS: [(&str, &str); 20] = [
     ("passive", "linear passive damper c_s"),
     ("mrd-min", "MR damper at 0 A"),
     ("mrd-max", "MR damper at maximum current"),
@@ -411,6 +469,11 @@ pub const BASELINE_CONTROLLERS: [(&str, &str); 18] = [
     ("sh-add-ideal", "Mixed Skyhook-ADD, two-state c_min / c_max on the ideal variable damper"),
     ("lqr-clipped", "clipped-optimal LQR (Tseng & Hedrick 1994), full-state feedback, MR damper (force inversion)"),
     ("lqr-clipped-ideal", "clipped-optimal LQR, full-state feedback, on the ideal variable damper"),
+    (
+        "linear-clipped",
+        "clipped linear full-state feedback, gain K searched on the closed loop, MR damper (force inversion)",
+    ),
+    ("linear-clipped-ideal", "clipped linear full-state feedback, gain K searched, on the ideal variable damper"),
 ];
 
 /// Current of the `constant` controller by default, A.
@@ -572,5 +635,27 @@ mod tests {
         assert!((a - b).abs() < 1e-9);
         let bad = LqrWeights { body_acc: 1.0, deflection: 0.0, tire_load: 0.0, force: 0.0 };
         assert!(ClippedLqr::new(&car, &bad, mr).is_err());
+    }
+
+    #[test]
+    fn a_given_gain_is_used_in_state_order_and_checked() {
+        let g = StateFeedbackGain {
+            deflection_npm: 1.0,
+            body_vel_nspm: 2.0,
+            tire_deflection_npm: 3.0,
+            wheel_vel_nspm: 4.0,
+        };
+        let c = ClippedLqr { gain: g.validate().unwrap().as_array(), map: MrDamperParams::default() };
+        // u = −K x picks each entry's own state.
+        assert_eq!(c.active_force_n(&[1.0, 0.0, 0.0, 0.0]), -1.0);
+        assert_eq!(c.active_force_n(&[0.0, 1.0, 0.0, 0.0]), -2.0);
+        assert_eq!(c.active_force_n(&[0.0, 0.0, 1.0, 0.0]), -3.0);
+        assert_eq!(c.active_force_n(&[0.0, 0.0, 0.0, 1.0]), -4.0);
+        let e = StateFeedbackGain { tire_deflection_npm: f64::INFINITY, ..g }.validate().unwrap_err();
+        assert_eq!(e.field, "linear_gain_tire_deflection_npm");
+        let e = StateFeedbackGain { body_vel_nspm: -1e8, ..g }.validate().unwrap_err();
+        assert_eq!(e.field, "linear_gain_body_vel_nspm");
+        let e = BaselineGains { linear: StateFeedbackGain { wheel_vel_nspm: f64::NAN, ..g }, ..Default::default() };
+        assert_eq!(e.validate().unwrap_err().field, "linear_gain_wheel_vel_nspm");
     }
 }

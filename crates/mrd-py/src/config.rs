@@ -3,7 +3,7 @@
 
 use crate::errors::{param_error, value_error};
 use mrd_core::closed_loop::DEFAULT_WARMUP_S;
-use mrd_core::control::{BaselineGains, ClippedLqr, HookGains, DEFAULT_CONSTANT_CURRENT_A};
+use mrd_core::control::{BaselineGains, ClippedLqr, HookGains, StateFeedbackGain, DEFAULT_CONSTANT_CURRENT_A};
 use mrd_core::damper::MrDamperParams;
 use mrd_core::env::{CurrentLevels, EnvParams, ObservationKind, RewardForm, RewardParams, RewardScaling, RoadClassSet};
 use mrd_core::integrate::{IntegratorParams, Scheme};
@@ -202,6 +202,12 @@ pub fn parse(config: &Bound<'_, PyDict>) -> PyResult<Config> {
             deflection: number(&c, "control", "lqr_deflection_weight")?,
             tire_load: number(&c, "control", "lqr_tire_load_weight")?,
             force: number(&c, "control", "lqr_force_weight")?,
+        },
+        linear: StateFeedbackGain {
+            deflection_npm: number(&c, "control", "linear_gain_deflection_npm")?,
+            body_vel_nspm: number(&c, "control", "linear_gain_body_vel_nspm")?,
+            tire_deflection_npm: number(&c, "control", "linear_gain_tire_deflection_npm")?,
+            wheel_vel_nspm: number(&c, "control", "linear_gain_wheel_vel_nspm")?,
         },
     }
     .validate()
@@ -447,6 +453,19 @@ fn schema(py: Python<'_>) -> PyResult<Schema<'_>> {
     s.put("lqr_deflection_weight", b.lqr.deflection, "lqr-clipped cost weight on (deflection / 10.87 mm)^2")?;
     s.put("lqr_tire_load_weight", b.lqr.tire_load, "lqr-clipped cost weight on (dynamic tire load / 783.6 N)^2")?;
     s.put("lqr_force_weight", b.lqr.force, "lqr-clipped cost weight on (damper force / 381 N)^2")?;
+    let k = b.linear;
+    s.put(
+        "linear_gain_deflection_npm",
+        k.deflection_npm,
+        "linear-clipped gain on the suspension deflection zs-zu (force u = -K x), N/m",
+    )?;
+    s.put("linear_gain_body_vel_nspm", k.body_vel_nspm, "linear-clipped gain on the body velocity zs', N s/m")?;
+    s.put(
+        "linear_gain_tire_deflection_npm",
+        k.tire_deflection_npm,
+        "linear-clipped gain on the tire deflection zu-zr, N/m",
+    )?;
+    s.put("linear_gain_wheel_vel_nspm", k.wheel_vel_nspm, "linear-clipped gain on the wheel velocity zu', N s/m")?;
     let p = PreviewParams::default();
     s.put("preview_horizon_s", p.horizon_s, "look-ahead of the preview-optimal bound, s")?;
     s.put("preview_replan_s", p.replan_s, "time between re-optimisations of the preview bound, s")?;

@@ -312,6 +312,15 @@ fn run_named(
             let d = ideal()?;
             drive(&mut Simulation::new(car, integ, d, ClippedLqr { gain: cfg.lqr_gain, map: d }, road), w, n, rec)
         }
+        "linear-clipped" => {
+            let c = ClippedLqr { gain: cfg.baseline.linear.as_array(), map: cfg.damper };
+            drive(&mut Simulation::new(car, integ, mrd()?, c, road), w, n, rec)
+        }
+        "linear-clipped-ideal" => {
+            let d = ideal()?;
+            let c = ClippedLqr { gain: cfg.baseline.linear.as_array(), map: d };
+            drive(&mut Simulation::new(car, integ, d, c, road), w, n, rec)
+        }
         other => {
             let names: Vec<&str> = CONTROLLERS.iter().map(|(n, _)| *n).collect();
             return Err(value_error(format!("unknown controller {other:?}; choose one of {}", names.join(", "))));
