@@ -44,7 +44,7 @@ def test_teacher_labels_follow_the_teacher_and_its_gains() -> None:
         seen.update(batch.teacher_levels("lqr-clipped").tolist())
         batch.step(batch.teacher_levels("lqr-clipped"))
     assert len(seen) >= 3  # the law modulates the current, it is not stuck at one level
-    known = r"lqr-clipped, skyhook-passive, lqr-rollout"
+    known = r"lqr-clipped, linear-clipped, skyhook-passive, lqr-rollout"
     with pytest.raises(ValueError, match=rf'teacher: unknown law "x" \(use one of {known}\)'):
         batch.teacher_levels("x")
 
@@ -313,3 +313,36 @@ def test_teacher_draws_reach_warm_start_json_and_are_checked(tmp_path) -> None:
         cfg_file.write_text(f"[train]\n{text}\n")
         with pytest.raises(ConfigError, match=message):
             load_train_config(cfg_file)
+
+
+def test_the_linear_teacher_and_the_rollouts_base_follow_the_config() -> None:
+    """``linear-clipped`` labels the LQR's levels at the LQR's own gain and others at another
+    gain; ``lqr-rollout``'s base law is ``[control] rollout_base_law``, so a warm start weighs
+    the departures from that law, and tunes ``lqr-clipped`` (the rollout's cost, and the start
+    of the linear search) with it."""
+    from mrd.imitation import base_law_of, tuned_laws
+    from mrd.tuning import LINEAR_GAIN_KEYS
+
+    cfg = default_config()
+    cfg["env"]["observation"] = "paper+current+wheel_acc"
+    cfg["control"].update(zip(LINEAR_GAIN_KEYS, _core.lqr_gain(cfg), strict=True))
+    batch = _core.EnvBatch(cfg, 8, 1)
+    differ = 0
+    for _ in range(100):
+        lqr = batch.teacher_levels("lqr-clipped")
+        assert np.array_equal(batch.teacher_levels("linear-clipped"), lqr)
+        batch.step(lqr)
+    other = {sec: dict(v) for sec, v in cfg.items()}
+    other["control"]["linear_gain_body_vel_nspm"] = 4 * cfg["control"]["linear_gain_body_vel_nspm"]
+    batch.set_teachers(other)
+    for _ in range(100):
+        lqr = batch.teacher_levels("lqr-clipped")
+        differ += int((batch.teacher_levels("linear-clipped") != lqr).sum())
+        batch.step(lqr)
+    assert differ > 0
+    assert base_law_of("lqr-rollout", cfg) == "lqr-clipped"
+    cfg["control"]["rollout_base_law"] = "linear-clipped"
+    assert base_law_of("lqr-rollout", cfg) == "linear-clipped"
+    assert base_law_of("skyhook-passive", cfg) is None
+    assert tuned_laws("linear-clipped") == ("lqr-clipped", "linear-clipped")
+    assert tuned_laws("lqr-clipped") == ("lqr-clipped",)

@@ -176,3 +176,43 @@ def test_with_a_coil_lag_the_rollout_plans_around_it() -> None:
     cost_lag, acc_lag = lead(0.02)
     assert cost_lag < cost_0 - 0.04
     assert acc_lag < acc_0 - 0.03
+
+
+def test_the_rollout_improves_the_base_law_its_config_names() -> None:
+    """``[control] rollout_base_law = "linear-clipped"`` makes the rollout improve the clipped
+    linear law of ``linear_gain_*``, with the LQR weights' cost: at the LQR's own gain it is the
+    default rollout run for run, at another gain it is not; the key is checked."""
+    from mrd.tuning import LINEAR_GAIN_KEYS
+
+    cfg = quick_config()
+    run = {"road_class": "C", "duration_s": 2.0, "seed": 3}
+    default = rollout_law(config=cfg, **run).metrics
+    same = {sec: dict(v) for sec, v in cfg.items()}
+    same["control"].update(
+        rollout_base_law="linear-clipped", **dict(zip(LINEAR_GAIN_KEYS, _core.lqr_gain(cfg), strict=True))
+    )
+    assert rollout_law(config=same, **run).metrics == default
+    other = {sec: dict(v) for sec, v in cfg.items()}
+    other["control"]["rollout_base_law"] = "linear-clipped"  # the default linear gain
+    assert rollout_law(config=other, **run).metrics != default
+    bad = {sec: dict(v) for sec, v in cfg.items()}
+    bad["control"]["rollout_base_law"] = "skyhook"
+    with pytest.raises(ConfigError, match=r'\[control\] rollout_base_law: unknown law "skyhook"'):
+        validate(bad)
+
+
+def test_the_evaluations_rollout_takes_the_tuned_linear_gain_of_its_objective() -> None:
+    from mrd.evaluate import Baseline, rollout_config
+    from mrd.tuning import LINEAR_GAIN_KEYS
+
+    lqr = default_config()
+    lqr["control"]["lqr_tire_load_weight"] = 0.3
+    lin = default_config()
+    lin["control"]["linear_gain_body_vel_nspm"] = -4000.0
+    base = {"lqr-clipped@comfort": Baseline("lqr-clipped", lqr, "mr")}
+    assert rollout_config(base, "comfort") == lqr
+    base["linear-clipped@comfort"] = Baseline("linear-clipped", lin, "mr")
+    got = rollout_config(base, "comfort")
+    assert got["control"]["lqr_tire_load_weight"] == 0.3
+    assert [got["control"][k] for k in LINEAR_GAIN_KEYS] == [lin["control"][k] for k in LINEAR_GAIN_KEYS]
+    assert lqr["control"]["linear_gain_body_vel_nspm"] != -4000.0  # the tuned configs are not changed

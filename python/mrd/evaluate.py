@@ -96,6 +96,20 @@ def law_kind(controller: str) -> str:
     return "ideal" if controller.endswith("-ideal") else "mr"
 
 
+def rollout_config(baselines: dict[str, Baseline], objective: str) -> Config:
+    """The config of ``lqr-rollout@<objective>``: the tuned ``lqr-clipped@<objective>``'s (the
+    rollout's cost and, by default, its base law), with the gain of the tuned
+    ``linear-clipped@<objective>`` where there is one, for a config whose ``[control]
+    rollout_base_law`` is ``linear-clipped``."""
+    cfg = {sec: dict(v) for sec, v in baselines[f"lqr-clipped@{objective}"].config.items()}
+    linear = baselines.get(f"linear-clipped@{objective}")
+    if linear is not None:
+        from mrd.tuning import LINEAR_GAIN_KEYS
+
+        cfg["control"].update({k: linear.config["control"][k] for k in LINEAR_GAIN_KEYS})
+    return cfg
+
+
 def pareto_baselines(tuning: Any, config: Config, causal_front: bool = True) -> dict[str, Baseline]:
     """The tuned laws (``law@objective`` for each objective of ``tuning``, a
     :class:`mrd.tuning.BaselineTuning`) and the fixed ones, each with its config; with
@@ -698,8 +712,9 @@ def evaluate(
 
         def rollout_run(job: tuple[str, str, int]) -> dict[str, float]:
             road, o, s = job
-            base = baselines[f"lqr-clipped@{o}"]
-            return rollout_law(road_class=road, duration_s=duration_s, seed=s, config=base.config).metrics
+            return rollout_law(
+                road_class=road, duration_s=duration_s, seed=s, config=rollout_config(baselines, o)
+            ).metrics
 
         for (road, o, _), m in map_on_cores(rollout_run, rollout_jobs, "lqr-rollout", progress):
             name = f"{ROLLOUT_PREFIX}{o}"

@@ -133,10 +133,26 @@ def _fit(
 #: Every how many decisions of the critic's rollout the student's agreement with a teacher is
 #: measured (every one by default): ``lqr-rollout`` costs thousands of simulated periods a label.
 AGREEMENT_STRIDE = {"lqr-rollout": 10}
-#: A teacher's base law: its gains are what ``tune`` tunes for a teacher too slow to tune
-#: itself, and its level at a state is what the teacher's departing labels differ from
-#: (``departure_weight``).
-BASE_LAW = {"lqr-rollout": "lqr-clipped"}
+#: The teachers with a base law, each with the ``[control]`` key that names it: the base law's
+#: gains are what ``tune`` tunes for a teacher too slow to tune itself, and its level at a
+#: state is what the teacher's departing labels differ from (``departure_weight``).
+BASE_LAW_KEY = {"lqr-rollout": "rollout_base_law"}
+
+
+def base_law_of(teacher: str, config: Config) -> str | None:
+    """``teacher``'s base law under ``config`` (``lqr-rollout``: ``[control] rollout_base_law``,
+    ``lqr-clipped`` by default), None for a teacher without one."""
+    key = BASE_LAW_KEY.get(teacher)
+    return None if key is None else str(config["control"][key])
+
+
+def tuned_laws(law: str) -> tuple[str, ...]:
+    """The laws :func:`mrd.tuning.tune_baselines` tunes to tune ``law``: ``linear-clipped``'s
+    search starts from the tuned ``lqr-clipped`` point, whose weights are also the cost of a
+    rollout on it."""
+    return ("lqr-clipped", law) if law == "linear-clipped" else (law,)
+
+
 #: Teachers that estimate every level's cost (:meth:`mrd._core.EnvBatch.teacher_costs`).
 COST_TEACHERS = ("lqr-rollout",)
 #: What a warm start's labels can be (``[train] warm_start_labels``): the teacher's levels, or
@@ -240,7 +256,7 @@ def warm_start(
     :class:`mrd.sb3.RustVecEnv`), with ``decisions`` decisions in all (half for DAgger, half
     for the critic's rollout). With ``tune`` (the run's config), the teacher's gains are first
     tuned for that config's reward. ``departure_weight`` weighs the labels where the teacher
-    departs from its base law (a teacher of :data:`BASE_LAW`; the others have no such labels;
+    departs from its base law (a teacher of :data:`BASE_LAW_KEY`; the others have no such labels;
     1 weighs every label alike). With ``cost_temperature`` τ (a teacher of :data:`COST_TEACHERS`
     only), each state is labelled with the teacher's cost estimate of every level instead, and
     the actor is fitted to the soft targets ``softmax(-regret / τ)``, where a level's regret is
@@ -269,7 +285,7 @@ def warm_start(
     check_teacher_draws(teacher_draws, teacher, "costs" if cost_temperature is not None else "levels")
     # A teacher without a base law (the clipped LQR itself, Skyhook) never departs from one,
     # so the weight changes nothing there.
-    base_law = BASE_LAW.get(teacher)
+    base_law = base_law_of(teacher, env.config)
     report = WarmStartReport(
         teacher, departure_weight=departure_weight, cost_temperature=cost_temperature, teacher_draws=teacher_draws
     )
@@ -278,11 +294,13 @@ def warm_start(
         from mrd.tuning import tune_baselines
 
         # lqr-rollout is tuned through its base law: its own search is far too slow to sweep.
-        law = BASE_LAW.get(teacher, teacher)
-        tuning = tune_baselines(laws=(law,), roads=TUNING_ROADS, seeds=TUNING_SEEDS, config=tune, progress=progress)
-        teacher_config = tuning.config_for(law, "reward", tune)
+        laws = tuned_laws(base_law or teacher)
+        tuning = tune_baselines(laws=laws, roads=TUNING_ROADS, seeds=TUNING_SEEDS, config=tune, progress=progress)
+        teacher_config = tune
+        for law in laws:
+            teacher_config = tuning.config_for(law, "reward", teacher_config)
         env.batch.set_teachers(teacher_config)
-        report.teacher_gains = dict(tuning.best["reward"][law])
+        report.teacher_gains = {k: v for law in laws for k, v in tuning.best["reward"][law].items()}
     n_envs = int(env.num_envs)
     per_round = max(1, decisions // 2 // rounds // n_envs)
     critic_steps = max(RETURN_HORIZON * 2, decisions // 2 // n_envs)

@@ -31,6 +31,9 @@ pub struct Config {
     pub baseline: BaselineGains,
     /// The LQR gain K solved from `baseline.lqr` for `car` (u = −K x).
     pub lqr_gain: [f64; 4],
+    /// The gain of the clipped linear law `lqr-rollout` improves (`[control] rollout_base_law`):
+    /// `lqr_gain`, or `baseline.linear`'s for `"linear-clipped"`.
+    pub rollout_base_gain: [f64; 4],
     /// Search settings of the preview bound.
     pub preview: PreviewParams,
     /// Settings of the `lqr-rollout` law.
@@ -220,6 +223,15 @@ pub fn parse(config: &Bound<'_, PyDict>) -> PyResult<Config> {
             )
         })?
         .gain;
+    let rollout_base_gain = match string(&c, "control", "rollout_base_law")?.as_str() {
+        "lqr-clipped" => lqr_gain,
+        "linear-clipped" => baseline.linear.as_array(),
+        other => {
+            return Err(value_error(format!(
+                "[control] rollout_base_law: unknown law {other:?} (use \"lqr-clipped\" or \"linear-clipped\")"
+            )))
+        }
+    };
     let sweeps = integer(&c, "control", "preview_sweeps")?;
     let preview = PreviewParams {
         horizon_s: number(&c, "control", "preview_horizon_s")?,
@@ -286,6 +298,7 @@ pub fn parse(config: &Bound<'_, PyDict>) -> PyResult<Config> {
         constant_current_a,
         baseline,
         lqr_gain,
+        rollout_base_gain,
         preview,
         rollout,
         reward,
@@ -478,6 +491,11 @@ fn schema(py: Python<'_>) -> PyResult<Schema<'_>> {
         "rollout_terminal_weight",
         r.terminal_weight,
         "weight of the LQR cost-to-go x'Px charged at the end of each lqr-rollout rollout (0: none; 0..100)",
+    )?;
+    s.put(
+        "rollout_base_law",
+        "lqr-clipped",
+        "the clipped linear law lqr-rollout improves: \"lqr-clipped\" (its gain from the lqr_* weights) or \"linear-clipped\" (the linear_gain_* gain); its cost is the lqr_* weights' either way",
     )?;
     s.put(
         "rollout_confirm_samples",

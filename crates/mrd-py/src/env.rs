@@ -214,8 +214,11 @@ pub struct EnvBatch {
 #[derive(Debug, Clone, Copy)]
 struct Teachers {
     lqr_clipped: ClippedLqr<MrDamperParams>,
+    /// The clipped linear law with the given gain (`[control] linear_gain_*`).
+    linear_clipped: ClippedLqr<MrDamperParams>,
     skyhook_passive: SkyhookPassive<MrDamperParams>,
-    /// The clipped LQR improved by stochastic rollout (`[control] rollout_*`).
+    /// The clipped LQR (or `linear-clipped`, `[control] rollout_base_law`) improved by
+    /// stochastic rollout (`[control] rollout_*`).
     lqr_rollout: RolloutLaw,
 }
 
@@ -226,10 +229,12 @@ impl Teachers {
         let lqr_clipped = ClippedLqr { gain: cfg.lqr_gain, map: cfg.damper };
         let levels = parse_env(config)?.levels;
         let period = cfg.integrator.control_period_s;
+        let base = ClippedLqr { gain: cfg.rollout_base_gain, map: cfg.damper };
         Ok(Self {
-            lqr_rollout: RolloutLaw::new(&cfg.car, lqr_clipped, cfg.baseline.lqr, levels, cfg.rollout, period)
+            lqr_rollout: RolloutLaw::new(&cfg.car, base, cfg.baseline.lqr, levels, cfg.rollout, period)
                 .map_err(|e| param_error("control", e))?,
             lqr_clipped,
+            linear_clipped: ClippedLqr { gain: cfg.baseline.linear.as_array(), map: cfg.damper },
             skyhook_passive: SkyhookPassive {
                 skyhook_nspm: cfg.gains.skyhook_nspm,
                 passive_part_nspm: cfg.baseline.passive_part_nspm,
@@ -240,7 +245,7 @@ impl Teachers {
 }
 
 /// Names of the teachers of `EnvBatch.teacher_levels`.
-pub const TEACHERS: [&str; 3] = ["lqr-clipped", "skyhook-passive", "lqr-rollout"];
+pub const TEACHERS: [&str; 4] = ["lqr-clipped", "linear-clipped", "skyhook-passive", "lqr-rollout"];
 
 impl EnvBatch {
     fn threads_for_step(&self) -> usize {
@@ -332,6 +337,9 @@ impl EnvBatch {
         let levels: Vec<i64> = match teacher {
             "lqr-clipped" => {
                 self.envs.iter().map(|e| e.teacher_level(&mut self.teachers.lqr_clipped.clone()) as i64).collect()
+            }
+            "linear-clipped" => {
+                self.envs.iter().map(|e| e.teacher_level(&mut self.teachers.linear_clipped.clone()) as i64).collect()
             }
             "skyhook-passive" => {
                 self.envs.iter().map(|e| e.teacher_level(&mut self.teachers.skyhook_passive.clone()) as i64).collect()

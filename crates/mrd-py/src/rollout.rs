@@ -37,7 +37,7 @@ pub fn rollout_law<'py>(
     type Outcome = (Result<(), f64>, mrd_core::metrics::RideMetrics, Quality, f64, [u64; 5]);
     let (outcome, metrics, quality, mean_reward, work) = py.detach(|| -> PyResult<Outcome> {
         let damper = MrDamper::new(cfg.damper).map_err(|e| param_error("damper", e))?;
-        let base = ClippedLqr { gain: cfg.lqr_gain, map: cfg.damper };
+        let base = ClippedLqr { gain: cfg.rollout_base_gain, map: cfg.damper };
         let road = IsoRoad::seeded(cfg.road, seed);
         let law = RolloutLaw::new(&cfg.car, base, cfg.baseline.lqr, levels, cfg.rollout, period)
             .map_err(|e| param_error("control", e))?;
