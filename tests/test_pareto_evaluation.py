@@ -237,6 +237,12 @@ def test_only_a_mean_over_five_seeds_decides_the_best_agent_targets() -> None:
     controllers["lqr-rollout@comfort"] = entry("mr", 0.76, 0.99, 1.33)
     assert "laws: lqr-rollout@comfort: body acc 1.0 points above" in target(control_targets(ev), MARGIN)["measured"]
     controllers["lqr-rollout@comfort"] = entry("mr", 0.72, 0.99, 1.33)
+    # The clipped linear laws with a searched gain are named there too; their ideal variant not.
+    controllers["linear-clipped@comfort"] = entry("mr", 0.74, 1.0, 1.34)
+    controllers["linear-clipped-ideal@comfort"] = entry("ideal", 0.70, 1.0, 1.34)
+    both = target(control_targets(ev), MARGIN)["measured"]
+    assert "laws: linear-clipped@comfort: body acc 1.0 points below lqr-clipped@comfort, lqr-rollout@comfort" in both
+    assert "linear-clipped-ideal" not in both
     assert target(rows, GAP)["met"] is False and "agent_a_imitation: 70 %" in target(rows, GAP)["measured"]
     controllers["agent_a_imitation-mean5"] = entry("agent", 0.73, 1.02, 1.34)  # 2 points: missed
     assert target(control_targets(ev), MARGIN)["met"] is False

@@ -8,7 +8,8 @@ agents' 5 ms), and prints each tuned point. With ``--starts N`` it also runs the
 from N random gains (each entry of the LQR's comfort gain times ``1 + U(-0.5, 0.8)``, numpy
 seed 0), to see whether the search finds one optimum or several.
 
-Then it runs the tuned laws, and ``lqr-rollout`` at the comfort weights with ``--rollout``, on
+Then it runs the tuned laws, and with ``--rollout`` ``lqr-rollout`` at the comfort weights on
+each base law (``[control] rollout_base_law``: the comfort ``lqr-clipped`` and ``linear-clipped``), on
 road seeds 201-202 x 30 s of classes B, C and D (the roads of ``rollout_settings.py``) and
 prints each one's body acc / deflection / tire load RMS as ratios to the passive car on the
 same roads, means over the seeds, one JSON line per law. ``--student DIR`` (repeatable) adds a
@@ -19,7 +20,7 @@ Usage::
     python docs/experiments/linear_gain_search.py --starts 12
     python docs/experiments/linear_gain_search.py --student runs/lag0/defaults_seed1 --rollout
 
-About 1 CPU-min for the tuning, 8 s per random start, 5 CPU-min for the rollout law.
+About 1 CPU-min for the tuning, 8 s per random start, 5 CPU-min per rollout law.
 """
 
 from __future__ import annotations
@@ -96,8 +97,11 @@ def main(starts: int, rollout: bool, students: list[Path]) -> None:
                 got = runs(law, tuning.config_for(law, objective, cfg))
                 show(f"{law}@{objective}", {pair: r.metrics for pair, r in got.items()})
     if rollout:
-        got = runs("lqr-rollout", tuning.config_for("lqr-clipped", "comfort", cfg))
-        show("lqr-rollout@comfort", {pair: r.metrics for pair, r in got.items()})
+        comfort = tuning.config_for("linear-clipped", "comfort", tuning.config_for("lqr-clipped", "comfort", cfg))
+        for base in ("lqr-clipped", "linear-clipped"):
+            comfort["control"]["rollout_base_law"] = base
+            got = runs("lqr-rollout", comfort)
+            show(f"lqr-rollout@comfort on {base}", {pair: r.metrics for pair, r in got.items()})
     for directory in students:
         from mrd.evaluate import run_policy, torch_predictor
 

@@ -78,6 +78,8 @@ BOUND_WEIGHTINGS = ("comfort", "comfort-weighted", "balanced", "handling")
 
 #: Name prefix of the ``lqr-rollout`` laws in an evaluation (``lqr-rollout@<objective>``).
 ROLLOUT_PREFIX = "lqr-rollout@"
+#: Name prefix of the tuned ``linear-clipped`` laws through the MR damper in an evaluation.
+LINEAR_PREFIX = "linear-clipped@"
 
 
 @dataclass

@@ -562,7 +562,7 @@ def reachable_all_better(pareto: dict[str, Any]) -> str:
 def control_targets(ev: dict[str, Any]) -> list[dict[str, Any]]:
     """Issue 11's targets, measured on ``ev`` (the evaluation table with its ``pareto`` block
     and robustness): one ``{"target", "measured", "met"}`` per line."""
-    from mrd.evaluate import ROLLOUT_PREFIX
+    from mrd.evaluate import LINEAR_PREFIX, ROLLOUT_PREFIX
     from mrd.pareto import METRICS, means
 
     out: list[dict[str, Any]] = []
@@ -613,8 +613,9 @@ def control_targets(ev: dict[str, Any]) -> list[dict[str, Any]]:
 
         decided = [m for a, m in margins.items() if a in deciding and m is not None]
         # What a causal law reaches on the same comparison: the rollout laws (full plant state,
-        # an exact model, sampled road futures) are the strongest of this project.
-        reference = [said(n, margin(n)) for n in sorted(pts) if n.startswith(ROLLOUT_PREFIX)]
+        # an exact model, sampled road futures) and the clipped linear laws with a searched
+        # gain are the strongest of this project.
+        reference = [said(n, margin(n)) for n in sorted(pts) if n.startswith((ROLLOUT_PREFIX, LINEAR_PREFIX))]
         row(
             f"{road}: {best_agent} has >= 3 points lower body acc than the best clipped LQR at no worse "
             "deflection and tire load",
