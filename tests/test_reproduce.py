@@ -123,8 +123,11 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
             "skyhook-passive-ideal@comfort",
             "mrd-min",
         } <= set(pareto["controllers"])
-        # The rollout law is a causal baseline: the first target weighs it.
+        # The rollout law and the clipped linear law with a searched gain are causal baselines:
+        # the first target weighs them; the latter's ideal variant is a reference.
         assert pareto["controllers"]["lqr-rollout@comfort"]["kind"] == "mr"
+        assert pareto["controllers"]["linear-clipped@comfort"]["kind"] == "mr"
+        assert pareto["controllers"]["linear-clipped-ideal@comfort"]["kind"] == "ideal"
         assert set(pareto["bound"]) == {"comfort"} and set(pareto["dominated_by"]) == {*AGENTS, *mean_names}
         # The mean over seeds is an agent of the comparison: its ratios are the mean of its members'.
         assert pareto["controllers"][mean_name]["kind"] == "agent"
@@ -140,7 +143,7 @@ def test_installed_wheel_reproduces_from_an_empty_directory(tmp_path, wheel) -> 
     assert rob["n_plants"] == 2
     # Every law keeps its nominal design; the LQR re-designed per plant is a reference only.
     assert rob["kinds"]["lqr-clipped@comfort"] == "mr" and rob["kinds"]["lqr-clipped@comfort+plant"] == "oracle"
-    assert rob["kinds"][rob["best_causal"]] == "mr"
+    assert rob["kinds"][rob["best_causal"]] == "mr" and rob["kinds"]["linear-clipped@comfort"] == "mr"
     assert "lqr-clipped@comfort+plant" in rob["paired"]["agent_b"]
     targets = {t["target"] for t in on_disk["control_targets"]}
     # The robustness targets compare each recipe's Agent B with its own Agent A.

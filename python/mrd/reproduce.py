@@ -28,7 +28,7 @@ from mrd.io import atomic_write_text, json_ready
 from mrd.plotting import plot_comparison, plot_histories, plot_skyhook_tuning
 from mrd.runner import replay
 from mrd.simulate import CONTROLLERS, RMS_METRICS, SimulationResult, simulate
-from mrd.tuning import tune_skyhook
+from mrd.tuning import SEARCH_EVALUATIONS, tune_skyhook
 
 #: Controllers in the comparison (``constant`` is a user tool, not a baseline).
 BASELINES = [c for c in CONTROLLERS if c != "constant"]
@@ -128,6 +128,9 @@ class Budget:
     #: Training seeds of each agent of :data:`SEEDED_AGENTS` (its own seed and the next ones):
     #: the targets' best agent is the mean over them, at least :data:`MIN_TARGET_SEEDS`.
     agent_seeds: int = 5
+    #: Closed-loop runs per objective of the tuning's gain searches (``linear-clipped``,
+    #: :data:`mrd.tuning.SEARCH_EVALUATIONS`).
+    search_evaluations: int = SEARCH_EVALUATIONS
 
 
 #: ``quick`` (2 000 episodes per PPO agent; about 1 h 50 min on the 2-core target with its 14 agents, docs/results.md);
@@ -147,6 +150,7 @@ BUDGETS = {
         {"num_envs": 4, "n_steps": 128, "batch_size": 128, "n_epochs": 1, "checkpoint_every": 1024},
         ("comfort",),
         agent_seeds=2,
+        search_evaluations=8,
     ),
 }
 
@@ -399,7 +403,9 @@ def reproduce(
     ev_cfg = evaluation_config(models[:1])
     tune_seeds = (seed + 100, seed + 101)
     ev_tuning = tune_skyhook("CD", seeds=tune_seeds, config=ev_cfg, progress=progress)
-    base_tuning = tune_baselines(seeds=tune_seeds, config=ev_cfg, progress=progress)
+    base_tuning = tune_baselines(
+        seeds=tune_seeds, config=ev_cfg, progress=progress, search_evaluations=b.search_evaluations
+    )
     baselines = pareto_baselines(base_tuning, ev_cfg)
     ev = evaluate(
         models,
