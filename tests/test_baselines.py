@@ -8,7 +8,15 @@ import pytest
 from mrd import _core
 from mrd.config import ConfigError, default_config, validate
 from mrd.simulate import CONTROLLERS, PREVIEW_WEIGHTINGS, preview_bound, simulate
-from mrd.tuning import GAIN_SEARCHES, LINEAR_GAIN_KEYS, OBJECTIVES, GainPoint, search_linear_gain, tune_baselines
+from mrd.tuning import (
+    GAIN_SEARCHES,
+    LINEAR_GAIN_KEYS,
+    OBJECTIVES,
+    SEARCH_PASSIVE_MARGIN,
+    GainPoint,
+    search_linear_gain,
+    tune_baselines,
+)
 from scipy.linalg import solve_continuous_are
 
 NEW = (
@@ -308,8 +316,16 @@ def test_the_gain_search_starts_at_its_start_keeps_its_budget_and_is_determinist
     assert search_linear_gain(score, start, "comfort", evaluations=40) == pts
     with pytest.raises(ValueError, match="start: expected 4 finite gains"):
         search_linear_gain(score, np.array([1.0, np.nan, 0.0, 0.0]), "comfort")
-    with pytest.raises(ValueError, match="evaluations: must be >= 1"):
-        search_linear_gain(score, start, "comfort", evaluations=0)
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="evaluations: expected a whole number of runs >= 1"):
+            search_linear_gain(score, start, "comfort", evaluations=bad)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="objective: expected one of comfort, reward, all-better, got 'comfy'"):
+        search_linear_gain(score, start, "comfy")
+    # An entry that starts at 0 still moves; a gain beyond the config's limit is not run.
+    zero = search_linear_gain(score, np.array([*start[:2], 0.0, start[3]]), "comfort", evaluations=8)
+    assert {p.gains["linear_gain_tire_deflection_npm"] for p in zero} != {0.0}
+    huge = search_linear_gain(score, np.full(4, 0.9 * _core.MAX_LINEAR_GAIN), "comfort", evaluations=8)
+    assert all(max(abs(v) for v in p.gains.values()) <= _core.MAX_LINEAR_GAIN for p in huge)
 
 
 def test_tune_baselines_searches_the_linear_gain_from_the_tuned_lqr() -> None:
@@ -339,10 +355,35 @@ def test_tune_baselines_searches_the_linear_gain_from_the_tuned_lqr() -> None:
     reward = lin[tuple(t.best["reward"]["linear-clipped"][k] for k in LINEAR_GAIN_KEYS)]
     assert comfort.relative_body_acc <= lqr[0.0].relative_body_acc
     assert reward.mean_reward >= max(p.mean_reward for p in lqr.values())
-    if "all-better" in t.best and "linear-clipped" in t.best["all-better"]:
+    if "linear-clipped" in t.best["all-better"]:
         ab = lin[tuple(t.best["all-better"]["linear-clipped"][k] for k in LINEAR_GAIN_KEYS)]
-        assert ab.better_than_passive
-    # Without a grid to start from, the search starts from the config's LQR gain.
-    assert tune_baselines(
-        laws=("linear-clipped",), roads="C", seeds=(101,), duration_s=2.0, search_evaluations=3, progress=False
-    ).best["comfort"]
+        # Half a point below passive at least: a search runs onto the constraint otherwise.
+        assert max(ab.worst_relative_deflection, ab.worst_relative_tire_load) < 1 - SEARCH_PASSIVE_MARGIN
+    with pytest.raises(ValueError, match="search_evaluations: expected a whole number"):
+        tune_baselines(laws=("linear-clipped",), search_evaluations=0, progress=False)
+
+
+def test_each_search_starts_from_the_tuned_lqr_point_of_its_objective() -> None:
+    """With one run per search, each objective's point is its start: the tuned lqr-clipped
+    point's LQR gain, or the config's LQR gain when lqr-clipped is not tuned."""
+    grids = {
+        "lqr-clipped": {
+            "lqr_deflection_weight": (0.1, 1.0),
+            "lqr_tire_load_weight": (0.0, 3.0),
+            "lqr_force_weight": (0.1,),
+        }
+    }
+    run = {"roads": "CD", "seeds": (101,), "duration_s": 4.0, "progress": False, "search_evaluations": 1}
+    t = tune_baselines(grids=grids, searches=dict(GAIN_SEARCHES), laws=("lqr-clipped", "linear-clipped"), **run)
+    assert t.best["comfort"]["lqr-clipped"] != t.best["all-better"].get("lqr-clipped")
+    checked = 0
+    for objective, gains in t.best.items():
+        if "linear-clipped" not in gains:
+            continue
+        start = _core.lqr_gain(t.config_for("lqr-clipped", objective))
+        assert [gains["linear-clipped"][k] for k in LINEAR_GAIN_KEYS] == start
+        checked += 1
+    assert checked >= 2
+    alone = tune_baselines(grids=grids, searches=dict(GAIN_SEARCHES), laws=("linear-clipped",), **run)
+    got = [alone.best["comfort"]["linear-clipped"][k] for k in LINEAR_GAIN_KEYS]
+    assert got == _core.lqr_gain(default_config())

@@ -216,3 +216,9 @@ def test_the_evaluations_rollout_takes_the_tuned_linear_gain_of_its_objective() 
     assert got["control"]["lqr_tire_load_weight"] == 0.3
     assert [got["control"][k] for k in LINEAR_GAIN_KEYS] == [lin["control"][k] for k in LINEAR_GAIN_KEYS]
     assert lqr["control"]["linear_gain_body_vel_nspm"] != -4000.0  # the tuned configs are not changed
+    # A rollout on linear-clipped without a tuned linear-clipped@O is refused, not run on an
+    # untuned gain.
+    del base["linear-clipped@comfort"]
+    lqr["control"]["rollout_base_law"] = "linear-clipped"
+    with pytest.raises(ConfigError, match=r"rollout_base_law = \"linear-clipped\": lqr-rollout@comfort needs a tuned"):
+        rollout_config(base, "comfort")

@@ -7,6 +7,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "MAX_LINEAR_GAIN",
     "MAX_RUNNER_CURRENT_LAG_S",
     "ClosedLoop",
     "DivergedError",
@@ -57,6 +58,8 @@ __all__ = [
 __version__: str
 #: Largest coil lag ``policy-runner --simulate --current-lag`` takes, s.
 MAX_RUNNER_CURRENT_LAG_S: float
+#: Largest magnitude of a ``[control] linear_gain_*`` entry, N/m or N s/m.
+MAX_LINEAR_GAIN: float
 
 class InputError(ValueError):
     """Bad input; the message names the thing and where it is."""

@@ -545,7 +545,7 @@ def bench_rollout(
     law = [rollout_law(seed=s, **kw).metrics for s in seeds]
     t_law = time.process_time() - t0
     t0 = time.process_time()
-    base = [simulate("lqr-clipped", seed=s, **kw).metrics for s in seeds]
+    base = [simulate(str(cfg["control"]["rollout_base_law"]), seed=s, **kw).metrics for s in seeds]
     t_base = time.process_time() - t0
     passive = [simulate("passive", seed=s, **kw).metrics for s in seeds]
     search = _core.rollout_law(cfg, 1.0, seeds[0])["search"]

@@ -105,6 +105,11 @@ def rollout_config(baselines: dict[str, Baseline], objective: str) -> Config:
     rollout_base_law`` is ``linear-clipped``."""
     cfg = {sec: dict(v) for sec, v in baselines[f"lqr-clipped@{objective}"].config.items()}
     linear = baselines.get(f"linear-clipped@{objective}")
+    if linear is None and cfg["control"]["rollout_base_law"] == "linear-clipped":
+        raise ConfigError(
+            f'[control] rollout_base_law = "linear-clipped": lqr-rollout@{objective} needs a tuned '
+            f"linear-clipped@{objective} to start from, and the baselines have none"
+        )
     if linear is not None:
         from mrd.tuning import LINEAR_GAIN_KEYS
 

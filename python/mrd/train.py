@@ -188,7 +188,7 @@ class TrainConfig:
     warm_start: str = "lqr-rollout"
     """Teacher of an imitation warm start before PPO (chosen; ``mrd.imitation``): a full-state
     law of ``_core.teacher_names()`` ("lqr-rollout", the clipped LQR improved by stochastic
-    rollout: about 3 ms per label; "lqr-clipped"; "skyhook-passive"), or "" for none (PPO from
+    rollout: about 3 ms per label; "lqr-clipped"; "linear-clipped"; "skyhook-passive"), or "" for none (PPO from
     scratch, as in the paper); the default is the recipe's. A resumed run does not redo it."""
     warm_start_decisions: int = 200_000
     """Decisions the warm start takes (half DAgger, half the critic's rollout), on top of

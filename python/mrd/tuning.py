@@ -162,6 +162,16 @@ LINEAR_GAIN_KEYS = (
 SEARCH_EVALUATIONS = 300
 #: Size of the search's first steps, as a relative change of each gain entry.
 SEARCH_FIRST_STEP = 0.25
+#: First step of a gain entry that starts at 0 (where a relative change cannot move it), N/m
+#: or N s/m.
+SEARCH_ZERO_STEP = 1_000.0
+#: How far below passive's deflection and tire load (as a ratio) a searched ``all-better``
+#: point must be on the tuning roads: a search runs onto the constraint (the first one stopped
+#: 5e-8 below it), where other roads put it above passive.
+SEARCH_PASSIVE_MARGIN = 0.005
+#: Largest magnitude of a ``linear_gain_*`` entry the config takes
+#: (``mrd_core::control::MAX_STATE_FEEDBACK_GAIN``).
+MAX_LINEAR_GAIN = _core.MAX_LINEAR_GAIN
 
 
 @dataclass
@@ -311,11 +321,12 @@ def _objective_key(objective: str) -> Callable[[GainPoint], float]:
     return lambda p: p.relative_body_acc
 
 
-def _best_of(pts: list[GainPoint], objective: str) -> GainPoint | None:
+def _best_of(pts: list[GainPoint], objective: str, margin: float = 0.0) -> GainPoint | None:
     """``objective``'s best of ``pts`` (the first of equals, so the result does not depend on
-    float noise in the order), None when no point is feasible for it."""
+    float noise in the order), None when no point is feasible for it (``all-better``: below
+    ``1 - margin`` of passive's deflection and tire load)."""
     if objective == "all-better":
-        pts = [p for p in pts if p.better_than_passive]
+        pts = [p for p in pts if max(p.worst_relative_deflection, p.worst_relative_tire_load) < 1.0 - margin]
     return min(pts, key=_objective_key(objective)) if pts else None
 
 
@@ -335,14 +346,18 @@ def tune_baselines(
     among the points better than passive in deflection and tire load on every road; a law
     without one has no ``all-better`` entry). Then search the gain of every law of
     ``searches`` (default :data:`GAIN_SEARCHES` with the default grids, none with grids of the
-    caller's) for each objective, see :func:`search_linear_gain`. ``laws`` picks a subset of
-    both.
+    caller's) for each objective, see :func:`search_linear_gain`, with ``search_evaluations``
+    runs each; a search starts from its start law's tuned point for the objective, or from the
+    config's LQR weights where that law is not tuned in the same call or has no point for the
+    objective. A searched ``all-better`` point must be :data:`SEARCH_PASSIVE_MARGIN` below
+    passive. ``laws`` picks a subset of both.
 
     The config's other sections (control period, car, reward...) apply to every run, so tune
     with the config of the evaluation. The default seeds 101-102 are disjoint from the
     evaluation seeds 1-5.
     """
     cfg = default_config() if config is None else {k: dict(v) for k, v in config.items()}
+    check_evaluations("search_evaluations", search_evaluations)
     searches = (GAIN_SEARCHES if grids is None else {}) if searches is None else searches
     grids = GAIN_GRIDS if grids is None else grids
     known = [*grids, *(law for law in searches if law not in grids)]
@@ -381,13 +396,21 @@ def tune_baselines(
             start_cfg["control"].update(out.best[objective].get(start_law, {}))
             start = np.array(_core.lqr_gain(start_cfg))
             pts = search_linear_gain(functools.partial(score, law), start, objective, search_evaluations, bar.update)
-            best = _best_of(pts, objective)
+            bar.update(search_evaluations - len(pts))  # a search that converged early
+            best = _best_of(pts, objective, SEARCH_PASSIVE_MARGIN)
             if best is not None:
                 out.best[objective][law] = dict(best.gains)
                 if best not in out.points.setdefault(law, []):
                     out.points[law].append(best)
     bar.close()
     return out
+
+
+def check_evaluations(name: str, value: object) -> None:
+    """A count of closed-loop runs: a whole number >= 1 (not a bool), else a ValueError naming
+    ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ValueError(f"{name}: expected a whole number of runs >= 1, got {value!r}")
 
 
 def search_linear_gain(
@@ -399,35 +422,42 @@ def search_linear_gain(
 ) -> list[GainPoint]:
     """A direct search of the gain K of ``linear-clipped`` for ``objective``: Nelder-Mead over
     the relative change ``theta`` of each entry from ``start`` (K = start * (1 + theta), first
-    steps of :data:`SEARCH_FIRST_STEP`), at most ``evaluations`` closed-loop runs of ``score``
-    (the tuning's scoring of one gain on every tuning road and seed).
+    steps of :data:`SEARCH_FIRST_STEP`; an entry that starts at 0 moves by theta *
+    :data:`SEARCH_ZERO_STEP`), at most ``evaluations`` closed-loop runs of ``score`` (the
+    tuning's scoring of one gain on every tuning road and seed, :meth:`TuningRuns.score`).
 
     Every evaluated point is returned, the start first; the caller keeps the objective's best
     of them (:func:`_best_of`), so a point the simplex passed over still counts. ``all-better``
     searches the body acc plus ten times how far the worse of deflection and tire load is
-    above passive's, and keeps only points below passive on both. Deterministic: Nelder-Mead
-    has no randomness and every run is seeded."""
+    above ``1 -`` :data:`SEARCH_PASSIVE_MARGIN` of passive's. A gain beyond the config's limit
+    (:data:`MAX_LINEAR_GAIN`) is not run and costs infinity. Deterministic: Nelder-Mead has no
+    randomness and every run is seeded."""
     from scipy.optimize import minimize
 
     if start.shape != (len(LINEAR_GAIN_KEYS),) or not np.all(np.isfinite(start)):
         raise ValueError(f"start: expected {len(LINEAR_GAIN_KEYS)} finite gains, got {start!r}")
-    if evaluations < 1:
-        raise ValueError(f"evaluations: must be >= 1, got {evaluations}")
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective: expected one of {', '.join(OBJECTIVES)}, got {objective!r}")
+    check_evaluations("evaluations", evaluations)
     pts: list[GainPoint] = []
+    moving = start != 0.0
     key = _objective_key(objective)
 
     def cost(theta: npt.NDArray[np.float64]) -> float:
         if len(pts) >= evaluations:
             # scipy may ask once past maxfev; answer without a run so the budget is exact.
             return math.inf
-        k = start * (1.0 + theta)
+        k = np.where(moving, start * (1.0 + theta), SEARCH_ZERO_STEP * theta)
+        if not np.all(np.abs(k) <= MAX_LINEAR_GAIN):
+            return math.inf
         p = score({name: float(v) for name, v in zip(LINEAR_GAIN_KEYS, k, strict=True)})
         pts.append(p)
         if tick is not None:
             tick(1)
         c = key(p)
         if objective == "all-better":
-            c += 10.0 * max(0.0, p.worst_relative_deflection - 1.0, p.worst_relative_tire_load - 1.0)
+            worst = max(p.worst_relative_deflection, p.worst_relative_tire_load)
+            c += 10.0 * max(0.0, worst - (1.0 - SEARCH_PASSIVE_MARGIN))
         return c if math.isfinite(c) else math.inf
 
     n = len(LINEAR_GAIN_KEYS)

@@ -350,8 +350,8 @@ impl BaselineGains {
     }
 }
 
-/// Largest magnitude of a [`StateFeedbackGain`] entry (N/m or N·s/m): 100 times the car's
-/// tire stiffness, far beyond any gain that still changes what the damper does.
+/// Largest magnitude of a [`StateFeedbackGain`] entry (N/m or N·s/m): about 160 times the
+/// car's tire stiffness, far beyond any gain that still changes what the damper does.
 pub const MAX_STATE_FEEDBACK_GAIN: f64 = 3.0e7;
 
 /// The gain `K` of a clipped linear full-state feedback `u = −K x`, `x = [z_s − z_u, ż_s,

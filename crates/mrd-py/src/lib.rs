@@ -22,6 +22,7 @@ use pyo3::prelude::*;
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MAX_RUNNER_CURRENT_LAG_S", policy_runner::simulate::MAX_CURRENT_LAG_S)?;
+    m.add("MAX_LINEAR_GAIN", mrd_core::control::MAX_STATE_FEEDBACK_GAIN)?;
     errors::register(m)?;
     m.add_function(wrap_pyfunction!(config::default_config, m)?)?;
     m.add_function(wrap_pyfunction!(config::config_docs, m)?)?;

@@ -157,7 +157,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         default=[],
         metavar="O1,O2",
         help="also lqr-rollout@O for these objectives of the tuned baselines (comfort, reward, all-better): the "
-        "tuned lqr-clipped@O improved by one step of stochastic rollout, a causal law through the MR damper that "
+        "tuned lqr-clipped@O (or linear-clipped@O, [control] rollout_base_law) improved by one step of stochastic "
+        "rollout, a causal law through the MR damper that "
         "never sees the road ahead ([control] rollout_horizon_s, rollout_samples, rollout_seed). Slow: about "
         "67 CPU s per 100 s of road at the defaults, mrd bench rollout (default: none)",
     )
