@@ -40,14 +40,8 @@ from mrd.tuning import (
     search_linear_gain,
     tune_baselines,
 )
-from rollout_settings import (
-    DURATION_S,
-    KEYS,
-    ROADS,
-    SEEDS,
-    config,
-    runs,
-)  # the sibling script, on the path when run as one
+from rollout_settings import DURATION_S, ROADS, SEEDS, config  # the sibling scripts, on the path when run as one
+from student_departure_weight import law_runs, ratios
 
 LAWS = ("lqr-clipped", "linear-clipped")
 
@@ -79,29 +73,20 @@ def main(starts: int, rollout: bool, students: list[Path]) -> None:
                     {"start": start.round(1).tolist(), "gain": gain, "body_acc": round(best.relative_body_acc, 4)}
                 )
             )
-    passive = runs("passive", config({}))
+    passive = law_runs("passive", config({}))
 
     def show(name: str, got: dict) -> None:
-        ratios = {
-            road: [
-                round(float(np.mean([got[(road, s)][k] / passive[(road, s)].metrics[k] for s in SEEDS])), 4)
-                for k in KEYS
-            ]
-            for road in ROADS
-        }
-        print(json.dumps({"law": name, **ratios}), flush=True)
+        print(json.dumps({"law": name, **ratios(got, passive)}), flush=True)
 
     for law in LAWS:
         for objective in OBJECTIVES:
             if law in tuning.best[objective]:
-                got = runs(law, tuning.config_for(law, objective, cfg))
-                show(f"{law}@{objective}", {pair: r.metrics for pair, r in got.items()})
+                show(f"{law}@{objective}", law_runs(law, tuning.config_for(law, objective, cfg)))
     if rollout:
         comfort = tuning.config_for("linear-clipped", "comfort", tuning.config_for("lqr-clipped", "comfort", cfg))
         for base in ("lqr-clipped", "linear-clipped"):
             comfort["control"]["rollout_base_law"] = base
-            got = runs("lqr-rollout", comfort)
-            show(f"lqr-rollout@comfort on {base}", {pair: r.metrics for pair, r in got.items()})
+            show(f"lqr-rollout@comfort on {base}", law_runs("lqr-rollout", comfort))
     for directory in students:
         from mrd.evaluate import run_policy, torch_predictor
 

@@ -192,7 +192,11 @@ class GainPoint:
     def better_than_passive(self) -> bool:
         """Deflection and tire load below passive on every tuning road (body acc is compared
         by the objective itself)."""
-        return self.worst_relative_deflection < 1.0 and self.worst_relative_tire_load < 1.0
+        return self.below_passive(0.0)
+
+    def below_passive(self, margin: float) -> bool:
+        """Deflection and tire load below ``1 - margin`` of passive's on every tuning road."""
+        return max(self.worst_relative_deflection, self.worst_relative_tire_load) < 1.0 - margin
 
 
 @dataclass
@@ -326,7 +330,7 @@ def _best_of(pts: list[GainPoint], objective: str, margin: float = 0.0) -> GainP
     float noise in the order), None when no point is feasible for it (``all-better``: below
     ``1 - margin`` of passive's deflection and tire load)."""
     if objective == "all-better":
-        pts = [p for p in pts if max(p.worst_relative_deflection, p.worst_relative_tire_load) < 1.0 - margin]
+        pts = [p for p in pts if p.below_passive(margin)]
     return min(pts, key=_objective_key(objective)) if pts else None
 
 
