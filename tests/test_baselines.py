@@ -363,6 +363,29 @@ def test_tune_baselines_searches_the_linear_gain_from_the_tuned_lqr() -> None:
         tune_baselines(laws=("linear-clipped",), search_evaluations=0, progress=False)
 
 
+def test_searches_run_only_for_the_objectives_asked() -> None:
+    """``search_objectives`` limits the gain searches (a warm start uses only the reward's
+    gain): the other objectives get no ``linear-clipped`` point, the grid laws keep theirs,
+    and an unknown or empty choice is refused by name."""
+    grids = {
+        "lqr-clipped": {
+            "lqr_deflection_weight": (0.1,),
+            "lqr_tire_load_weight": (0.0, 3.0),
+            "lqr_force_weight": (0.1,),
+        }
+    }
+    run = {"roads": "C", "seeds": (101,), "duration_s": 4.0, "progress": False, "search_evaluations": 6}
+    t = tune_baselines(grids=grids, searches=dict(GAIN_SEARCHES), search_objectives=("reward",), **run)
+    assert "linear-clipped" in t.best["reward"]
+    assert "linear-clipped" not in t.best["comfort"] and "linear-clipped" not in t.best["all-better"]
+    assert "lqr-clipped" in t.best["comfort"] and "lqr-clipped" in t.best["reward"]
+    # The reward's search alone: its best point (the only one kept) came from <= 6 runs.
+    assert len(t.points["linear-clipped"]) == 1
+    for bad in (("comfort", "speed"), ()):
+        with pytest.raises(ValueError, match="search_objectives: expected some of comfort, reward, all-better"):
+            tune_baselines(grids=grids, searches=dict(GAIN_SEARCHES), search_objectives=bad, **run)
+
+
 def test_each_search_starts_from_the_tuned_lqr_point_of_its_objective() -> None:
     """With one run per search, each objective's point is its start: the tuned lqr-clipped
     point's LQR gain, or the config's LQR gain when lqr-clipped is not tuned."""

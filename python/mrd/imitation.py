@@ -295,7 +295,15 @@ def warm_start(
 
         # lqr-rollout is tuned through its base law: its own search is far too slow to sweep.
         laws = tuned_laws(base_law or teacher)
-        tuning = tune_baselines(laws=laws, roads=TUNING_ROADS, seeds=TUNING_SEEDS, config=tune, progress=progress)
+        # Only the reward's gains are used, so only the reward's gain is searched.
+        tuning = tune_baselines(
+            laws=laws,
+            roads=TUNING_ROADS,
+            seeds=TUNING_SEEDS,
+            config=tune,
+            progress=progress,
+            search_objectives=("reward",),
+        )
         teacher_config = tune
         for law in laws:
             teacher_config = tuning.config_for(law, "reward", teacher_config)

@@ -344,6 +344,7 @@ def tune_baselines(
     progress: bool = True,
     searches: dict[str, str] | None = None,
     search_evaluations: int = SEARCH_EVALUATIONS,
+    search_objectives: tuple[str, ...] = OBJECTIVES,
 ) -> BaselineTuning:
     """Sweep every law of ``grids`` (default :data:`GAIN_GRIDS`) on ``roads`` x ``seeds`` and
     keep, per objective of :data:`OBJECTIVES`, the best grid point (for ``all-better``, only
@@ -351,7 +352,8 @@ def tune_baselines(
     without one has no ``all-better`` entry). Then search the gain of every law of
     ``searches`` (default :data:`GAIN_SEARCHES` with the default grids, none with grids of the
     caller's) for each objective, see :func:`search_linear_gain`, with ``search_evaluations``
-    runs each; a search starts from its start law's tuned point for the objective, or from the
+    runs each, for each objective of ``search_objectives`` (the others keep only their grid
+    points); a search starts from its start law's tuned point for the objective, or from the
     config's LQR weights where that law is not tuned in the same call or has no point for the
     objective. A searched ``all-better`` point must be :data:`SEARCH_PASSIVE_MARGIN` below
     passive. ``laws`` picks a subset of both.
@@ -362,6 +364,9 @@ def tune_baselines(
     """
     cfg = default_config() if config is None else {k: dict(v) for k, v in config.items()}
     check_evaluations("search_evaluations", search_evaluations)
+    unknown_objectives = [o for o in search_objectives if o not in OBJECTIVES]
+    if unknown_objectives or not search_objectives:
+        raise ValueError(f"search_objectives: expected some of {', '.join(OBJECTIVES)}, got {search_objectives!r}")
     searches = (GAIN_SEARCHES if grids is None else {}) if searches is None else searches
     grids = GAIN_GRIDS if grids is None else grids
     known = [*grids, *(law for law in searches if law not in grids)]
@@ -388,14 +393,14 @@ def tune_baselines(
                 out.best[objective][law] = dict(best.gains)
     searched = [law for law in chosen if law in searches and law not in grids]
     bar = tqdm(
-        total=len(searched) * len(OBJECTIVES) * search_evaluations,
+        total=len(searched) * len(search_objectives) * search_evaluations,
         desc="gain search",
         unit="run",
         disable=not progress or not searched,
     )
     for law in searched:
         start_law = searches[law]
-        for objective in OBJECTIVES:
+        for objective in search_objectives:
             start_cfg = {k: dict(v) for k, v in cfg.items()}
             start_cfg["control"].update(out.best[objective].get(start_law, {}))
             start = np.array(_core.lqr_gain(start_cfg))
