@@ -3,6 +3,8 @@ and the non-causal preview-optimal bound."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from mrd import _core
@@ -326,6 +328,25 @@ def test_the_gain_search_starts_at_its_start_keeps_its_budget_and_is_determinist
     assert {p.gains["linear_gain_tire_deflection_npm"] for p in zero} != {0.0}
     huge = search_linear_gain(score, np.full(4, 0.9 * _core.MAX_LINEAR_GAIN), "comfort", evaluations=8)
     assert all(max(abs(v) for v in p.gains.values()) <= _core.MAX_LINEAR_GAIN for p in huge)
+    # A search at an operating point: at the start's own deflection and tire load, the LQR
+    # gain is beaten in body acc within them; all-better's limits are half a point below
+    # passive's, point for point.
+    limits = (pts[0].worst_relative_deflection, pts[0].worst_relative_tire_load)
+    matched = search_linear_gain(score, start, "comfort", evaluations=40, limits=limits)
+    inside = [
+        p for p in matched if p.worst_relative_deflection <= limits[0] and p.worst_relative_tire_load <= limits[1]
+    ]
+    assert min(p.relative_body_acc for p in inside) < pts[0].relative_body_acc
+    # Within these limits the comfort search's own path never crosses them; tighter ones move it.
+    assert matched == pts
+    assert search_linear_gain(score, start, "comfort", evaluations=40, limits=(0.9 * limits[0], limits[1])) != pts
+    margin = 1.0 - SEARCH_PASSIVE_MARGIN
+    assert search_linear_gain(score, start, "all-better", evaluations=12) == search_linear_gain(
+        score, start, "comfort", evaluations=12, limits=(margin, margin)
+    )
+    for bad in ((1.0,), (1.0, math.nan), (0.0, 1.0)):
+        with pytest.raises(ValueError, match="limits: expected two finite ratios > 0"):
+            search_linear_gain(score, start, "comfort", limits=bad)  # type: ignore[arg-type]
 
 
 def test_tune_baselines_searches_the_linear_gain_from_the_tuned_lqr() -> None:

@@ -10,11 +10,11 @@ For each road class it runs the student (``--student DIR``: ``DIR/model.zip``), 
 the default gains (``--law lqr-rollout``, the students' teacher), on the tuning roads of that class
 (seeds 101-102 x 30 s, the agents' 5 ms), then searches the gain K of ``linear-clipped`` for
 the least body acc with deflection and tire load no worse than the student's on those roads:
-Nelder-Mead on the relative change of K from the default gain (the comfort optimum), cost the
-relative body acc plus ten times how far the worse of deflection and tire load is above the
-student's (ratios to passive), ``--evaluations`` runs, then ``--restarts`` more searches from
-the best point so far. The law is tuned per road class here,
-an advantage the student (one policy for every road) does not have.
+the comfort search of :func:`mrd.tuning.search_linear_gain` from the default gain (the comfort
+optimum) with the student's deflection and tire load (ratios to passive) as its limits,
+``--evaluations`` runs, then ``--restarts`` more searches from the best point so far. The law
+is tuned per road class here, an advantage the student (one policy for every road) does not
+have.
 
 Then it runs the matched gain and the student on the evaluation roads of the sibling scripts
 (seeds 201-202 x 30 s) and prints both, as ratios to passive (body acc / deflection / tire
@@ -31,6 +31,7 @@ About 20 CPU-s per road class and student, 3 CPU-min with ``lqr-rollout``.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -38,13 +39,9 @@ from typing import Any
 
 import numpy as np
 from mrd.evaluate import run_policy, torch_predictor
-from mrd.simulate import simulate
-from mrd.tuning import LINEAR_GAIN_KEYS, MAX_LINEAR_GAIN, TUNING_SEEDS, GainPoint, TuningRuns
+from mrd.simulate import rollout_law, simulate
+from mrd.tuning import LINEAR_GAIN_KEYS, TUNING_SEEDS, GainPoint, TuningRuns, search_linear_gain
 from rollout_settings import DURATION_S, KEYS, SEEDS, config  # the sibling scripts, on the path when run as one
-from scipy.optimize import minimize
-
-PENALTY = 10.0
-
 
 Runs = Callable[[str, tuple[int, ...]], dict[int, dict[str, float]]]
 
@@ -64,7 +61,8 @@ def causal_law(law: str, cfg: dict[str, Any]) -> Runs:
     """The metrics per seed of ``law`` at the config's gains on one road class."""
 
     def runs(road: str, seeds: tuple[int, ...]) -> dict[int, dict[str, float]]:
-        return {s: simulate(law, road_class=road, duration_s=DURATION_S, seed=s, config=cfg).metrics for s in seeds}
+        run = rollout_law if law == "lqr-rollout" else functools.partial(simulate, law)
+        return {s: run(road_class=road, duration_s=DURATION_S, seed=s, config=cfg).metrics for s in seeds}
 
     return runs
 
@@ -80,32 +78,30 @@ def matched_gain(
     runs: TuningRuns, start: np.ndarray, deflection: float, tire_load: float, evaluations: int, restarts: int
 ) -> GainPoint:
     """The searched gain with the least body acc at deflection and tire load no worse than
-    the given ratios (the least-penalised point when none is feasible). After the first
-    search, each of ``restarts`` more starts from the best point so far with a smaller simplex
-    (Nelder-Mead stalls on the penalty's kink)."""
-    seen: list[tuple[float, np.ndarray, GainPoint]] = []
+    the given ratios (the least-penalised point when none is feasible): the comfort search of
+    :func:`mrd.tuning.search_linear_gain` with these limits, then ``restarts`` more from the
+    best point so far (Nelder-Mead stalls on the penalty's kink)."""
+    limits = (deflection, tire_load)
 
-    def cost(theta: np.ndarray) -> float:
-        k = start * (1.0 + theta)
-        if not np.all(np.abs(k) <= MAX_LINEAR_GAIN):
-            return float("inf")
-        p = runs.score("linear-clipped", dict(zip(LINEAR_GAIN_KEYS, map(float, k), strict=True)))
-        excess = max(p.worst_relative_deflection - deflection, p.worst_relative_tire_load - tire_load, 0.0)
-        c = p.relative_body_acc + PENALTY * excess
-        seen.append((c, np.array(theta), p))
-        return c
+    def inside(p: GainPoint) -> bool:
+        return p.worst_relative_deflection <= deflection and p.worst_relative_tire_load <= tire_load
 
-    theta, step = np.zeros(len(start)), 0.25
+    def key(p: GainPoint) -> tuple[bool, float]:
+        return (
+            not inside(p),
+            p.relative_body_acc
+            if inside(p)
+            else max(p.worst_relative_deflection - deflection, p.worst_relative_tire_load - tire_load),
+        )
+
+    score = functools.partial(runs.score, "linear-clipped")
+    best: GainPoint | None = None
     for _ in range(1 + restarts):
-        simplex = np.vstack([theta, theta + step * np.eye(len(start))])
-        minimize(cost, theta, method="Nelder-Mead", options={"maxfev": evaluations, "initial_simplex": simplex})
-        theta, step = min(seen, key=lambda t: t[0])[1], step / 2
-    feasible = [
-        p for _, _, p in seen if p.worst_relative_deflection <= deflection and p.worst_relative_tire_load <= tire_load
-    ]
-    if feasible:
-        return min(feasible, key=lambda p: p.relative_body_acc)
-    return min(seen, key=lambda t: t[0])[2]
+        pts = search_linear_gain(score, start, "comfort", evaluations, limits=limits)
+        best = min([*pts, *([best] if best else [])], key=key)
+        start = np.array([best.gains[k] for k in LINEAR_GAIN_KEYS])
+    assert best is not None
+    return best
 
 
 def main(students: list[Path], laws: list[str], roads: str, evaluations: int, restarts: int) -> None:

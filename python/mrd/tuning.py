@@ -428,6 +428,7 @@ def search_linear_gain(
     objective: str,
     evaluations: int = SEARCH_EVALUATIONS,
     tick: Callable[[int], Any] | None = None,
+    limits: tuple[float, float] | None = None,
 ) -> list[GainPoint]:
     """A direct search of the gain K of ``linear-clipped`` for ``objective``: Nelder-Mead over
     the relative change ``theta`` of each entry from ``start`` (K = start * (1 + theta), first
@@ -436,11 +437,13 @@ def search_linear_gain(
     tuning's scoring of one gain on every tuning road and seed, :meth:`TuningRuns.score`).
 
     Every evaluated point is returned, the start first; the caller keeps the objective's best
-    of them (:func:`_best_of`), so a point the simplex passed over still counts. ``all-better``
-    searches the body acc plus ten times how far the worse of deflection and tire load is
-    above ``1 -`` :data:`SEARCH_PASSIVE_MARGIN` of passive's. A gain beyond the config's limit
-    (:data:`MAX_LINEAR_GAIN`) is not run and costs infinity. Deterministic: Nelder-Mead has no
-    randomness and every run is seeded."""
+    of them (:func:`_best_of`), so a point the simplex passed over still counts. With
+    ``limits`` (deflection, tire load; worst-road ratios to passive) the search adds ten times
+    how far either is above its limit to the objective: ``all-better`` is body acc with limits
+    ``1 -`` :data:`SEARCH_PASSIVE_MARGIN` by default, and other limits search the law at a
+    given operating point (a learned controller's, docs/experiments/matched_linear_gain.py). A
+    gain beyond the config's limit (:data:`MAX_LINEAR_GAIN`) is not run and costs infinity.
+    Deterministic: Nelder-Mead has no randomness and every run is seeded."""
     from scipy.optimize import minimize
 
     if start.shape != (len(LINEAR_GAIN_KEYS),) or not np.all(np.isfinite(start)):
@@ -448,6 +451,10 @@ def search_linear_gain(
     if objective not in OBJECTIVES:
         raise ValueError(f"objective: expected one of {', '.join(OBJECTIVES)}, got {objective!r}")
     check_evaluations("evaluations", evaluations)
+    if limits is None and objective == "all-better":
+        limits = (1.0 - SEARCH_PASSIVE_MARGIN, 1.0 - SEARCH_PASSIVE_MARGIN)
+    if limits is not None and (len(limits) != 2 or not all(math.isfinite(v) and v > 0 for v in limits)):
+        raise ValueError(f"limits: expected two finite ratios > 0 (deflection, tire load), got {limits!r}")
     pts: list[GainPoint] = []
     moving = start != 0.0
     key = _objective_key(objective)
@@ -464,9 +471,8 @@ def search_linear_gain(
         if tick is not None:
             tick(1)
         c = key(p)
-        if objective == "all-better":
-            worst = max(p.worst_relative_deflection, p.worst_relative_tire_load)
-            c += 10.0 * max(0.0, worst - (1.0 - SEARCH_PASSIVE_MARGIN))
+        if limits is not None:
+            c += 10.0 * max(0.0, p.worst_relative_deflection - limits[0], p.worst_relative_tire_load - limits[1])
         return c if math.isfinite(c) else math.inf
 
     n = len(LINEAR_GAIN_KEYS)
