@@ -31,6 +31,7 @@ COMMAND_NAMES = (
     "reproduce",
     "runner",
     "evaluate",
+    "match_linear",
     "export",
     "sweep",
 )
@@ -45,6 +46,9 @@ Semi-active MR-damper suspension, from rig data to an embedded controller:
              randomisation)
   evaluate   agents vs the baselines on common roads: Pareto comparison with the
              preview-optimal bound, ISO 2631-1 comfort, robustness over plants
+  match-linear
+             what a controller adds beyond the clipped linear law at its own deflection
+             and tire load
   sweep      training settings x seeds on Ray Tune
   export     a policy to ONNX, weights files (f32, int8, integer-only) and C99, replayed by
              the deterministic policy-runner (`mrd runner`)

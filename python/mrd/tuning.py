@@ -441,7 +441,7 @@ def search_linear_gain(
     ``limits`` (deflection, tire load; worst-road ratios to passive) the search adds ten times
     how far either is above its limit to the objective: ``all-better`` is body acc with limits
     ``1 -`` :data:`SEARCH_PASSIVE_MARGIN` by default, and other limits search the law at a
-    given operating point (a learned controller's, docs/experiments/matched_linear_gain.py). A
+    given operating point (a learned controller's, :mod:`mrd.matched`, `mrd match-linear`). A
     gain beyond the config's limit (:data:`MAX_LINEAR_GAIN`) is not run and costs infinity.
     Deterministic: Nelder-Mead has no randomness and every run is seeded."""
     from scipy.optimize import minimize
