@@ -158,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     total = len(controllers) * len(args.roads) * args.evaluations * (1 + args.restarts)
     rows: list[MatchedLinear] = []
     with tqdm(total=total, desc="searching K", unit="run", disable=args.json) as bar:
-        for name, runs in controllers:
+        for k, (name, runs) in enumerate(controllers, 1):
             bar.set_postfix_str(name)
             rows += match_linear(
                 name,
@@ -172,6 +172,8 @@ def run(args: argparse.Namespace) -> int:
                 restarts=args.restarts,
                 tick=bar.update,
             )
+            # A search that converges stops short of its budget: count the budget as done.
+            bar.update(k * total // len(controllers) - bar.n)
     out = json_ready({"matched": [m.to_json() for m in rows]})
     if args.out is not None:
         atomic_write_text(args.out, json.dumps(out, indent=2, allow_nan=False) + "\n")
