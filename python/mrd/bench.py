@@ -562,3 +562,72 @@ def bench_rollout(
         "rollout_relative_to_passive": _relative_to(law, passive),
         "lqr_clipped_relative_to_passive": _relative_to(base, passive),
     }
+
+
+def bench_policy(
+    model: str,
+    batch_sizes: tuple[int, ...] = (1, 15, 64),
+    calls: int = 2000,
+    roads: str = "BCD",
+    seeds: tuple[int, ...] = (1, 2, 3, 4, 5),
+    duration_s: float = 10.0,
+) -> dict[str, Any]:
+    """Wall time of a trained actor's greedy decisions (:class:`mrd.evaluate.TorchPolicy`) on
+    :data:`mrd.evaluate.POLICY_THREADS` torch intra-op threads against torch's own count (the
+    baseline), in the same run: per call at each of ``batch_sizes``, and for one closed-loop
+    evaluation of ``roads`` x ``seeds`` x ``duration_s`` (:func:`mrd.evaluate.run_policy`, one
+    batch of every road and seed). Both must decide the same actions (checked)."""
+    import numpy as np
+    import torch
+
+    from mrd.evaluate import POLICY_THREADS, TorchPolicy, evaluation_config, run_policy, torch_predictor
+
+    fast = torch_predictor(model)
+    assert isinstance(fast, TorchPolicy)
+    own = torch.get_num_threads()
+    base = TorchPolicy(fast._policy, fast.n_inputs, fast.n_actions, threads=own)
+    rng = np.random.default_rng(0)
+    per_call = []
+    for k in batch_sizes:
+        obs = rng.normal(size=(k, 7)).astype(np.float32)
+        times = {}
+        for name, pol in (("baseline", base), ("policy", fast)):
+            pol(obs)
+            t0 = time.perf_counter()
+            for _ in range(calls):
+                pol(obs)
+            times[name] = (time.perf_counter() - t0) / calls * 1e6
+        per_call.append(
+            {
+                "batch": k,
+                "baseline_us": times["baseline"],
+                "policy_us": times["policy"],
+                "policy_over_baseline": times["policy"] / times["baseline"],
+            }
+        )
+    check = rng.normal(size=(4096, 7)).astype(np.float32)
+    cfg = evaluation_config([model])
+    walls, metrics = {}, {}
+    for name, pol in (("baseline", base), ("policy", fast)):
+        t0 = time.perf_counter()
+        metrics[name] = run_policy(pol, list(roads), list(seeds), duration_s, cfg).metrics
+        walls[name] = time.perf_counter() - t0
+    return {
+        "benchmark": "policy",
+        "date": date.today().isoformat(),
+        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "model": str(model),
+        "torch_threads_baseline": own,
+        "torch_threads_policy": POLICY_THREADS,
+        "per_call": per_call,
+        "evaluation": {
+            "roads": roads,
+            "seeds": list(seeds),
+            "duration_s": duration_s,
+            "baseline_wall_s": walls["baseline"],
+            "policy_wall_s": walls["policy"],
+            "policy_over_baseline": walls["policy"] / walls["baseline"],
+        },
+        "same_actions": bool(np.array_equal(fast(check), base(check))),
+        "same_metrics": metrics["baseline"] == metrics["policy"],
+    }

@@ -341,27 +341,46 @@ def torch_predictor(model_path: str | Path, n_levels: int | None = None) -> Pred
     return TorchPolicy(policy, n_inputs, int(n_actions) if n_actions is not None else None)
 
 
+#: Intra-op threads of torch while a :class:`TorchPolicy` decides. The actor is a few 64-wide
+#: layers on at most a few hundred observations: a second thread only adds its
+#: synchronisation, and on a busy machine each layer then waits for a core (a batch of 15
+#: took 27 times longer on 2 threads than on 1 beside another busy process;
+#: `mrd bench policy`, docs/benchmarks.md). The actions are the same on any count.
+POLICY_THREADS = 1
+
+
 class TorchPolicy:
     """The greedy policy of a loaded stable-baselines3 actor (see :func:`torch_predictor`).
     ``n_actions`` is its action count, which :func:`run_policy` checks against the config's
-    current-level table."""
+    current-level table. Each call runs on ``threads`` torch intra-op threads (default
+    :data:`POLICY_THREADS`) and then gives torch back its own count."""
 
-    def __init__(self, policy: Any, n_inputs: int, n_actions: int | None) -> None:
+    def __init__(self, policy: Any, n_inputs: int, n_actions: int | None, threads: int = POLICY_THREADS) -> None:
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"threads: expected an integer >= 1, got {threads!r}")
         self._policy = policy
         self.n_inputs = n_inputs
         self.n_actions = n_actions
+        self.threads = threads
 
     def __call__(self, obs: npt.NDArray[np.float32]) -> npt.NDArray[np.int64]:
         import torch
 
         policy = self._policy
-        with torch.no_grad():
-            x = torch.as_tensor(obs[:, : self.n_inputs], dtype=torch.float32)
-            features = policy.extract_features(x, policy.pi_features_extractor)
-            assert isinstance(features, torch.Tensor)  # one shared (Flatten) extractor
-            logits = policy.action_net(policy.mlp_extractor.forward_actor(features))
-            out: npt.NDArray[np.int64] = logits.argmax(dim=1).numpy().astype(np.int64)
-            return out
+        before = torch.get_num_threads()
+        if before != self.threads:
+            torch.set_num_threads(self.threads)
+        try:
+            with torch.no_grad():
+                x = torch.as_tensor(obs[:, : self.n_inputs], dtype=torch.float32)
+                features = policy.extract_features(x, policy.pi_features_extractor)
+                assert isinstance(features, torch.Tensor)  # one shared (Flatten) extractor
+                logits = policy.action_net(policy.mlp_extractor.forward_actor(features))
+                out: npt.NDArray[np.int64] = logits.argmax(dim=1).numpy().astype(np.int64)
+                return out
+        finally:
+            if before != self.threads:
+                torch.set_num_threads(before)
 
 
 def agent_predictor(model_path: str | Path, config: Config) -> Predict:

@@ -60,6 +60,24 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     bru.add_argument("--runner", default=None, help=RUNNER_HELP)
     bru.add_argument("--json", action="store_true", help="(always JSON)")
     bru.set_defaults(extra="train")
+    bpo = bsub.add_parser(
+        "policy",
+        help="a trained actor's decisions on one torch thread vs torch's own count: per call, and one evaluation",
+    )
+    bpo.add_argument(
+        "--model",
+        default="tests/data/agent_regression/model.zip",
+        help="model.zip to time (at most 256 MiB; the default is a file of the source checkout)",
+    )
+    bpo.add_argument("--calls", type=at_most(positive_int, 10_000_000), default=2000, help="calls per batch size")
+    bpo.add_argument(
+        "--duration",
+        type=at_most(positive_float, 3600.0),
+        default=10.0,
+        help="simulated seconds per road and seed of the evaluation (3 roads x 5 seeds; default 10)",
+    )
+    bpo.add_argument("--json", action="store_true", help="(always JSON)")
+    bpo.set_defaults(extra="train")
     bsw = bsub.add_parser(
         "sweep", help="mrd sweep: 4 trials on a local Ray vs one after another, and Ray's overhead per trial"
     )
@@ -147,6 +165,12 @@ def _runner(args: argparse.Namespace) -> int:
     return _print_json(bench_runner(args.model, args.iterations, runner=args.runner))
 
 
+def _policy(args: argparse.Namespace) -> int:
+    from mrd.bench import bench_policy
+
+    return _print_json(bench_policy(args.model, calls=args.calls, duration_s=args.duration))
+
+
 def _sweep(args: argparse.Namespace) -> int:
     from mrd.bench import bench_sweep
 
@@ -185,6 +209,7 @@ BENCHES: dict[str, Callable[[argparse.Namespace], int]] = {
     "env": _env,
     "train": _train,
     "runner": _runner,
+    "policy": _policy,
     "sweep": _sweep,
     "preview": _preview,
     "rollout": _rollout,
