@@ -35,7 +35,7 @@ def test_the_policy_decides_on_its_threads_and_restores_torchs(two_threads) -> N
     actions = pol(obs)
     assert seen == [1]
     assert torch.get_num_threads() == 2
-    other = TorchPolicy(pol._policy, pol.n_inputs, pol.n_actions, threads=2)
+    other = pol.on_threads(2)
     assert np.array_equal(other(obs), actions)
     assert seen == [1, 2]
 
@@ -51,7 +51,7 @@ def test_torchs_count_is_restored_when_a_decision_fails(two_threads) -> None:
 def test_a_bad_thread_count_is_refused(bad) -> None:
     pol = torch_predictor(MODEL)
     with pytest.raises(ValueError, match="threads"):
-        TorchPolicy(pol._policy, pol.n_inputs, pol.n_actions, threads=bad)
+        pol.on_threads(bad)
 
 
 def test_bench_policy_times_both_counts_and_checks_the_actions(cli) -> None:

@@ -585,7 +585,7 @@ def bench_policy(
     fast = torch_predictor(model)
     assert isinstance(fast, TorchPolicy)
     own = torch.get_num_threads()
-    base = TorchPolicy(fast._policy, fast.n_inputs, fast.n_actions, threads=own)
+    base = fast.on_threads(own)
     rng = np.random.default_rng(0)
     per_call = []
     for k in batch_sizes:

@@ -363,6 +363,10 @@ class TorchPolicy:
         self.n_actions = n_actions
         self.threads = threads
 
+    def on_threads(self, threads: int) -> TorchPolicy:
+        """The same actor deciding on ``threads`` torch intra-op threads."""
+        return TorchPolicy(self._policy, self.n_inputs, self.n_actions, threads)
+
     def __call__(self, obs: npt.NDArray[np.float32]) -> npt.NDArray[np.int64]:
         import torch
 

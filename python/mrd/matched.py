@@ -108,10 +108,9 @@ def matched_gain(
     check_evaluations("evaluations", evaluations)
     if restarts < 0:
         raise ValueError(f"restarts: expected an integer >= 0, got {restarts}")
-    deflection, tire_load = limits
 
     def key(p: GainPoint) -> tuple[bool, float]:
-        excess = max(p.worst_relative_deflection - deflection, p.worst_relative_tire_load - tire_load)
+        excess = p.excess_over(limits)
         return (excess > 0, p.relative_body_acc if excess <= 0 else excess)
 
     score = functools.partial(on.score, "linear-clipped")
@@ -188,7 +187,8 @@ def match_linear(
     for road in roads:
         tuning = TuningRuns.of(road, tuple(tuning_seeds), duration_s, config)
         own = ratios(runs, tuning)
-        best = matched_gain(tuning, start, (own[1], own[2]), evaluations, restarts, tick)
+        limits = (own[1], own[2])
+        best = matched_gain(tuning, start, limits, evaluations, restarts, tick)
         evaluation = TuningRuns.of(road, tuple(evaluation_seeds), duration_s, config)
         out.append(
             MatchedLinear(
@@ -196,7 +196,7 @@ def match_linear(
                 road=road,
                 controller_on_tuning=own,
                 matched_on_tuning=point_ratios(best),
-                within_limits=best.worst_relative_deflection <= own[1] and best.worst_relative_tire_load <= own[2],
+                within_limits=best.excess_over(limits) <= 0,
                 gain=dict(best.gains),
                 controller_on_evaluation=ratios(runs, evaluation),
                 matched_on_evaluation=point_ratios(evaluation.score("linear-clipped", best.gains)),

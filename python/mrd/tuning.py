@@ -194,6 +194,11 @@ class GainPoint:
         by the objective itself)."""
         return self.below_passive(0.0)
 
+    def excess_over(self, limits: tuple[float, float]) -> float:
+        """How far the worse of deflection and tire load is above ``limits`` (deflection, tire
+        load ratios; 0 or less when the point is within both)."""
+        return max(self.worst_relative_deflection - limits[0], self.worst_relative_tire_load - limits[1])
+
     def below_passive(self, margin: float) -> bool:
         """Deflection and tire load below ``1 - margin`` of passive's on every tuning road."""
         return max(self.worst_relative_deflection, self.worst_relative_tire_load) < 1.0 - margin
@@ -472,7 +477,7 @@ def search_linear_gain(
             tick(1)
         c = key(p)
         if limits is not None:
-            c += 10.0 * max(0.0, p.worst_relative_deflection - limits[0], p.worst_relative_tire_load - limits[1])
+            c += 10.0 * max(0.0, p.excess_over(limits))
         return c if math.isfinite(c) else math.inf
 
     n = len(LINEAR_GAIN_KEYS)

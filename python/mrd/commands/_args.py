@@ -55,6 +55,11 @@ def positive_float(text: str) -> float:
     return checked(v, v > 0 and v != float("inf"), f"must be a positive finite number, got {text!r}")
 
 
+def non_negative_int(text: str) -> int:
+    v = parsed(int, text, f"not an integer: {text!r}")
+    return checked(v, v >= 0, f"must be an integer >= 0, got {text}")
+
+
 def positive_int(text: str) -> int:
     v = parsed(int, text, f"not an integer: {text!r}")
     return checked(v, v >= 1, f"must be a positive integer, got {text}")

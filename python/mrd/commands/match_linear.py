@@ -7,7 +7,16 @@ import argparse
 import json
 from typing import Any
 
-from mrd.commands._args import CONFIG_HELP, add_command, at_most, int_list, positive_float, positive_int, roads
+from mrd.commands._args import (
+    CONFIG_HELP,
+    add_command,
+    at_most,
+    int_list,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    roads,
+)
 from mrd.io import MAX_MODEL_BYTES, check_outputs
 from mrd.matched import DURATION_S, EVALUATION_SEEDS, EVALUATIONS, RESTARTS, MatchedLinear
 from mrd.tuning import TUNING_SEEDS
@@ -98,23 +107,13 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--restarts",
-        type=at_most(_non_negative_int, 100),
+        type=at_most(non_negative_int, 100),
         default=RESTARTS,
         help=f"searches restarted from the best point so far (default {RESTARTS})",
     )
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
     p.add_argument("--out", default=None, metavar="FILE.json", help="also write the JSON object here")
     return p
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text}")
-    return v
 
 
 def _ratios(r: tuple[float, float, float]) -> str:
